@@ -1,0 +1,8 @@
+# Benchmarks (Google Benchmark). Each *_bench.cpp is one executable; results go to docs/benchmarks.md.
+file(GLOB FVV_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+foreach(src ${FVV_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE fvv_core fvv_warnings benchmark::benchmark_main)
+  target_compile_definitions(${name} PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}")
+endforeach()

@@ -1,0 +1,20 @@
+# Integration and end-to-end tests: the `fvv` command line against ground truth and real data.
+# Unit tests live beside their sources (core/*_test.cpp).
+file(GLOB FVV_CLI_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(FVV_CLI_TESTS)
+  add_executable(cli_tests ${FVV_CLI_TESTS})
+  target_link_libraries(cli_tests PRIVATE fvv_core fvv_warnings GTest::gtest_main)
+  target_compile_definitions(cli_tests PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}"
+                             FVV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                             FVV_BINARY="$<TARGET_FILE:fvv>")
+  add_dependencies(cli_tests fvv)
+  gtest_discover_tests(cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77)
+endif()
+
+# Script tests (python3, standard library only): tests/*_test.py get the fvv binary and data dir.
+file(GLOB FVV_PY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.py)
+foreach(py ${FVV_PY_TESTS})
+  get_filename_component(name ${py} NAME_WE)
+  add_test(NAME py.${name} COMMAND python3 ${py} --fvv $<TARGET_FILE:fvv> --data ${FVV_SHARED_DATA})
+  set_tests_properties(py.${name} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+endforeach()
