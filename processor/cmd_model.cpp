@@ -1,17 +1,137 @@
 // fvv model info|export: the generic body model.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/body_model.h"
+#include "core/mesh_io.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 
 namespace fvv::cli {
 namespace {
 
+using body::BodyModel;
+
+struct ModelOptions {
+  bool json = false;
+  double resolution = 1.0;
+  std::string pose = "default";
+  std::string obj, gltf, preview;
+};
+
+Result<body::Pose> named_pose(const BodyModel& model, const std::string& name) {
+  if (name == "rest") return model.rest_pose();
+  if (name == "default") return model.default_pose();
+  if (name == "init") return model.initialization_pose();
+  return make_error(ErrorCode::kInvalidArgument, "unknown pose '{}': use rest, default or init",
+                    name);
+}
+
+int run_info(const ModelOptions& o) {
+  const BodyModel model = BodyModel::generic({o.resolution});
+  if (o.json) {
+    nlohmann::json doc;
+    doc["segments"] = nlohmann::json::array();
+    for (int s = 0; s < body::kNumSegments; ++s) doc["segments"].push_back(body::segment_name(s));
+    doc["joints"] = nlohmann::json::array();
+    for (int j = 0; j < body::kNumJoints; ++j) doc["joints"].push_back(body::joint_name(j));
+    doc["dof"] = body::kNumPoseParams;
+    doc["params"] = nlohmann::json::array();
+    for (int p = 0; p < body::kNumPoseParams; ++p) doc["params"].push_back(body::param_name(p));
+    doc["triangles"] = model.num_triangles();
+    doc["vertices"] = model.num_vertices();
+    doc["evaluation_joints"] = nlohmann::json::array();
+    for (int j : body::evaluation_joints()) doc["evaluation_joints"].push_back(body::joint_name(j));
+    print_json(doc);
+    return 0;
+  }
+  std::fprintf(stderr, "fvv body model (generic, resolution %.2f): %d segments, %d joints, "
+               "%d pose parameters, %d triangles, %d vertices\n\n",
+               o.resolution, body::kNumSegments, body::kNumJoints, body::kNumPoseParams,
+               model.num_triangles(), model.num_vertices());
+  std::fprintf(stderr, "  %-12s %-12s %-11s %9s %9s\n", "segment", "parent", "joint",
+               "bone (m)", "triangles");
+  for (int s = 0; s < body::kNumSegments; ++s) {
+    const int p = body::segment_parent(s);
+    const int j = s < 4 ? s : s + 1;
+    std::fprintf(stderr, "  %-12s %-12s %-11s %9.3f %9zu\n",
+                 std::string(body::segment_name(s)).c_str(),
+                 p < 0 ? "-" : std::string(body::segment_name(p)).c_str(),
+                 std::string(body::joint_name(j)).c_str(), model.bone_length(s),
+                 model.segment_mesh(s).triangles.size());
+  }
+  std::fprintf(stderr, "\n  pose parameters:\n");
+  for (int p = 0; p < body::kNumPoseParams; ++p) {
+    std::fprintf(stderr, "    %2d %-16s%s", p, std::string(body::param_name(p)).c_str(),
+                 p % 4 == 3 ? "\n" : "");
+  }
+  std::fprintf(stderr, "\n");
+  return 0;
+}
+
+int run_export(const ModelOptions& o) {
+  if (o.obj.empty() && o.gltf.empty() && o.preview.empty()) {
+    return report_error(make_error(ErrorCode::kInvalidArgument,
+                                   "nothing to export: give --obj, --gltf and/or --preview"));
+  }
+  const BodyModel model = BodyModel::generic({o.resolution});
+  auto pose = named_pose(model, o.pose);
+  if (!pose.ok()) return report_error(pose.error());
+  if (!o.obj.empty()) {
+    if (auto st = body::write_obj(model.posed_mesh(*pose), o.obj); !st.ok()) {
+      return report_error(st.error());
+    }
+    std::fprintf(stderr, "wrote %s\n", o.obj.c_str());
+  }
+  if (!o.gltf.empty()) {
+    const body::Pose poses[] = {*pose};
+    if (auto st = body::write_gltf(model, poses, 0, o.gltf); !st.ok()) {
+      return report_error(st.error());
+    }
+    std::fprintf(stderr, "wrote %s\n", o.gltf.c_str());
+  }
+  if (!o.preview.empty()) {
+    const cv::Mat img = body::render_preview(model, *pose, 800, 600);
+    bool ok = false;
+    try {
+      ok = cv::imwrite(o.preview, img);
+    } catch (const cv::Exception& e) {
+      return report_error(make_error(ErrorCode::kIo, "{}: {}", o.preview, e.what()));
+    }
+    if (!ok) {
+      return report_error(make_error(ErrorCode::kIo,
+                                     "{}: cannot write the picture (is the extension .png or .jpg?)",
+                                     o.preview));
+    }
+    std::fprintf(stderr, "wrote %s\n", o.preview.c_str());
+  }
+  return 0;
+}
+
 void add_model_command(CLI::App& app, int* exit_code) {
+  auto opts = std::make_shared<ModelOptions>();
   auto* model = app.add_subcommand("model", "The body model: segments, joints, pose parameters");
   model->require_subcommand(1);
+
   auto* info = model->add_subcommand("info", "Print segments, joints, degrees of freedom, triangles");
-  auto* json = new bool(false);
-  info->add_flag("--json", *json, "One JSON document on stdout");
-  info->callback([exit_code] { *exit_code = 0; });
+  info->add_flag("--json", opts->json, "One JSON document on stdout");
+  info->add_option("--resolution", opts->resolution, "Mesh resolution factor (1 = ~20k triangles)")
+      ->check(CLI::Range(0.1, 4.0));
+  info->callback([opts, exit_code] { *exit_code = run_info(*opts); });
+
+  auto* exp = model->add_subcommand("export", "Write the posed generic model as OBJ, glTF or a picture");
+  exp->add_option("--obj", opts->obj, "Wavefront OBJ output (metres, +Z up)");
+  exp->add_option("--gltf", opts->gltf, "glTF 2.0 output (.glb binary or .gltf)");
+  exp->add_option("--preview", opts->preview, "PNG picture of front and side views");
+  exp->add_option("--pose", opts->pose, "rest, default or init (section 5.2 initialization pose)")
+      ->check(CLI::IsMember({"rest", "default", "init"}));
+  exp->add_option("--resolution", opts->resolution, "Mesh resolution factor (1 = ~20k triangles)")
+      ->check(CLI::Range(0.1, 4.0));
+  exp->callback([opts, exit_code] { *exit_code = run_export(*opts); });
 }
 
 }  // namespace
