@@ -16,5 +16,5 @@ if(FVV_BUILD_TESTS AND FVV_CORE_TESTS)
                         opencv_calib3d tomlplusplus::tomlplusplus)
   target_compile_definitions(core_tests PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}"
                              FVV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77)
+  gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit)
 endif()
