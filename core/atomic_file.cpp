@@ -1,0 +1,128 @@
+#include "core/atomic_file.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <vector>
+
+namespace fvv {
+namespace {
+
+Error errno_error(int err, std::string_view what, const std::filesystem::path& path) {
+  const ErrorCode code = err == ENOSPC || err == EDQUOT ? ErrorCode::kNoSpace
+                         : err == ENOENT                ? ErrorCode::kNotFound
+                                                        : ErrorCode::kIo;
+  return make_error(code, "{}: {}: {}", path.string(), what, std::strerror(err));
+}
+
+// Closes the descriptor and removes the temporary file unless released.
+class TempFile {
+ public:
+  TempFile(int fd, std::string path) : fd_(fd), path_(std::move(path)) {}
+  TempFile(const TempFile&) = delete;
+  TempFile& operator=(const TempFile&) = delete;
+  ~TempFile() {
+    if (fd_ >= 0) ::close(fd_);
+    if (!path_.empty()) ::unlink(path_.c_str());
+  }
+  int fd() const { return fd_; }
+  // Closes the descriptor; returns errno on failure, 0 on success.
+  int close() {
+    const int r = ::close(fd_);
+    fd_ = -1;
+    return r == 0 ? 0 : errno;
+  }
+  void keep() { path_.clear(); }
+
+ private:
+  int fd_;
+  std::string path_;
+};
+
+}  // namespace
+
+Status write_file_atomically(const std::filesystem::path& path, std::string_view contents) {
+  if (path.filename().empty()) {
+    return make_error(ErrorCode::kInvalidArgument, "'{}' names a folder, not a file",
+                      path.string());
+  }
+  const std::filesystem::path folder =
+      path.parent_path().empty() ? std::filesystem::path(".") : path.parent_path();
+  std::string pattern = path.string() + ".tmp.XXXXXX";
+  std::vector<char> name(pattern.begin(), pattern.end());
+  name.push_back('\0');
+  const int fd = ::mkstemp(name.data());
+  if (fd < 0) return errno_error(errno, "cannot create a temporary file beside it", path);
+  TempFile temp(fd, name.data());
+  // mkstemp creates 0600; a calibration or session file should be readable like any other.
+  const mode_t mask = ::umask(0);
+  ::umask(mask);
+  if (::fchmod(fd, 0644 & ~mask) != 0) return errno_error(errno, "fchmod", path);
+
+  const char* p = contents.data();
+  std::size_t left = contents.size();
+  while (left > 0) {
+    const ssize_t n = ::write(fd, p, left);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return errno_error(errno, "write", path);
+    }
+    p += n;
+    left -= static_cast<std::size_t>(n);
+  }
+  if (::fsync(fd) != 0) return errno_error(errno, "fsync", path);
+  if (const int err = temp.close(); err != 0) return errno_error(err, "close", path);
+  if (::rename(name.data(), path.c_str()) != 0) return errno_error(errno, "rename", path);
+  temp.keep();
+  // Make the rename itself durable.
+  const int dir = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    const int r = ::fsync(dir);
+    const int err = errno;
+    ::close(dir);
+    if (r != 0 && err != EINVAL) return errno_error(err, "fsync of the folder", path);
+  }
+  return {};
+}
+
+Result<std::string> read_file(const std::filesystem::path& path, std::size_t max_bytes) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    const int err = errno;
+    if (err == ENOENT) {
+      return make_error(ErrorCode::kNotFound, "{}: no such file", path.string());
+    }
+    return errno_error(err, "cannot open", path);
+  }
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || S_ISDIR(st.st_mode)) {
+    const int err = S_ISDIR(st.st_mode) ? EISDIR : errno;
+    ::close(fd);
+    return errno_error(err, "cannot read", path);
+  }
+  std::string out;
+  char buffer[65536];
+  for (;;) {
+    const ssize_t n = ::read(fd, buffer, sizeof buffer);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const int err = errno;
+      ::close(fd);
+      return errno_error(err, "read", path);
+    }
+    if (n == 0) break;
+    if (out.size() + static_cast<std::size_t>(n) > max_bytes) {
+      ::close(fd);
+      return make_error(ErrorCode::kOutOfRange, "{}: larger than {} bytes; is this the right file?",
+                        path.string(), max_bytes);
+    }
+    out.append(buffer, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
+  return out;
+}
+
+}  // namespace fvv

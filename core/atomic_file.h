@@ -1,0 +1,27 @@
+// Whole-file reads and atomic whole-file writes for small text files (calibration.json,
+// session.json, exported YAML).
+#pragma once
+
+#include <cstddef>
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+#include "core/result.h"
+
+namespace fvv {
+
+// Writes `contents` to `path` so that a reader sees either the old file or the complete new one,
+// never a torn one, even if the process dies or the machine loses power: the bytes go to a
+// temporary file in the same folder ("<name>.tmp.XXXXXX", created 0644 minus umask), which is
+// fsync'ed and renamed over `path`; then the folder is fsync'ed. The temporary file is removed on
+// failure. Errors: kNotFound when the folder does not exist, kNoSpace when the disk is full, kIo
+// otherwise; messages name the path and carry the errno text.
+Status write_file_atomically(const std::filesystem::path& path, std::string_view contents);
+
+// Reads a whole file. kNotFound when it does not exist, kIo when it cannot be read, kOutOfRange
+// when it is larger than `max_bytes` (so that a wrong path to a huge file fails fast).
+Result<std::string> read_file(const std::filesystem::path& path,
+                              std::size_t max_bytes = std::size_t{64} << 20);
+
+}  // namespace fvv
