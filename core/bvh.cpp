@@ -227,12 +227,16 @@ class Lexer {
     if (text_.starts_with("\xEF\xBB\xBF")) pos_ = 3;  // UTF-8 byte-order mark
   }
 
+  // At the end of the text the token is empty and its line is that of the last token (so that
+  // "the file ends" errors name the last line with content).
   Token next() {
     skip_space(/*newlines=*/true);
+    if (pos_ >= text_.size()) return Token{{}, last_line_};
     Token t{{}, line_};
     size_t start = pos_;
     while (pos_ < text_.size() && !is_space(text_[pos_])) ++pos_;
     t.text = text_.substr(start, pos_ - start);
+    last_line_ = line_;
     return t;
   }
 
@@ -264,6 +268,7 @@ class Lexer {
     while (pos_ < text_.size() && text_[pos_] != '\n' && text_[pos_] != '\r') ++pos_;
     *line = text_.substr(start, pos_ - start);
     *line_no = line_;
+    if (!trim(*line).empty()) last_line_ = line_;
     if (pos_ < text_.size()) {
       if (text_[pos_] == '\r' && pos_ + 1 < text_.size() && text_[pos_ + 1] == '\n') ++pos_;
       ++pos_;
@@ -273,7 +278,8 @@ class Lexer {
   }
 
   size_t remaining_bytes() const { return text_.size() - pos_; }
-  int line() const { return line_; }
+  // The last line that had a token or non-blank text on it (1 before any).
+  int last_line() const { return last_line_; }
 
  private:
   void skip_space(bool newlines) {
@@ -291,6 +297,7 @@ class Lexer {
   std::string_view text_;
   size_t pos_ = 0;
   int line_ = 1;
+  int last_line_ = 1;
 };
 
 std::string join_tokens(const std::vector<Lexer::Token>& tokens, size_t first) {
@@ -982,7 +989,7 @@ Result<BvhMotion> parse_bvh(std::string_view text, std::string_view source,
         return true;
       }
     }
-    *out_line = lex.line();
+    *out_line = lex.last_line();
     return false;
   };
   // "Frames: N" (also "Frames:N", "frames N").
