@@ -5,6 +5,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs=$(nproc)
 bash scripts/build.sh release
+# Real peers for the glTF output (Khronos validator, three.js), pinned in tests/js/package-lock.json.
+if command -v npm >/dev/null; then
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
+fi
 ctest --preset release -j "$jobs"
 bash scripts/build.sh debug
 ctest --preset debug -j "$jobs" -L unit
