@@ -56,6 +56,7 @@ endif()
 set(FVV_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Public test data folder")
 
 add_subdirectory(core)
+add_subdirectory(sim)
 add_subdirectory(processor)
 if(FVV_BUILD_TESTS)
   add_subdirectory(tests)

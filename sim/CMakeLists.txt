@@ -1,0 +1,13 @@
+# fvv_sim: the simulated studio (virtual actor, calibrated cameras, ground truth).
+file(GLOB FVV_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+list(FILTER FVV_SIM_SOURCES EXCLUDE REGEX "_test\\.cpp$")
+add_library(fvv_sim STATIC ${FVV_SIM_SOURCES})
+target_link_libraries(fvv_sim PUBLIC fvv_core PRIVATE fvv_warnings opencv_imgproc)
+
+file(GLOB FVV_SIM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(FVV_BUILD_TESTS AND FVV_SIM_TESTS)
+  add_executable(sim_tests ${FVV_SIM_TESTS})
+  target_link_libraries(sim_tests PRIVATE fvv_sim fvv_warnings GTest::gtest_main)
+  target_compile_definitions(sim_tests PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}")
+  gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit)
+endif()
