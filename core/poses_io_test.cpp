@@ -1,0 +1,55 @@
+#include "core/poses_io.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+namespace fvv {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Catches: poses.jsonl written and read back differently (lost precision, joint order or names
+// mixed up, energy null/number confusion), and malformed lines accepted silently.
+TEST(PosesJsonl, RoundTripAndErrors) {
+  const body::BodyModel model = body::BodyModel::generic({0.2});
+  std::vector<PoseRecord> recs(3);
+  for (int k = 0; k < 3; ++k) {
+    recs[k].frame = 10 + k;
+    recs[k].trigger = 1000 + k;
+    recs[k].time_s = k / 15.0;
+    recs[k].params = model.initialization_pose();
+    recs[k].params[body::param::kRootTx] = 0.1 * k + 1.0 / 3.0;
+    recs[k].compute_joints(model);
+  }
+  recs[1].energy = 1234.5;
+  const fs::path p = fs::temp_directory_path() / "fvv_poses_test.jsonl";
+  ASSERT_TRUE(write_poses_jsonl(recs, p).ok());
+  auto back = read_poses_jsonl(p);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  ASSERT_EQ(back->size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ((*back)[k].frame, recs[k].frame);
+    EXPECT_EQ((*back)[k].trigger, recs[k].trigger);
+    EXPECT_EQ((*back)[k].params, recs[k].params);  // bit-exact
+    for (int i = 0; i < body::kNumEvaluationJoints; ++i) EXPECT_EQ((*back)[k].joints[i], recs[k].joints[i]);
+  }
+  EXPECT_FALSE((*back)[0].energy.has_value());
+  EXPECT_EQ((*back)[1].energy.value_or(0), 1234.5);
+  // The l_wrist of the written joints is the model's l_wrist.
+  body::JointPositions j;
+  model.joint_positions(recs[2].params, &j);
+  EXPECT_EQ(recs[2].joints[5], j[body::joint::kLWrist]);
+
+  std::ofstream(p) << format_pose_record(recs[0]) << "\n{\"frame\": 1, \"params\": [1, 2]}\n";
+  auto bad = read_poses_jsonl(p);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().message.find(":2: key 'params'"), std::string::npos) << bad.error().message;
+  std::ofstream(p) << "not json\n";
+  EXPECT_EQ(read_poses_jsonl(p).error().code, ErrorCode::kParse);
+  fs::remove(p);
+}
+
+}  // namespace
+}  // namespace fvv
