@@ -27,6 +27,9 @@ constexpr double kCmuMetresPerUnit = 0.056444;
 constexpr std::uintmax_t kMaxFileBytes = std::uintmax_t{1} << 30;
 constexpr size_t kMaxNameBytes = 256;
 constexpr int kMaxDetectionSamples = 4000;
+// Detection evaluates at most this many joint poses per reading, however many frames a (small)
+// file declares: a few hundred ms at worst.
+constexpr int64_t kMaxDetectionJointPoses = 4'000'000;
 // A standing adult's joints span about 1.5-1.8 m from toe to head (more with raised arms); the
 // unit whose reading of the measured height is nearest to this (in log scale) wins.
 constexpr double kNominalHeightM = 1.6;
@@ -571,9 +574,12 @@ Measurement measure(const BvhMotion& m, RootPositionMode mode, std::optional<UpA
     for (size_t i = 0; i < joints.size(); ++i) body.push_back(i);
   }
   std::vector<int> frames;
-  if (m.frame_count() > 0) {
-    const int stride =
-        std::max(1, (m.frame_count() + kMaxDetectionSamples - 1) / kMaxDetectionSamples);
+  if (m.frame_count() > 0 && m.channel_count() == 0) {
+    frames.push_back(0);  // without channels every frame is the rest pose
+  } else if (m.frame_count() > 0) {
+    const int samples = static_cast<int>(std::clamp<int64_t>(
+        kMaxDetectionJointPoses / std::max(1, m.joint_count()), 1, kMaxDetectionSamples));
+    const int stride = std::max(1, (m.frame_count() + samples - 1) / samples);
     for (int f = 0; f < m.frame_count(); f += stride) frames.push_back(f);
     if (frames.back() != m.frame_count() - 1) frames.push_back(m.frame_count() - 1);
   } else {
@@ -958,6 +964,7 @@ Result<BvhMotion> parse_bvh(std::string_view text, std::string_view source,
   // End-site names: as given, or "<parent>_End"; numbered where that would repeat a name.
   std::unordered_set<std::string> used;
   for (const auto& [n, line] : name_line) used.insert(n);
+  std::unordered_map<std::string, int> next_suffix;  // per base name: keeps this O(joints)
   for (ParsedJoint& pj : parsed) {
     if (!pj.joint.end_site) continue;
     std::string base = pj.end_name.empty()
@@ -969,7 +976,8 @@ Result<BvhMotion> parse_bvh(std::string_view text, std::string_view source,
     }
     if (base.empty()) base = "End";
     std::string name = base;
-    for (int k = 2; used.count(name); ++k) name = base + std::to_string(k);
+    int& k = next_suffix.try_emplace(base, 2).first->second;
+    while (used.count(name)) name = base + std::to_string(k++);
     used.insert(name);
     pj.joint.name = name;
   }

@@ -156,9 +156,10 @@ class BvhMotion {
   // precondition). Resizes *out.
   void joint_positions(int frame, std::vector<Eigen::Vector3d>* out) const;
 
-  // Height of the skeleton in metres: over the clip (up to 4000 evenly spaced frames; the rest
-  // pose when there are no frames), the largest difference between the highest and the lowest
-  // joint, roots that have children left out (they are often helpers on the floor).
+  // Height of the skeleton in metres: over the clip (up to 4000 evenly spaced frames, fewer for
+  // skeletons of over 1000 joints; the rest pose when there are no frames or channels), the
+  // largest difference between the highest and the lowest joint, roots that have children left
+  // out (they are often helpers on the floor).
   double height_m() const;
 
   // The same motion (identical world positions) stored with other units and/or up axis: offsets

@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -414,6 +415,30 @@ TEST(Bvh, EndSiteNamesAreUnique) {
   EXPECT_EQ(m.joints()[3].name, "Head_End_End");
   EXPECT_EQ(m.find_joint("Head_End"), 2);
   EXPECT_EQ(m.find_joint("nope"), -1);
+}
+
+// Catches: work that grows faster than the file: end-site naming quadratic in the number of end
+// sites under one parent, or detection evaluating every declared frame of a file with no
+// channels (both took over 2 s for these ~300 KB files before they were made linear).
+TEST(Bvh, LargeSkeletonsStayCheap) {
+  std::string ends = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";
+  for (int i = 0; i < 9999; ++i) ends += "End Site\n{\nOFFSET 0 0 0\n}\n";
+  ends += "}\nMOTION\nFrames: 1\nFrame Time: 1\n";
+  std::string frames = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";
+  for (int i = 0; i < 9998; ++i) frames += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\n}\n";
+  frames += "}\nMOTION\nFrames: 10000000\nFrame Time: 1\n";
+  const auto start = std::chrono::steady_clock::now();
+  const BvhMotion e = parse_ok(ends);
+  const BvhMotion f = parse_ok(frames);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_LT(seconds, 1.0);  // about 0.05 s in a release build
+  ASSERT_EQ(e.joint_count(), 10000);
+  EXPECT_EQ(e.joints()[1].name, "r_End");
+  EXPECT_EQ(e.joints()[2].name, "r_End2");
+  EXPECT_EQ(e.joints()[9999].name, "r_End9999");
+  EXPECT_EQ(f.frame_count(), 10000000);
+  EXPECT_NEAR(f.height_m(), 0.0, 1e-12);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -18,3 +18,10 @@ foreach(py ${FVV_PY_TESTS})
   add_test(NAME py.${name} COMMAND python3 ${py} --fvv $<TARGET_FILE:fvv> --data ${FVV_SHARED_DATA})
   set_tests_properties(py.${name} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 endforeach()
+
+# The BVH fuzz target's regression corpus, replayed through the same target body with gcc (no
+# libFuzzer needed), so that every input the fuzzer ever found stays fixed. See tests/fuzz/.
+add_executable(bvh_fuzz_replay fuzz/bvh_fuzz.cpp fuzz/replay_main.cpp)
+target_link_libraries(bvh_fuzz_replay PRIVATE fvv_core fvv_warnings)
+add_test(NAME fuzz.bvh_corpus_replay
+         COMMAND bvh_fuzz_replay ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/bvh)
