@@ -137,10 +137,13 @@ int run_inspect(const InspectArgs& args) {
 
 void add_motion_inspect(CLI::App& app, int* exit_code) {
   CLI::App* inspect = motion_command(app)->add_subcommand(
-      "inspect",
-      "A BVH file's skeleton, detected unit/up axis/root-position reading, and every joint's world "
-      "position (metres, +Z up) at one frame; --json prints "
-      "{\"fps\", \"frames\", \"joints\": {NAME: [x, y, z]}, ...}");
+      "inspect", "A BVH file's skeleton, how it was read, and joint world positions at a frame");
+  inspect->footer(
+      "Positions are metres in fvv's world frame (+Z up). --json prints one document:\n"
+      "  {\"fps\": F, \"frames\": N, \"frame\": K, \"joints\": {NAME: [x, y, z], ...},\n"
+      "   \"end_sites\": [...], \"unit\", \"metres_per_unit\", \"up\", \"root_position\",\n"
+      "   \"height_m\", \"notes\": [...]}\n"
+      "End sites are included, named <parent>_End. Detection and overrides: docs/bvh.md.");
   auto args = std::make_shared<InspectArgs>();
   inspect->add_option("file", args->file, "The BVH file")->required();
   inspect->add_option("--frame", args->frame, "Frame to report, 0-based (default 0)");

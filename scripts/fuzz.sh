@@ -8,7 +8,9 @@
 # it reads but never writes). Any crash, leak, sanitizer report, timeout (10 s per input) or
 # allocation over 128 MB stops the run and leaves the input in build/fuzz/artifacts/. Fix the
 # bug, then add the input to tests/fuzz/corpus/bvh/ as crash_<what>.bvh: the normal test suite
-# replays that folder (ctest -R fuzz.bvh_corpus_replay).
+# replays that folder (ctest -R fuzz.bvh_corpus_replay). The folder holds seed_* (written by
+# hand), cov_* (inputs the fuzzer found that add coverage over the seeds, from
+#   bvh_fuzz -merge=1 DIR_WITH_THE_CORPUS build/fuzz/corpus-bvh) and crash_* files.
 # Environment: FVV_JOBS (build parallelism, default: all cores), FVV_FUZZ_FORK (run N fuzzing
 # processes in parallel with -fork=N; default: one).
 set -euo pipefail
