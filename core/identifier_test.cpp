@@ -1,8 +1,8 @@
 #include "core/identifier.h"
 
-#include <string>
-
 #include <gtest/gtest.h>
+
+#include <string>
 
 namespace fvv {
 namespace {

@@ -15,29 +15,10 @@
 #include <string_view>
 #include <vector>
 
+#include "core/pixel_format.h"
 #include "core/result.h"
 
 namespace fvv {
-
-enum class PixelFormat : std::uint8_t {
-  kMono8,
-  kRgb8,
-  kBayerRggb8,
-  kBayerBggr8,
-  kBayerGrbg8,
-  kBayerGbrg8,
-};
-
-// "mono8", "rgb8", "bayer_rggb8", "bayer_bggr8", "bayer_grbg8", "bayer_gbrg8".
-std::string_view to_string(PixelFormat format);
-// kInvalidArgument for any other name; the message lists the valid ones.
-Result<PixelFormat> parse_pixel_format(std::string_view name);
-// 1 for mono8 and the Bayer formats, 3 for rgb8.
-int bytes_per_pixel(PixelFormat format);
-bool is_bayer(PixelFormat format);
-// The colour channel (0 = R, 1 = G, 2 = B) sampled at pixel (x, y) of a Bayer format; x, y >= 0.
-// Must only be called with a Bayer format (a bug otherwise: aborts).
-int bayer_channel(PixelFormat format, int x, int y);
 
 // Channel order of a 3-channel cv::Mat at the OpenCV boundary.
 enum class ChannelOrder { kRgb, kBgr };

@@ -1,0 +1,336 @@
+#include "core/daemon_config.h"
+
+#include <arpa/inet.h>
+
+#include <cctype>
+#include <set>
+
+#include "core/config.h"
+
+namespace fvv {
+
+std::string_view to_string(TriggerBackend backend) {
+  switch (backend) {
+    case TriggerBackend::kGpiod:
+      return "gpiod";
+    case TriggerBackend::kUsb:
+      return "usb";
+    case TriggerBackend::kSim:
+      return "sim";
+  }
+  return "unknown";
+}
+
+std::string_view to_string(TriggerRole role) {
+  switch (role) {
+    case TriggerRole::kGenerator:
+      return "generator";
+    case TriggerRole::kListener:
+      return "listener";
+  }
+  return "unknown";
+}
+
+std::string_view to_string(CameraBackend backend) {
+  switch (backend) {
+    case CameraBackend::kAravis:
+      return "aravis";
+    case CameraBackend::kV4l2:
+      return "v4l2";
+    case CameraBackend::kSim:
+      return "sim";
+  }
+  return "unknown";
+}
+
+bool is_ip_address(std::string_view text) {
+  const std::string s(text);
+  unsigned char buffer[16];
+  return ::inet_pton(AF_INET, s.c_str(), buffer) == 1 ||
+         ::inet_pton(AF_INET6, s.c_str(), buffer) == 1;
+}
+
+bool is_loopback_address(std::string_view text) {
+  const std::string s(text);
+  unsigned char v4[4];
+  if (::inet_pton(AF_INET, s.c_str(), v4) == 1) return v4[0] == 127;
+  unsigned char v6[16];
+  if (::inet_pton(AF_INET6, s.c_str(), v6) == 1) {
+    for (int i = 0; i < 15; ++i) {
+      if (v6[i] != 0) return false;
+    }
+    return v6[15] == 1;
+  }
+  return false;
+}
+
+bool is_hostname(std::string_view text) {
+  if (text.empty() || text.size() > 253) return false;
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t dot = text.find('.', start);
+    const std::string_view label =
+        text.substr(start, dot == std::string_view::npos ? std::string_view::npos : dot - start);
+    if (label.empty() || label.size() > 63 || label.front() == '-' || label.back() == '-') {
+      return false;
+    }
+    for (char c : label) {
+      if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-') return false;
+    }
+    if (dot == std::string_view::npos) break;
+    start = dot + 1;
+  }
+  return true;
+}
+
+const DaemonConfig::Camera* DaemonConfig::find_camera(std::string_view id) const {
+  for (const Camera& c : cameras) {
+    if (c.id == id) return &c;
+  }
+  return nullptr;
+}
+
+namespace {
+
+bool is_hex(std::string_view s) {
+  for (char c : s) {
+    if (!std::isxdigit(static_cast<unsigned char>(c))) return false;
+  }
+  return !s.empty();
+}
+
+// "VVVV:PPPP" or "VVVV:PPPP:SERIAL" with 4 hex digits each and a non-empty serial.
+bool is_usb_device(std::string_view s) {
+  if (s.size() < 9 || s[4] != ':' || !is_hex(s.substr(0, 4)) || !is_hex(s.substr(5, 4))) {
+    return false;
+  }
+  if (s.size() == 9) return true;
+  if (s[9] != ':' || s.size() == 10) return false;
+  for (char c : s.substr(10)) {
+    if (!std::isgraph(static_cast<unsigned char>(c))) return false;
+  }
+  return true;
+}
+
+// "Line0".."Line99" or "Software" (GenICam TriggerSource names the daemon may set).
+bool is_trigger_source(std::string_view s) {
+  if (s == "Software") return true;
+  if (s.size() < 5 || s.size() > 6 || s.substr(0, 4) != "Line") return false;
+  for (char c : s.substr(4)) {
+    if (!std::isdigit(static_cast<unsigned char>(c))) return false;
+  }
+  return true;
+}
+
+Result<DaemonConfig::Api> read_api(const ConfigTable& root) {
+  DaemonConfig::Api api;
+  FVV_ASSIGN_OR_RETURN(const auto table, root.find_table("api"));
+  if (!table) return api;
+  FVV_TRY(table->check_keys({"bind", "port", "token_file"}));
+  FVV_ASSIGN_OR_RETURN(api.bind, table->get_string_or("bind", api.bind));
+  if (!is_ip_address(api.bind)) {
+    return table->error("bind", fmt::format("expected an IPv4 or IPv6 address to listen on (e.g. "
+                                            "\"127.0.0.1\", \"0.0.0.0\", \"::\"), got \"{}\"",
+                                            api.bind));
+  }
+  FVV_ASSIGN_OR_RETURN(const std::int64_t port, table->get_int_or("port", api.port, 1, 65535));
+  api.port = static_cast<int>(port);
+  FVV_ASSIGN_OR_RETURN(const auto token, table->get_optional_path("token_file"));
+  if (token) api.token_file = *token;
+  if (api.token_file.empty() && !is_loopback_address(api.bind)) {
+    return table->error("token_file",
+                        fmt::format("required when the API listens beyond loopback (bind = "
+                                    "\"{}\"): anyone on the network could start and stop takes",
+                                    api.bind),
+                        ErrorCode::kNotFound);
+  }
+  return api;
+}
+
+Result<DaemonConfig::Trigger> read_trigger(const ConfigTable& root) {
+  DaemonConfig::Trigger trigger;
+  FVV_ASSIGN_OR_RETURN(const ConfigTable table, root.get_table("trigger"));
+  FVV_TRY(table.check_keys({"backend", "role", "rate_hz", "chip", "line", "device"}));
+  FVV_ASSIGN_OR_RETURN(const std::string backend,
+                       table.get_choice("backend", {"gpiod", "usb", "sim"}));
+  FVV_ASSIGN_OR_RETURN(const std::string role, table.get_choice("role", {"generator", "listener"}));
+  trigger.role = role == "generator" ? TriggerRole::kGenerator : TriggerRole::kListener;
+  FVV_ASSIGN_OR_RETURN(trigger.rate_hz, table.get_positive_double("rate_hz", 1000.0));
+  if (backend == "gpiod") {
+    trigger.backend = TriggerBackend::kGpiod;
+    FVV_ASSIGN_OR_RETURN(trigger.chip, table.get_string("chip"));
+    if (trigger.chip.empty()) {
+      return table.error("chip", "expected a GPIO chip name, path or number (e.g. \"gpiochip0\")");
+    }
+    FVV_ASSIGN_OR_RETURN(const std::int64_t line, table.get_int("line", 0, 1023));
+    trigger.line = static_cast<int>(line);
+    FVV_TRY(
+        table.reject_key("device", "only valid with backend \"usb\" (gpiod uses chip and line)"));
+  } else if (backend == "usb") {
+    trigger.backend = TriggerBackend::kUsb;
+    FVV_ASSIGN_OR_RETURN(trigger.device, table.get_string("device"));
+    if (!is_usb_device(trigger.device)) {
+      return table.error("device",
+                         fmt::format("expected \"VVVV:PPPP\" or \"VVVV:PPPP:SERIAL\" (hex USB "
+                                     "vendor and product ids), got \"{}\"",
+                                     trigger.device));
+    }
+    FVV_ASSIGN_OR_RETURN(const std::int64_t line, table.get_int_or("line", 0, 0, 255));
+    trigger.line = static_cast<int>(line);
+    FVV_TRY(table.reject_key("chip", "only valid with backend \"gpiod\""));
+  } else {
+    trigger.backend = TriggerBackend::kSim;
+    for (const char* key : {"chip", "line", "device"}) {
+      FVV_TRY(table.reject_key(key, "not used by backend \"sim\" (a software trigger)"));
+    }
+  }
+  return trigger;
+}
+
+Result<DaemonConfig::Recording> read_recording(const ConfigTable& root) {
+  DaemonConfig::Recording recording;
+  FVV_ASSIGN_OR_RETURN(const auto table, root.find_table("recording"));
+  if (!table) return recording;
+  FVV_TRY(table->check_keys({"buffer_pool_mb", "o_direct"}));
+  FVV_ASSIGN_OR_RETURN(const std::int64_t mb,
+                       table->get_int_or("buffer_pool_mb", recording.buffer_pool_mb, 16, 65536));
+  recording.buffer_pool_mb = static_cast<int>(mb);
+  FVV_ASSIGN_OR_RETURN(recording.o_direct, table->get_bool_or("o_direct", recording.o_direct));
+  return recording;
+}
+
+Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
+  DaemonConfig::Camera camera;
+  FVV_TRY(t.check_keys({"id", "backend", "serial", "address", "device", "trigger_source",
+                        "pixel_format", "width", "height", "fps", "exposure_us", "gain_db"}));
+  FVV_ASSIGN_OR_RETURN(camera.id, t.get_identifier("id", "camera id"));
+  FVV_ASSIGN_OR_RETURN(const std::string backend,
+                       t.get_choice("backend", {"aravis", "v4l2", "sim"}));
+  if (backend == "aravis") {
+    camera.backend = CameraBackend::kAravis;
+    const bool has_serial = t.has("serial"), has_address = t.has("address");
+    if (has_serial == has_address) {
+      return t.error(has_serial ? "address" : "serial",
+                     "an aravis camera needs exactly one of 'serial' (its serial number) or "
+                     "'address' (the IPv4 address of a GigE camera)",
+                     has_serial ? ErrorCode::kInvalidArgument : ErrorCode::kNotFound);
+    }
+    if (has_serial) {
+      FVV_ASSIGN_OR_RETURN(camera.serial, t.get_string("serial"));
+      if (camera.serial.empty()) return t.error("serial", "expected a serial number, got \"\"");
+    } else {
+      FVV_ASSIGN_OR_RETURN(camera.address, t.get_string("address"));
+      unsigned char v4[4];
+      if (::inet_pton(AF_INET, camera.address.c_str(), v4) != 1) {
+        return t.error("address",
+                       fmt::format("expected an IPv4 address, got \"{}\"", camera.address));
+      }
+    }
+    FVV_ASSIGN_OR_RETURN(camera.trigger_source, t.get_string_or("trigger_source", "Line0"));
+    if (!is_trigger_source(camera.trigger_source)) {
+      return t.error("trigger_source",
+                     fmt::format("expected \"Line0\"..\"Line99\" or \"Software\", got \"{}\"",
+                                 camera.trigger_source));
+    }
+    FVV_TRY(t.reject_key("device", "only valid with backend \"v4l2\""));
+  } else if (backend == "v4l2") {
+    camera.backend = CameraBackend::kV4l2;
+    FVV_ASSIGN_OR_RETURN(camera.device, t.get_string("device"));
+    if (camera.device.rfind("/dev/", 0) != 0 || camera.device.size() <= 5) {
+      return t.error("device", fmt::format("expected a device node under /dev (e.g. "
+                                           "\"/dev/video0\"), got \"{}\"",
+                                           camera.device));
+    }
+    for (const char* key : {"serial", "address", "trigger_source"}) {
+      FVV_TRY(t.reject_key(key, "only valid with backend \"aravis\""));
+    }
+  } else {
+    camera.backend = CameraBackend::kSim;
+    for (const char* key : {"serial", "address", "trigger_source", "device"}) {
+      FVV_TRY(t.reject_key(key, "not used by backend \"sim\" (a simulated camera)"));
+    }
+  }
+  FVV_ASSIGN_OR_RETURN(const std::string format, t.get_string("pixel_format"));
+  auto pixel_format = parse_pixel_format(format);
+  if (!pixel_format.ok()) return t.error("pixel_format", pixel_format.error().message);
+  camera.pixel_format = *pixel_format;
+  FVV_ASSIGN_OR_RETURN(const std::int64_t width, t.get_int("width", 1, 65535));
+  FVV_ASSIGN_OR_RETURN(const std::int64_t height, t.get_int("height", 1, 65535));
+  camera.width = static_cast<int>(width);
+  camera.height = static_cast<int>(height);
+  if (is_bayer(camera.pixel_format) && (camera.width % 2 != 0 || camera.height % 2 != 0)) {
+    return t.error("width", fmt::format("a Bayer image needs an even width and height, got {}x{}",
+                                        camera.width, camera.height));
+  }
+  FVV_ASSIGN_OR_RETURN(camera.fps, t.get_positive_double("fps", 1000.0));
+  FVV_ASSIGN_OR_RETURN(camera.exposure_us, t.get_positive_double("exposure_us", 10e6));
+  const double period_us = 1e6 / camera.fps;
+  if (camera.exposure_us > period_us) {
+    return t.error("exposure_us",
+                   fmt::format("{} us is longer than a frame at {} fps ({:.0f} us)",
+                               camera.exposure_us, camera.fps, period_us),
+                   ErrorCode::kOutOfRange);
+  }
+  FVV_ASSIGN_OR_RETURN(camera.gain_db, t.get_double_or("gain_db", 0.0, 0.0, 48.0));
+  return camera;
+}
+
+Result<DaemonConfig> read_daemon_config(const ConfigFile& file, std::filesystem::path source) {
+  const ConfigTable root = file.root();
+  FVV_TRY(root.check_keys({"daemon", "api", "trigger", "recording", "cameras"}));
+  DaemonConfig config;
+  config.source = std::move(source);
+
+  FVV_ASSIGN_OR_RETURN(const ConfigTable daemon, root.get_table("daemon"));
+  FVV_TRY(daemon.check_keys({"name", "recording_root"}));
+  FVV_ASSIGN_OR_RETURN(config.name, daemon.get_identifier("name", "daemon name"));
+  FVV_ASSIGN_OR_RETURN(config.recording_root, daemon.get_path("recording_root"));
+  FVV_ASSIGN_OR_RETURN(config.api, read_api(root));
+  FVV_ASSIGN_OR_RETURN(config.trigger, read_trigger(root));
+  FVV_ASSIGN_OR_RETURN(config.recording, read_recording(root));
+
+  FVV_ASSIGN_OR_RETURN(const std::vector<ConfigTable> cameras,
+                       root.get_table_array("cameras", true));
+  if (cameras.empty()) {
+    return root.error("cameras", "expected at least one [[cameras]] table", ErrorCode::kNotFound);
+  }
+  std::set<std::string> ids, devices;
+  for (const ConfigTable& t : cameras) {
+    FVV_ASSIGN_OR_RETURN(DaemonConfig::Camera camera, read_camera(t));
+    if (!ids.insert(camera.id).second) {
+      return t.error("id", fmt::format("camera id \"{}\" is used twice in this daemon", camera.id));
+    }
+    // One physical camera opened twice would fail at start-up, or worse, record twice.
+    const std::string device = fmt::format("{}:{}{}{}", to_string(camera.backend), camera.serial,
+                                           camera.address, camera.device);
+    if (camera.backend != CameraBackend::kSim && !devices.insert(device).second) {
+      const char* key = !camera.serial.empty()    ? "serial"
+                        : !camera.address.empty() ? "address"
+                                                  : "device";
+      return t.error(key, "names the same camera as an earlier [[cameras]] entry");
+    }
+    if (camera.fps < config.trigger.rate_hz) {
+      return t.error("fps",
+                     fmt::format("{} fps is slower than the trigger ({} Hz): the camera would "
+                                 "miss pulses",
+                                 camera.fps, config.trigger.rate_hz),
+                     ErrorCode::kOutOfRange);
+    }
+    config.cameras.push_back(std::move(camera));
+  }
+  return config;
+}
+
+}  // namespace
+
+Result<DaemonConfig> load_daemon_config(const std::filesystem::path& path) {
+  FVV_ASSIGN_OR_RETURN(const ConfigFile file, ConfigFile::load(path));
+  return read_daemon_config(file, path);
+}
+
+Result<DaemonConfig> parse_daemon_config(std::string_view toml_text, std::string source_name) {
+  FVV_ASSIGN_OR_RETURN(const ConfigFile file, ConfigFile::parse(toml_text, source_name));
+  return read_daemon_config(file, source_name);
+}
+
+}  // namespace fvv

@@ -1,0 +1,98 @@
+// DaemonConfig: the configuration of one recording PC's capture daemon (fvv-captured --config),
+// read from TOML. Every key, its type, default and meaning is in docs/config.md; commented
+// examples are examples/daemon-*.toml.
+//
+//   [daemon]    name, recording_root
+//   [api]       bind, port, token_file                       (optional table)
+//   [trigger]   backend = gpiod|usb|sim, role = generator|listener, rate_hz,
+//               chip + line (gpiod), device [+ line] (usb)
+//   [recording] buffer_pool_mb, o_direct                     (optional table)
+//   [[cameras]] id, backend = aravis|v4l2|sim, serial | address (aravis), device (v4l2),
+//               trigger_source (aravis), pixel_format, width, height, fps, exposure_us, gain_db
+//
+// Loading validates everything and rejects unknown keys, and keys that belong to another backend,
+// naming file, line and key (see core/config.h). It reads only the config file itself: a token
+// file or a recording root that does not exist is the daemon's error at start-up, not the
+// config's.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/pixel_format.h"
+#include "core/result.h"
+
+namespace fvv {
+
+// The HTTP control API port of fvv-captured unless a config says otherwise.
+inline constexpr int kDefaultApiPort = 8700;
+
+enum class TriggerBackend { kGpiod, kUsb, kSim };
+enum class TriggerRole { kGenerator, kListener };
+enum class CameraBackend { kAravis, kV4l2, kSim };
+
+// The names configs use: "gpiod", "usb", "sim"; "generator", "listener"; "aravis", "v4l2", "sim".
+std::string_view to_string(TriggerBackend backend);
+std::string_view to_string(TriggerRole role);
+std::string_view to_string(CameraBackend backend);
+
+struct DaemonConfig {
+  struct Api {
+    std::string bind = "127.0.0.1";    // IPv4 or IPv6 literal to listen on
+    int port = kDefaultApiPort;        // TCP port
+    std::filesystem::path token_file;  // bearer token file; empty = no token (loopback only)
+  };
+  struct Trigger {
+    TriggerBackend backend = TriggerBackend::kSim;
+    TriggerRole role = TriggerRole::kListener;
+    double rate_hz = 0.0;  // pulses per second (generated, or expected when listening)
+    std::string chip;      // gpiod: chip name, path or number ("gpiochip0")
+    int line = 0;          // gpiod: line offset on the chip; usb: the box's channel
+    std::string device;    // usb: "VVVV:PPPP" or "VVVV:PPPP:SERIAL" (hex vendor:product)
+  };
+  struct Recording {
+    int buffer_pool_mb = 256;  // frame buffer pool shared by all cameras, MiB
+    bool o_direct = true;      // write frame logs with O_DIRECT
+  };
+  struct Camera {
+    std::string id;  // camera id (an identifier; names the frame log)
+    CameraBackend backend = CameraBackend::kSim;
+    std::string serial;          // aravis: device serial number (or empty, then address)
+    std::string address;         // aravis: IPv4 address of a GigE camera (or empty)
+    std::string device;          // v4l2: device node, e.g. /dev/video0 or /dev/v4l/by-id/...
+    std::string trigger_source;  // aravis: GenICam TriggerSource ("Line0".."Line7", "Software")
+    PixelFormat pixel_format = PixelFormat::kMono8;
+    int width = 0;             // pixels
+    int height = 0;            // pixels
+    double fps = 0.0;          // frames per second
+    double exposure_us = 0.0;  // exposure time, microseconds
+    double gain_db = 0.0;      // analogue gain, dB
+  };
+
+  std::filesystem::path source;          // the file it was read from
+  std::string name;                      // [daemon] name: this host's name in the rig
+  std::filesystem::path recording_root;  // sessions are created under it
+  Api api;
+  Trigger trigger;
+  Recording recording;
+  std::vector<Camera> cameras;  // at least one, ids unique
+
+  // The camera with this id, or nullptr.
+  const Camera* find_camera(std::string_view id) const;
+};
+
+// Reads and validates a daemon config (errors: see core/config.h).
+Result<DaemonConfig> load_daemon_config(const std::filesystem::path& path);
+// The same from text; relative paths are taken from the current folder.
+Result<DaemonConfig> parse_daemon_config(std::string_view toml_text, std::string source_name);
+
+// Address checks shared by the configs: an IPv4 or IPv6 literal; a DNS host name (RFC 1123:
+// dot-separated labels of letters, digits and '-', not starting or ending with '-', at most 253
+// characters); loopback literals (127.0.0.0/8, ::1).
+bool is_ip_address(std::string_view text);
+bool is_hostname(std::string_view text);
+bool is_loopback_address(std::string_view text);
+
+}  // namespace fvv
