@@ -3,6 +3,7 @@ file(GLOB FVV_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_benc
 foreach(src ${FVV_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE fvv_core fvv_warnings benchmark::benchmark_main)
+  target_link_libraries(${name} PRIVATE fvv_core fvv_warnings benchmark::benchmark_main
+                        opencv_calib3d)
   target_compile_definitions(${name} PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}")
 endforeach()

@@ -227,6 +227,7 @@ bool Distortion::distort(const Eigen::Vector2d& undistorted, Eigen::Vector2d* di
       return ok;
     }
   }
+  *distorted = undistorted;  // unreachable: every model is handled above
   return false;
 }
 
@@ -241,6 +242,7 @@ bool Distortion::undistort(const Eigen::Vector2d& distorted, Eigen::Vector2d* un
       tsai_undistort(kappa1_, distorted.x(), distorted.y(), &undistorted->x(), &undistorted->y());
       return distorted.norm() <= tsai_fold_radius_;
   }
+  *undistorted = distorted;  // unreachable: every model is handled above
   return false;
 }
 
@@ -352,14 +354,14 @@ Eigen::Vector3d Camera::to_camera(const Eigen::Vector3d& x_world) const {
 std::optional<Eigen::Vector2d> Camera::project(const Eigen::Vector3d& x_world) const {
   const Eigen::Vector3d x_cam = to_camera(x_world);
   if (!(x_cam.z() >= kMinDepth)) return std::nullopt;
-  Eigen::Vector2d pixel;
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
   pixel_from_normalized(x_cam.head<2>() / x_cam.z(), &pixel);
   return pixel;
 }
 
 bool Camera::pixel_from_normalized(const Eigen::Vector2d& undistorted,
                                    Eigen::Vector2d* pixel) const {
-  Eigen::Vector2d d;
+  Eigen::Vector2d d = undistorted;
   const bool ok = distortion_.distort(undistorted, &d);
   *pixel = Eigen::Vector2d(intrinsics_.fx * d.x() + intrinsics_.cx,
                            intrinsics_.fy * d.y() + intrinsics_.cy);
@@ -374,7 +376,7 @@ bool Camera::normalized_from_pixel(const Eigen::Vector2d& pixel,
 }
 
 std::optional<Eigen::Vector2d> Camera::undistort_pixel(const Eigen::Vector2d& pixel) const {
-  Eigen::Vector2d u;
+  Eigen::Vector2d u = Eigen::Vector2d::Zero();
   if (!normalized_from_pixel(pixel, &u)) return std::nullopt;
   return Eigen::Vector2d(intrinsics_.fx * u.x() + intrinsics_.cx,
                          intrinsics_.fy * u.y() + intrinsics_.cy);
@@ -383,13 +385,13 @@ std::optional<Eigen::Vector2d> Camera::undistort_pixel(const Eigen::Vector2d& pi
 std::optional<Eigen::Vector2d> Camera::distort_pixel(const Eigen::Vector2d& ideal_pixel) const {
   const Eigen::Vector2d u((ideal_pixel.x() - intrinsics_.cx) / intrinsics_.fx,
                           (ideal_pixel.y() - intrinsics_.cy) / intrinsics_.fy);
-  Eigen::Vector2d pixel;
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
   if (!pixel_from_normalized(u, &pixel)) return std::nullopt;
   return pixel;
 }
 
 std::optional<Ray> Camera::back_project(const Eigen::Vector2d& pixel) const {
-  Eigen::Vector2d u;
+  Eigen::Vector2d u = Eigen::Vector2d::Zero();
   if (!normalized_from_pixel(pixel, &u)) return std::nullopt;
   Ray ray;
   ray.origin = center();
@@ -397,80 +399,166 @@ std::optional<Ray> Camera::back_project(const Eigen::Vector2d& pixel) const {
   return ray;
 }
 
+namespace {
+
+// Single-precision projection parameters, copied once per project_batch call.
+struct BatchParams {
+  float r[9];
+  float t[3];
+  float fx, fy, cx, cy;
+  float coeffs[5];
+};
+
+struct NoDistortion {
+  void operator()(const float*, float x, float y, float* x_d, float* y_d) const {
+    *x_d = x;
+    *y_d = y;
+  }
+};
+
+struct OpenCvDistortion {
+  [[gnu::always_inline]] void operator()(const float* c, float x, float y, float* x_d,
+                                         float* y_d) const {
+    opencv_distort(c, x, y, x_d, y_d);
+  }
+};
+
+// Projects points in blocks of 16: the block is copied into local structure-of-arrays, computed
+// with fixed-length inner loops and written back. Fixed trip counts over local arrays are what
+// GCC's vectorizer accepts even at -O2 (RelWithDebInfo), giving one AVX-512 register per 16
+// points; a plain per-point loop over the 12-byte Vector3f array is only vectorized at -O3. The
+// body is branch-free: points behind the camera are computed like the others and replaced by NaN
+// with a select. The tail (n % 16 points) runs through the same code on a partial block.
+constexpr int kBlock = 16;
+
+// One block: camera-frame transform, division, distortion and pixel mapping of kBlock points in
+// structure-of-arrays form.
+template <typename Distort>
+[[gnu::always_inline]] inline void project_block(const BatchParams& p, const float* x,
+                                                 const float* y, const float* z, float* u, float* v,
+                                                 float* depth, int* front, Distort distort) {
+  const float min_depth = static_cast<float>(Camera::kMinDepth);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+#pragma GCC unroll 1
+  for (int j = 0; j < kBlock; ++j) {
+    const float xc = p.r[0] * x[j] + p.r[1] * y[j] + p.r[2] * z[j] + p.t[0];
+    const float yc = p.r[3] * x[j] + p.r[4] * y[j] + p.r[5] * z[j] + p.t[1];
+    const float zc = p.r[6] * x[j] + p.r[7] * y[j] + p.r[8] * z[j] + p.t[2];
+    const bool is_front = zc >= min_depth;
+    const float inv_z = is_front ? 1.0f / zc : nan;
+    float xd, yd;
+    distort(p.coeffs, xc * inv_z, yc * inv_z, &xd, &yd);
+    u[j] = p.fx * xd + p.cx;
+    v[j] = p.fy * yd + p.cy;
+    depth[j] = zc;
+    front[j] = is_front ? 1 : 0;
+  }
+}
+
+// Projects points in blocks of 16: each block is copied into local structure-of-arrays,
+// computed with fixed-length inner loops and written back with fixed-length loops. Fixed trip
+// counts over local arrays are what GCC's vectorizer accepts even at -O2 (RelWithDebInfo): one
+// AVX-512 register holds 16 points. A plain per-point loop over the 12-byte Vector3f array is
+// only vectorized at -O3. `#pragma GCC unroll 1` keeps -O3 from fully unrolling the 16-trip
+// loops before the vectorizer sees them (which made -O3 1.7x slower than -O2). The body is
+// branch-free: points behind the camera are computed like the others and replaced by NaN with a
+// select. The last n % 16 points go through the same block code, padded with zeros.
+template <typename Distort>
+std::size_t project_blocks(const BatchParams& p, const Eigen::Vector3f* in, Eigen::Vector2f* out,
+                           float* depth_out, std::size_t n, Distort distort) {
+  std::size_t in_front = 0;
+  float x[kBlock], y[kBlock], z[kBlock], u[kBlock], v[kBlock], depth[kBlock];
+  int front[kBlock];
+  std::size_t i = 0;
+  for (; i + kBlock <= n; i += kBlock) {
+    const float* f = in[i].data();  // Vector3f is 3 packed floats, so a block is 48 floats
+#pragma GCC unroll 1
+    for (int j = 0; j < kBlock; ++j) {
+      x[j] = f[3 * j];
+      y[j] = f[3 * j + 1];
+      z[j] = f[3 * j + 2];
+    }
+    project_block(p, x, y, z, u, v, depth, front, distort);
+    float* o = out[i].data();
+#pragma GCC unroll 1
+    for (int j = 0; j < kBlock; ++j) {
+      o[2 * j] = u[j];
+      o[2 * j + 1] = v[j];
+    }
+    if (depth_out) {
+#pragma GCC unroll 1
+      for (int j = 0; j < kBlock; ++j) depth_out[i + j] = depth[j];
+    }
+    int count = 0;
+#pragma GCC unroll 1
+    for (int j = 0; j < kBlock; ++j) count += front[j];
+    in_front += static_cast<std::size_t>(count);
+  }
+  if (i < n) {
+    const int m = static_cast<int>(n - i);
+#pragma GCC unroll 1
+    for (int j = 0; j < kBlock; ++j) {
+      x[j] = j < m ? in[i + j].x() : 0.0f;
+      y[j] = j < m ? in[i + j].y() : 0.0f;
+      z[j] = j < m ? in[i + j].z() : 0.0f;
+    }
+    project_block(p, x, y, z, u, v, depth, front, distort);
+    for (int j = 0; j < m; ++j) {
+      out[i + j] = Eigen::Vector2f(u[j], v[j]);
+      if (depth_out) depth_out[i + j] = depth[j];
+      in_front += static_cast<std::size_t>(front[j]);
+    }
+  }
+  return in_front;
+}
+
+}  // namespace
+
 std::size_t Camera::project_batch(std::span<const Eigen::Vector3f> points_in_world,
                                   std::span<Eigen::Vector2f> pixels,
                                   std::span<float> depths) const {
   const std::size_t n = points_in_world.size();
   FVV_CHECK(pixels.size() >= n);
   FVV_CHECK(depths.empty() || depths.size() >= n);
-  const float r00 = rotation_f_(0, 0), r01 = rotation_f_(0, 1), r02 = rotation_f_(0, 2);
-  const float r10 = rotation_f_(1, 0), r11 = rotation_f_(1, 1), r12 = rotation_f_(1, 2);
-  const float r20 = rotation_f_(2, 0), r21 = rotation_f_(2, 1), r22 = rotation_f_(2, 2);
-  const float tx = translation_f_.x(), ty = translation_f_.y(), tz = translation_f_.z();
-  const auto fx = static_cast<float>(intrinsics_.fx), fy = static_cast<float>(intrinsics_.fy);
-  const auto cx = static_cast<float>(intrinsics_.cx), cy = static_cast<float>(intrinsics_.cy);
-  const float min_depth = static_cast<float>(kMinDepth);
-  const float nan = std::numeric_limits<float>::quiet_NaN();
   const Eigen::Vector3f* in = points_in_world.data();
   Eigen::Vector2f* out = pixels.data();
   float* depth_out = depths.empty() ? nullptr : depths.data();
-  std::size_t in_front = 0;
 
-  // One loop per model so that the per-point body has no model branch and GCC can vectorize it.
-  // The body is branch-free: points behind the camera are computed like the others and then
-  // replaced by NaN with a select.
-  switch (distortion_.model()) {
-    case DistortionModel::kNone:
-      for (std::size_t i = 0; i < n; ++i) {
-        const float x = in[i].x(), y = in[i].y(), z = in[i].z();
-        const float xc = r00 * x + r01 * y + r02 * z + tx;
-        const float yc = r10 * x + r11 * y + r12 * z + ty;
-        const float zc = r20 * x + r21 * y + r22 * z + tz;
-        const bool front = zc >= min_depth;
-        const float inv_z = front ? 1.0f / zc : nan;
-        out[i].x() = fx * (xc * inv_z) + cx;
-        out[i].y() = fy * (yc * inv_z) + cy;
-        if (depth_out) depth_out[i] = zc;
-        in_front += front ? 1 : 0;
+  if (distortion_.model() == DistortionModel::kTsai) {
+    // Tsai's forward direction is an iterative cubic solve; it runs in double precision per
+    // point (Tsai calibrations are not used on the tracker's hot path).
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    std::size_t in_front = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d x_cam = to_camera(in[i].cast<double>());
+      const bool front = x_cam.z() >= kMinDepth;
+      if (front) {
+        Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+        pixel_from_normalized(x_cam.head<2>() / x_cam.z(), &pixel);
+        out[i] = pixel.cast<float>();
+      } else {
+        out[i] = Eigen::Vector2f(nan, nan);
       }
-      break;
-    case DistortionModel::kOpenCv: {
-      const float* c = coeffs_f_.data();
-      for (std::size_t i = 0; i < n; ++i) {
-        const float x = in[i].x(), y = in[i].y(), z = in[i].z();
-        const float xc = r00 * x + r01 * y + r02 * z + tx;
-        const float yc = r10 * x + r11 * y + r12 * z + ty;
-        const float zc = r20 * x + r21 * y + r22 * z + tz;
-        const bool front = zc >= min_depth;
-        const float inv_z = front ? 1.0f / zc : nan;
-        float xd, yd;
-        opencv_distort(c, xc * inv_z, yc * inv_z, &xd, &yd);
-        out[i].x() = fx * xd + cx;
-        out[i].y() = fy * yd + cy;
-        if (depth_out) depth_out[i] = zc;
-        in_front += front ? 1 : 0;
-      }
-      break;
+      if (depth_out) depth_out[i] = static_cast<float>(x_cam.z());
+      in_front += front ? 1 : 0;
     }
-    case DistortionModel::kTsai:
-      // Tsai's forward direction is an iterative cubic solve; it runs in double precision per
-      // point (Tsai calibrations are not used on the tracker's hot path).
-      for (std::size_t i = 0; i < n; ++i) {
-        const Eigen::Vector3d x_cam = to_camera(in[i].cast<double>());
-        const bool front = x_cam.z() >= kMinDepth;
-        if (front) {
-          Eigen::Vector2d pixel;
-          pixel_from_normalized(x_cam.head<2>() / x_cam.z(), &pixel);
-          out[i] = pixel.cast<float>();
-        } else {
-          out[i] = Eigen::Vector2f(nan, nan);
-        }
-        if (depth_out) depth_out[i] = static_cast<float>(x_cam.z());
-        in_front += front ? 1 : 0;
-      }
-      break;
+    return in_front;
   }
-  return in_front;
+
+  BatchParams p;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) p.r[3 * r + c] = rotation_f_(r, c);
+    p.t[r] = translation_f_(r);
+  }
+  p.fx = static_cast<float>(intrinsics_.fx);
+  p.fy = static_cast<float>(intrinsics_.fy);
+  p.cx = static_cast<float>(intrinsics_.cx);
+  p.cy = static_cast<float>(intrinsics_.cy);
+  for (int i = 0; i < 5; ++i) p.coeffs[i] = coeffs_f_[i];
+  if (distortion_.model() == DistortionModel::kOpenCv) {
+    return project_blocks(p, in, out, depth_out, n, OpenCvDistortion{});
+  }
+  return project_blocks(p, in, out, depth_out, n, NoDistortion{});
 }
 
 }  // namespace fvv

@@ -279,6 +279,12 @@ TEST(Camera, BatchMatchesExactPathAndFlagsPointsBehind) {
     }
     EXPECT_LT(worst, 2e-3) << to_string(distortion.model());
     EXPECT_FALSE(camera.project({6.0, 1.0, 3.0}).has_value());
+    // Partial blocks (the batch works in blocks of 16 points): every length near a multiple.
+    for (std::size_t n : {0, 1, 15, 16, 17, 33}) {
+      std::vector<Eigen::Vector2f> some(n, Eigen::Vector2f(-1, -1));
+      EXPECT_EQ(camera.project_batch(std::span(points).first(n), some), n);
+      for (std::size_t i = 0; i < n; ++i) EXPECT_EQ(some[i], pixels[i]) << n << " " << i;
+    }
   }
 }
 
