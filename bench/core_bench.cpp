@@ -72,6 +72,47 @@ void BM_BitMaskXor8Views(benchmark::State& state) {
 }
 BENCHMARK(BM_BitMaskXor8Views)->Args({320, 240})->Args({1920, 1080});
 
+// The same bit-packed energy with vectorization switched off for this loop: scalar POPCNT per
+// 64-bit word, to show what the vectorized kernel gains.
+__attribute__((optimize("no-tree-vectorize", "no-tree-slp-vectorize"))) std::size_t
+scalar_xor_count(const std::uint64_t* a, const std::uint64_t* b, std::size_t n) {
+  std::size_t sum = 0;
+  for (std::size_t i = 0; i < n; ++i) sum += static_cast<std::size_t>(std::popcount(a[i] ^ b[i]));
+  return sum;
+}
+
+void BM_BitMaskXor8ViewsScalar(benchmark::State& state) {
+  const Views v = make_views(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  std::size_t energy = 0;
+  for (auto _ : state) {
+    energy = 0;
+    for (int i = 0; i < kViews; ++i) {
+      energy +=
+          scalar_xor_count(v.model[i].data(), v.silhouette[i].data(), v.model[i].word_count());
+    }
+    benchmark::DoNotOptimize(energy);
+    benchmark::ClobberMemory();
+  }
+  state.counters["energy_px"] = static_cast<double>(energy);
+  state.counters["evals/s"] =
+      benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_BitMaskXor8ViewsScalar)->Args({320, 240})->Args({1920, 1080});
+
+// One view, masks hot in L1 (2 x 15 KiB at 320x240): the kernel's speed without the L2 traffic
+// of 8 views.
+void BM_BitMaskXor1View(benchmark::State& state) {
+  const Views v = make_views(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  std::size_t energy = 0;
+  for (auto _ : state) {
+    energy = fvv::xor_count(v.model[0], v.silhouette[0]);
+    benchmark::DoNotOptimize(energy);
+    benchmark::ClobberMemory();
+  }
+  state.counters["energy_px"] = static_cast<double>(energy);
+}
+BENCHMARK(BM_BitMaskXor1View)->Args({320, 240});
+
 // The same energy on one-byte-per-pixel masks, the naive reference, compiled with the same flags.
 void BM_ByteMaskXor8Views(benchmark::State& state) {
   const Views v = make_views(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
