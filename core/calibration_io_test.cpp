@@ -332,3 +332,38 @@ TEST(CalibrationIo, ReadFileRejectsFoldersAndHugeFiles) {
 
 }  // namespace
 }  // namespace fvv
+
+namespace fvv {
+namespace {
+
+// Catches: a crash or exception escaping on malformed calibration files: random byte edits of a
+// valid file must each give a rig or an error.
+TEST(CalibrationIo, RandomlyCorruptedFilesNeverCrash) {
+  std::mt19937 rng(13);
+  const std::string good = format_calibration(sample_rig());
+  const char alphabet[] = "{}[],:\"0123456789.-+eE nulltrue\\\x01\xff";
+  std::uniform_int_distribution<std::size_t> pick(0, sizeof alphabet - 2);
+  int errors = 0;
+  for (int trial = 0; trial < 3000; ++trial) {
+    std::string text = good;
+    for (int edit = 0; edit < 1 + trial % 3; ++edit) {
+      const std::size_t at = rng() % text.size();
+      switch (rng() % 3) {
+        case 0:
+          text[at] = alphabet[pick(rng)];
+          break;
+        case 1:
+          text.erase(at, 1 + rng() % 6);
+          break;
+        default:
+          text.insert(at, 1, alphabet[pick(rng)]);
+          break;
+      }
+    }
+    errors += parse_calibration(text, "c.json").ok() ? 0 : 1;
+  }
+  EXPECT_GT(errors, 1500);
+}
+
+}  // namespace
+}  // namespace fvv

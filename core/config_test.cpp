@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include "core/atomic_file.h"
 #include "core/daemon_config.h"
@@ -353,6 +354,49 @@ TEST(DaemonConfig, AddressChecks) {
   EXPECT_TRUE(is_loopback_address("::1"));
   EXPECT_FALSE(is_loopback_address("0.0.0.0"));
   EXPECT_FALSE(is_loopback_address("::"));
+}
+
+}  // namespace
+}  // namespace fvv
+
+namespace fvv {
+namespace {
+
+// Catches: a crash, hang or exception escaping on malformed input: thousands of random byte
+// edits of the shipped examples must each give a config or an error, nothing else.
+TEST(Config, RandomlyCorruptedFilesNeverCrash) {
+  std::mt19937 rng(12);
+  const char* files[] = {"daemon-sim.toml", "daemon-aravis.toml", "daemon-uvc.toml",
+                         "rig-sim.toml"};
+  const char alphabet[] = "=[]{}\"'.,#\n 0123456789-+_abcxyz\\\t\x01\xff";
+  int errors = 0;
+  for (const char* name : files) {
+    const std::string good = read_text(kExamples / name);
+    std::uniform_int_distribution<std::size_t> pos(0, good.size() - 1);
+    std::uniform_int_distribution<std::size_t> pick(0, sizeof alphabet - 2);
+    for (int trial = 0; trial < 500; ++trial) {
+      std::string text = good;
+      for (int edit = 0; edit < 1 + trial % 4; ++edit) {
+        const std::size_t at = pos(rng) % text.size();
+        switch (rng() % 3) {
+          case 0:
+            text[at] = alphabet[pick(rng)];
+            break;
+          case 1:
+            text.erase(at, 1 + rng() % 8);
+            break;
+          default:
+            text.insert(at, 1, alphabet[pick(rng)]);
+            break;
+        }
+      }
+      const bool ok = std::string_view(name).starts_with("rig")
+                          ? parse_rig_config(text, name).ok()
+                          : parse_daemon_config(text, name).ok();
+      errors += ok ? 0 : 1;
+    }
+  }
+  EXPECT_GT(errors, 1000);  // most edits must be caught
 }
 
 }  // namespace
