@@ -212,6 +212,10 @@ Result<Distortion> Distortion::tsai(double kappa1, double sx) {
 }
 
 bool Distortion::distort(const Eigen::Vector2d& undistorted, Eigen::Vector2d* distorted) const {
+  if (!undistorted.allFinite()) {
+    *distorted = undistorted;
+    return false;
+  }
   switch (model_) {
     case DistortionModel::kNone:
       *distorted = undistorted;
@@ -232,6 +236,10 @@ bool Distortion::distort(const Eigen::Vector2d& undistorted, Eigen::Vector2d* di
 }
 
 bool Distortion::undistort(const Eigen::Vector2d& distorted, Eigen::Vector2d* undistorted) const {
+  if (!distorted.allFinite()) {
+    *undistorted = distorted;
+    return false;
+  }
   switch (model_) {
     case DistortionModel::kNone:
       *undistorted = distorted;
@@ -353,7 +361,7 @@ Eigen::Vector3d Camera::to_camera(const Eigen::Vector3d& x_world) const {
 
 std::optional<Eigen::Vector2d> Camera::project(const Eigen::Vector3d& x_world) const {
   const Eigen::Vector3d x_cam = to_camera(x_world);
-  if (!(x_cam.z() >= kMinDepth)) return std::nullopt;
+  if (!(x_cam.z() >= kMinDepth) || !x_cam.allFinite()) return std::nullopt;
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
   pixel_from_normalized(x_cam.head<2>() / x_cam.z(), &pixel);
   return pixel;

@@ -113,7 +113,8 @@ class Distortion {
 
   // Undistorted -> distorted normalized coordinates. Closed form for none and opencv (always
   // true). For tsai, the root of the cubic; returns false where there is none (kappa1 < 0 and
-  // r_u beyond the fold) after writing the clamped, finite point at the fold radius.
+  // r_u beyond the fold) after writing the clamped, finite point at the fold radius. A
+  // non-finite input is copied through and returns false.
   bool distort(const Eigen::Vector2d& undistorted, Eigen::Vector2d* distorted) const;
 
   // Distorted -> undistorted normalized coordinates. Closed form for none and tsai; for opencv a
@@ -121,7 +122,7 @@ class Distortion {
   // Returns false (and writes the best finite estimate) when the point has no preimage on the
   // branch of the model that contains the image centre: for opencv, Newton did not converge or
   // converged where the distortion folds over (Jacobian determinant <= 0); for tsai, r_d is
-  // beyond the fold radius.
+  // beyond the fold radius. A non-finite input is copied through and returns false.
   bool undistort(const Eigen::Vector2d& distorted, Eigen::Vector2d* undistorted) const;
 
   // Tsai only: the largest distorted radius on the branch through the origin, 1/sqrt(-3 kappa1)
@@ -193,8 +194,8 @@ class Camera {
   Eigen::Vector3d to_camera(const Eigen::Vector3d& x_world) const;
 
   // World point (metres) -> distorted pixel. nullopt when the point is not in front of the camera
-  // (z_cam < kMinDepth). Matches cv::projectPoints for opencv distortion. For tsai, a point beyond
-  // the fold is clamped to it (see Distortion::distort).
+  // (z_cam < kMinDepth) or not finite. Matches cv::projectPoints for opencv distortion. For tsai, a
+  // point beyond the fold is clamped to it (see Distortion::distort).
   std::optional<Eigen::Vector2d> project(const Eigen::Vector3d& x_world) const;
 
   // Undistorted normalized coordinates -> distorted pixel (see Distortion::distort for the

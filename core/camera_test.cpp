@@ -206,6 +206,27 @@ TEST(Camera, TsaiDistortionSolvesTheCubicAndClamps) {
   EXPECT_TRUE(xu.allFinite());
 }
 
+// Catches: NaN or infinite input reported as a successful (un)distortion, e.g. a back-projected
+// ray from a NaN pixel that a caller would trust.
+TEST(Camera, NonFiniteInputIsReportedNotPropagatedAsSuccess) {
+  const Eigen::Vector2d bad(std::nan(""), 0.1), inf(INFINITY, 0.0);
+  for (const Distortion& d :
+       {Distortion::none(), opencv(-0.3, 0.1, 0.0, 0.0, 0.0), Distortion::tsai(-0.1, 1.0).value(),
+        Distortion::tsai(0.1, 1.0).value()}) {
+    Eigen::Vector2d out;
+    EXPECT_FALSE(d.distort(bad, &out)) << to_string(d.model());
+    EXPECT_FALSE(d.undistort(bad, &out)) << to_string(d.model());
+    EXPECT_FALSE(d.distort(inf, &out)) << to_string(d.model());
+    EXPECT_FALSE(d.undistort(inf, &out)) << to_string(d.model());
+  }
+  auto camera =
+      Camera::create("cam0", 320, 240, Intrinsics{300, 300, 159.5, 119.5}, Distortion::none(),
+                     Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero())
+          .value();
+  EXPECT_FALSE(camera.back_project(bad).has_value());
+  EXPECT_FALSE(camera.project({std::nan(""), 0.0, 1.0}).has_value());
+}
+
 // Catches: sx applied twice (it is already part of fx) or dropped from the stored model.
 TEST(Camera, TsaiSxIsStoredButNotAppliedAgain) {
   const Intrinsics intrinsics{1.02 * 800.0, 800.0, 320.0, 240.0};
