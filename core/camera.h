@@ -155,7 +155,9 @@ class Camera {
 
   // Validates everything; errors name the camera id and the bad value: id must pass
   // check_identifier, width and height must be 1..65535, intrinsics must pass check(), the
-  // rotation must be orthonormal with determinant +1 (to 1e-6), the translation finite.
+  // rotation must be orthonormal with determinant +1 (max |R^T R - I| <= 1e-5; R is used as
+  // given, not re-orthonormalized, so projections match the file's K[R t]), the translation
+  // finite.
   static Result<Camera> create(std::string id, int width, int height, const Intrinsics& intrinsics,
                                const Distortion& distortion,
                                const Eigen::Matrix3d& cam_from_world_rotation,
@@ -214,9 +216,12 @@ class Camera {
   std::optional<Ray> back_project(const Eigen::Vector2d& pixel) const;
 
   // The batch path used by the tracker for whole meshes: projects points_in_world[i] (metres)
-  // into pixels[i] in single precision (about 1e-4 px at 2000 px). Writes depths[i] = z_cam
-  // (metres) when `depths` is not empty. Points not in front (z_cam < kMinDepth) get NaN pixels,
-  // so a caller that ignores the depth sees them. Returns the number of points in front.
+  // into pixels[i] in single precision (within 2e-3 px of project() in the tests), vectorized in
+  // blocks of 16 points (about 0.5 ns per point with opencv distortion, docs/benchmarks.md).
+  // Writes depths[i] = z_cam (metres) when `depths` is not empty. Points not in front
+  // (z_cam < kMinDepth) and non-finite points get NaN pixels, so a caller that ignores the depth
+  // sees them. Returns the number of points with z_cam >= kMinDepth. Tsai cameras take a slower
+  // per-point double-precision path (the cubic solve).
   // pixels (and depths, if given) must be as long as points_in_world: a shorter span is a bug
   // and aborts.
   std::size_t project_batch(std::span<const Eigen::Vector3f> points_in_world,
