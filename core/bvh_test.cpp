@@ -130,6 +130,9 @@ struct FixtureCase {
   RootPositionMode mode;
 };
 
+// gtest (and so ctest's test names) prints the parameter with this.
+void PrintTo(const FixtureCase& c, std::ostream* os) { *os << c.file; }
+
 class StickFixture : public ::testing::TestWithParam<FixtureCase> {};
 
 // Hand-derived world positions (metres, +Z up) of the stick figure; the file is cm Y-up, so a
