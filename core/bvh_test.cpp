@@ -252,7 +252,9 @@ TEST_P(ChannelOrder, MatchesHandMultipliedMatrices) {
   Eigen::Matrix3d r = Eigen::Matrix3d::Identity();
   for (char a : order) {
     channels += std::string(" ") + a + "rotation";
-    values += " " + std::to_string(angle.at(a));
+    // (append, not " " + std::string: GCC 12 -O3 warns falsely about the latter, -Wrestrict)
+    values += ' ';
+    values += std::to_string(angle.at(a));
     r = r * rot(a, angle.at(a));
   }
   const BvhMotion m = parse_ok("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3" + channels +
