@@ -1,5 +1,6 @@
 # fvv_core: geometry, camera model, calibration files, images and masks, config, errors,
-# logging, the body model, BVH motion I/O and retargeting. No GL here (that is fvv_gl).
+# logging, the frame log and session formats, the body model, BVH motion I/O and retargeting.
+# No GL here (that is fvv_gl).
 file(GLOB FVV_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(FILTER FVV_CORE_SOURCES EXCLUDE REGEX "_test\\.cpp$")
 add_library(fvv_core STATIC ${FVV_CORE_SOURCES})
@@ -7,7 +8,8 @@ target_include_directories(fvv_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fvv_core
   PUBLIC Eigen3::Eigen glm::glm nlohmann_json::nlohmann_json spdlog::spdlog
          opencv_core opencv_imgproc Threads::Threads
-  PRIVATE fvv_warnings opencv_imgcodecs opencv_calib3d TinyGLTF::TinyGLTF tomlplusplus::tomlplusplus)
+  PRIVATE fvv_warnings opencv_imgcodecs opencv_calib3d TinyGLTF::TinyGLTF tomlplusplus::tomlplusplus
+          PkgConfig::ZSTD)
 
 file(GLOB FVV_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(FVV_BUILD_TESTS AND FVV_CORE_TESTS)
