@@ -3,7 +3,7 @@
 file(GLOB FVV_CLI_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(FVV_CLI_TESTS)
   add_executable(cli_tests ${FVV_CLI_TESTS})
-  target_link_libraries(cli_tests PRIVATE fvv_core fvv_warnings GTest::gtest_main)
+  target_link_libraries(cli_tests PRIVATE fvv_core fvv_warnings GTest::gtest_main opencv_imgcodecs)
   target_compile_definitions(cli_tests PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}"
                              FVV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                              FVV_BINARY="$<TARGET_FILE:fvv>")
