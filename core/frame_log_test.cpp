@@ -628,6 +628,56 @@ TEST(FrameLog, NeverTrustsALengthField) {
   EXPECT_EQ(s->report().tail_garbage_bytes, 0u);
 }
 
+// Catches a reader that hands out a damaged frame, crashes or reads out of bounds on damage it
+// was not written for: 400 seeded trials flip 1..8 random bytes anywhere in a closed log (file
+// header excepted) and open it with and without the index. Every frame returned must be the
+// frame written under its number, byte for byte, and frames whose bytes were untouched must all
+// come back.
+TEST(FrameLog, RandomDamageNeverYieldsAWrongFrame) {
+  TempDir dir;
+  const FrameLogHeader h = small_header(FrameFormat::kRgb8, 9, 5);
+  FrameLogWriterOptions o;
+  o.codec = FrameCodec::kZstd;
+  const fs::path path = dir.path() / "log.frames";
+  const auto written = write_log(path, h, 12, o);
+  const Bytes full = read_all(path);
+  std::mt19937_64 rng(77);
+  for (int trial = 0; trial < 400; ++trial) {
+    Bytes damaged = full;
+    std::set<std::uint64_t> hit;
+    const int flips = 1 + static_cast<int>(rng() % 8);
+    for (int k = 0; k < flips; ++k) {
+      const std::uint64_t at =
+          kFrameLogFileHeaderBytes + rng() % (full.size() - kFrameLogFileHeaderBytes);
+      damaged[at] ^= static_cast<std::uint8_t>(1 + rng() % 255);
+      hit.insert(at);
+    }
+    write_all(path, damaged);
+    for (bool use_index : {true, false}) {
+      SCOPED_TRACE("trial " + std::to_string(trial) + (use_index ? " index" : " scan"));
+      FrameLogReaderOptions ro;
+      ro.use_index = use_index;
+      auto r = FrameLogReader::open(path, ro);
+      ASSERT_TRUE(r.ok()) << r.error().message;
+      std::set<std::uint64_t> returned;
+      for (std::size_t i = 0; i < (*r)->frame_count(); ++i) {
+        const std::uint64_t n = (*r)->info(i).frame_number;
+        ASSERT_LT(n, written.size());
+        ASSERT_TRUE(returned.insert(n).second) << "frame " << n << " returned twice";
+        EXPECT_EQ((*r)->meta(i), written[n].meta);
+        EXPECT_EQ((*r)->read_bytes(i).value(), written[n].payload) << "frame " << n;
+      }
+      for (std::size_t n = 0; n < written.size(); ++n) {
+        const auto first = hit.lower_bound(written[n].offset);
+        const bool untouched = first == hit.end() || *first >= written[n].end;
+        if (untouched) {
+          EXPECT_TRUE(returned.count(n)) << "intact frame " << n << " lost";
+        }
+      }
+    }
+  }
+}
+
 // Catches a buffered or O_DIRECT writer that loses, reorders or misaligns records: records
 // straddle buffer boundaries, flush() pads to a block with a padding record, every write is a
 // whole number of blocks until close, and the reader skips padding.
