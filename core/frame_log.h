@@ -94,13 +94,12 @@ inline constexpr std::uint16_t kFrameLogVersion = 1;
 
 // Record flags (FrameRecordMeta::flags). Writers set the bits that apply and leave the others 0;
 // readers keep unknown bits as they are.
-inline constexpr std::uint32_t kFrameFlagTriggerEstimated = 1u << 0;  // trigger index inferred
-                                                                      // (no hardware counter)
-inline constexpr std::uint32_t kFrameFlagNoDeviceTimestamp = 1u
-                                                             << 1;  // device_timestamp_ns is 0
-                                                                    // because the camera has none
-inline constexpr std::uint32_t kFrameFlagIncomplete = 1u << 2;  // the camera delivered a partial
-                                                                // frame (lost packets, zero-filled)
+// The trigger index was inferred (the camera has no hardware trigger counter).
+inline constexpr std::uint32_t kFrameFlagTriggerEstimated = 1u << 0;
+// device_timestamp_ns is 0 because the camera has no clock.
+inline constexpr std::uint32_t kFrameFlagNoDeviceTimestamp = 1u << 1;
+// The camera delivered a partial frame (lost packets, zero-filled).
+inline constexpr std::uint32_t kFrameFlagIncomplete = 1u << 2;
 
 // ---- Header and metadata ---------------------------------------------------------------------
 
