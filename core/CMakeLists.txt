@@ -18,3 +18,6 @@ if(FVV_BUILD_TESTS AND FVV_CORE_TESTS)
                              FVV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit)
 endif()
+
+# The EGL/GL toolkit, its own target (fvv_gl).
+add_subdirectory(gl)

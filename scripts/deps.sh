@@ -10,7 +10,7 @@ PACKAGES=(
   libeigen3-dev libglm-dev libopencv-dev nlohmann-json3-dev libtomlplusplus-dev
   libcli11-dev libspdlog-dev libfmt-dev libtinygltf-dev libzstd-dev libtbb-dev
   # GL toolkit (headless EGL on Mesa llvmpipe)
-  libegl-dev libgles-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libgbm-dev
+  libegl-dev libgles-dev libgl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri libgbm-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
 )
