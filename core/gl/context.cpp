@@ -1,11 +1,11 @@
 #include "core/gl/context.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cstring>
 #include <map>
-
-#include <fmt/format.h>
 
 namespace fvv::gl {
 namespace {
@@ -113,8 +113,7 @@ Result<OpenedDisplay> open_display(const ContextOptions& options) {
     } else {
       EGLint count = 0;
       std::vector<EGLDeviceEXT> devices(16);
-      if (query_devices(static_cast<EGLint>(devices.size()), devices.data(), &count) !=
-          EGL_TRUE) {
+      if (query_devices(static_cast<EGLint>(devices.size()), devices.data(), &count) != EGL_TRUE) {
         tried.push_back(fmt::format("EGL_EXT_platform_device: eglQueryDevicesEXT failed ({})",
                                     egl_error_name(eglGetError())));
         count = 0;
@@ -149,9 +148,12 @@ std::string lower(std::string s) {
 
 std::string_view to_string(Platform platform) {
   switch (platform) {
-    case Platform::kAuto: return "auto";
-    case Platform::kSurfaceless: return "surfaceless";
-    case Platform::kDevice: return "device";
+    case Platform::kAuto:
+      return "auto";
+    case Platform::kSurfaceless:
+      return "surfaceless";
+    case Platform::kDevice:
+      return "device";
   }
   return "?";
 }
@@ -159,20 +161,40 @@ std::string_view to_string(Platform platform) {
 std::string DebugMessage::to_string() const {
   const char* type_name = "other";
   switch (type) {
-    case GL_DEBUG_TYPE_ERROR: type_name = "error"; break;
-    case GL_DEBUG_TYPE_DEPRECATED_BEHAVIOR: type_name = "deprecated"; break;
-    case GL_DEBUG_TYPE_UNDEFINED_BEHAVIOR: type_name = "undefined-behaviour"; break;
-    case GL_DEBUG_TYPE_PORTABILITY: type_name = "portability"; break;
-    case GL_DEBUG_TYPE_PERFORMANCE: type_name = "performance"; break;
-    case GL_DEBUG_TYPE_MARKER: type_name = "marker"; break;
-    default: break;
+    case GL_DEBUG_TYPE_ERROR:
+      type_name = "error";
+      break;
+    case GL_DEBUG_TYPE_DEPRECATED_BEHAVIOR:
+      type_name = "deprecated";
+      break;
+    case GL_DEBUG_TYPE_UNDEFINED_BEHAVIOR:
+      type_name = "undefined-behaviour";
+      break;
+    case GL_DEBUG_TYPE_PORTABILITY:
+      type_name = "portability";
+      break;
+    case GL_DEBUG_TYPE_PERFORMANCE:
+      type_name = "performance";
+      break;
+    case GL_DEBUG_TYPE_MARKER:
+      type_name = "marker";
+      break;
+    default:
+      break;
   }
   const char* severity_name = "notification";
   switch (severity) {
-    case GL_DEBUG_SEVERITY_HIGH: severity_name = "high"; break;
-    case GL_DEBUG_SEVERITY_MEDIUM: severity_name = "medium"; break;
-    case GL_DEBUG_SEVERITY_LOW: severity_name = "low"; break;
-    default: break;
+    case GL_DEBUG_SEVERITY_HIGH:
+      severity_name = "high";
+      break;
+    case GL_DEBUG_SEVERITY_MEDIUM:
+      severity_name = "medium";
+      break;
+    case GL_DEBUG_SEVERITY_LOW:
+      severity_name = "low";
+      break;
+    default:
+      break;
   }
   return fmt::format("{} {} (id {}): {}", type_name, severity_name, id, text);
 }
@@ -205,8 +227,7 @@ Result<std::unique_ptr<Context>> Context::create(const ContextOptions& options) 
   if (!has_extension(extensions, "EGL_KHR_no_config_context")) {
     const EGLint config_attribs[] = {EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
     EGLint num = 0;
-    if (eglChooseConfig(opened.display, config_attribs, &config, 1, &num) != EGL_TRUE ||
-        num < 1) {
+    if (eglChooseConfig(opened.display, config_attribs, &config, 1, &num) != EGL_TRUE || num < 1) {
       return make_error(ErrorCode::kUnsupported,
                         "EGL display '{}' ({}) has no config for desktop OpenGL ({})",
                         info.platform, info.egl_vendor, egl_error_name(eglGetError()));
@@ -221,8 +242,7 @@ Result<std::unique_ptr<Context>> Context::create(const ContextOptions& options) 
                                     EGL_CONTEXT_OPENGL_DEBUG,
                                     options.debug ? EGL_TRUE : EGL_FALSE,
                                     EGL_NONE};
-  context->context_ =
-      eglCreateContext(opened.display, config, EGL_NO_CONTEXT, context_attribs);
+  context->context_ = eglCreateContext(opened.display, config, EGL_NO_CONTEXT, context_attribs);
   if (context->context_ == EGL_NO_CONTEXT) {
     return make_error(ErrorCode::kUnsupported,
                       "EGL display '{}' ({}) cannot create an OpenGL 4.5 core context: "
@@ -308,11 +328,11 @@ std::size_t Context::debug_error_count() const {
 }
 
 void APIENTRY Context::debug_callback(GLenum source, GLenum type, GLuint id, GLenum severity,
-                                        GLsizei length, const GLchar* message, const void* user) {
+                                      GLsizei length, const GLchar* message, const void* user) {
   auto* self = static_cast<Context*>(const_cast<void*>(user));
-  DebugMessage m{source, type, severity, id,
-                 length >= 0 ? std::string(message, static_cast<std::size_t>(length))
-                             : std::string(message)};
+  DebugMessage m{
+      source, type, severity, id,
+      length >= 0 ? std::string(message, static_cast<std::size_t>(length)) : std::string(message)};
   std::lock_guard lock(self->debug_mutex_);
   // Bounded, so a loop that errors every call cannot eat the memory.
   if (self->debug_messages_.size() < 10000) self->debug_messages_.push_back(std::move(m));
@@ -320,38 +340,65 @@ void APIENTRY Context::debug_callback(GLenum source, GLenum type, GLuint id, GLe
 
 std::string gl_error_name(GLenum error) {
   switch (error) {
-    case GL_NO_ERROR: return "GL_NO_ERROR";
-    case GL_INVALID_ENUM: return "GL_INVALID_ENUM";
-    case GL_INVALID_VALUE: return "GL_INVALID_VALUE";
-    case GL_INVALID_OPERATION: return "GL_INVALID_OPERATION";
-    case GL_INVALID_FRAMEBUFFER_OPERATION: return "GL_INVALID_FRAMEBUFFER_OPERATION";
-    case GL_OUT_OF_MEMORY: return "GL_OUT_OF_MEMORY";
-    case GL_STACK_UNDERFLOW: return "GL_STACK_UNDERFLOW";
-    case GL_STACK_OVERFLOW: return "GL_STACK_OVERFLOW";
-    case GL_CONTEXT_LOST: return "GL_CONTEXT_LOST";
-    default: return fmt::format("{:#06x}", error);
+    case GL_NO_ERROR:
+      return "GL_NO_ERROR";
+    case GL_INVALID_ENUM:
+      return "GL_INVALID_ENUM";
+    case GL_INVALID_VALUE:
+      return "GL_INVALID_VALUE";
+    case GL_INVALID_OPERATION:
+      return "GL_INVALID_OPERATION";
+    case GL_INVALID_FRAMEBUFFER_OPERATION:
+      return "GL_INVALID_FRAMEBUFFER_OPERATION";
+    case GL_OUT_OF_MEMORY:
+      return "GL_OUT_OF_MEMORY";
+    case GL_STACK_UNDERFLOW:
+      return "GL_STACK_UNDERFLOW";
+    case GL_STACK_OVERFLOW:
+      return "GL_STACK_OVERFLOW";
+    case GL_CONTEXT_LOST:
+      return "GL_CONTEXT_LOST";
+    default:
+      return fmt::format("{:#06x}", error);
   }
 }
 
 std::string egl_error_name(EGLint error) {
   switch (error) {
-    case EGL_SUCCESS: return "EGL_SUCCESS";
-    case EGL_NOT_INITIALIZED: return "EGL_NOT_INITIALIZED";
-    case EGL_BAD_ACCESS: return "EGL_BAD_ACCESS";
-    case EGL_BAD_ALLOC: return "EGL_BAD_ALLOC";
-    case EGL_BAD_ATTRIBUTE: return "EGL_BAD_ATTRIBUTE";
-    case EGL_BAD_CONFIG: return "EGL_BAD_CONFIG";
-    case EGL_BAD_CONTEXT: return "EGL_BAD_CONTEXT";
-    case EGL_BAD_CURRENT_SURFACE: return "EGL_BAD_CURRENT_SURFACE";
-    case EGL_BAD_DISPLAY: return "EGL_BAD_DISPLAY";
-    case EGL_BAD_MATCH: return "EGL_BAD_MATCH";
-    case EGL_BAD_NATIVE_PIXMAP: return "EGL_BAD_NATIVE_PIXMAP";
-    case EGL_BAD_NATIVE_WINDOW: return "EGL_BAD_NATIVE_WINDOW";
-    case EGL_BAD_PARAMETER: return "EGL_BAD_PARAMETER";
-    case EGL_BAD_SURFACE: return "EGL_BAD_SURFACE";
-    case EGL_CONTEXT_LOST: return "EGL_CONTEXT_LOST";
-    case EGL_BAD_DEVICE_EXT: return "EGL_BAD_DEVICE_EXT";
-    default: return fmt::format("{:#06x}", error);
+    case EGL_SUCCESS:
+      return "EGL_SUCCESS";
+    case EGL_NOT_INITIALIZED:
+      return "EGL_NOT_INITIALIZED";
+    case EGL_BAD_ACCESS:
+      return "EGL_BAD_ACCESS";
+    case EGL_BAD_ALLOC:
+      return "EGL_BAD_ALLOC";
+    case EGL_BAD_ATTRIBUTE:
+      return "EGL_BAD_ATTRIBUTE";
+    case EGL_BAD_CONFIG:
+      return "EGL_BAD_CONFIG";
+    case EGL_BAD_CONTEXT:
+      return "EGL_BAD_CONTEXT";
+    case EGL_BAD_CURRENT_SURFACE:
+      return "EGL_BAD_CURRENT_SURFACE";
+    case EGL_BAD_DISPLAY:
+      return "EGL_BAD_DISPLAY";
+    case EGL_BAD_MATCH:
+      return "EGL_BAD_MATCH";
+    case EGL_BAD_NATIVE_PIXMAP:
+      return "EGL_BAD_NATIVE_PIXMAP";
+    case EGL_BAD_NATIVE_WINDOW:
+      return "EGL_BAD_NATIVE_WINDOW";
+    case EGL_BAD_PARAMETER:
+      return "EGL_BAD_PARAMETER";
+    case EGL_BAD_SURFACE:
+      return "EGL_BAD_SURFACE";
+    case EGL_CONTEXT_LOST:
+      return "EGL_CONTEXT_LOST";
+    case EGL_BAD_DEVICE_EXT:
+      return "EGL_BAD_DEVICE_EXT";
+    default:
+      return fmt::format("{:#06x}", error);
   }
 }
 

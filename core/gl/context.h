@@ -109,8 +109,7 @@ class Context {
  private:
   Context() = default;
   static void APIENTRY debug_callback(GLenum source, GLenum type, GLuint id, GLenum severity,
-                                        GLsizei length, const GLchar* message,
-                                        const void* user);
+                                      GLsizei length, const GLchar* message, const void* user);
 
   ContextOptions options_;
   ContextInfo info_;

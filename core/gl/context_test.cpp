@@ -1,14 +1,13 @@
 #include "core/gl/context.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
 #include <string>
 #include <thread>
-
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "core/gl/framebuffer.h"
 #include "core/gl/gl_test_util.h"
@@ -130,10 +129,10 @@ TEST_F(ContextTest, ContextsOnTwoThreadsRenderIndependently) {
 TEST(ContextNoDriverTest, MissingEglDriverIsAClearError) {
   char self[4096] = {};
   ASSERT_GT(readlink("/proc/self/exe", self, sizeof(self) - 1), 0);
-  const std::string command =
-      std::string("__EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent/fvv_no_vendor.json "
-                  "__EGL_VENDOR_LIBRARY_DIRS=/nonexistent '") +
-      self + "' --probe-context 2>&1";
+  const std::string command = std::string(
+                                  "__EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent/fvv_no_vendor.json "
+                                  "__EGL_VENDOR_LIBRARY_DIRS=/nonexistent '") +
+                              self + "' --probe-context 2>&1";
   FILE* pipe = popen(command.c_str(), "r");
   ASSERT_NE(pipe, nullptr);
   std::string output;

@@ -7,24 +7,38 @@ namespace {
 
 std::string status_name(GLenum status) {
   switch (status) {
-    case GL_FRAMEBUFFER_COMPLETE: return "GL_FRAMEBUFFER_COMPLETE";
-    case GL_FRAMEBUFFER_UNDEFINED: return "GL_FRAMEBUFFER_UNDEFINED";
-    case GL_FRAMEBUFFER_INCOMPLETE_ATTACHMENT: return "GL_FRAMEBUFFER_INCOMPLETE_ATTACHMENT";
+    case GL_FRAMEBUFFER_COMPLETE:
+      return "GL_FRAMEBUFFER_COMPLETE";
+    case GL_FRAMEBUFFER_UNDEFINED:
+      return "GL_FRAMEBUFFER_UNDEFINED";
+    case GL_FRAMEBUFFER_INCOMPLETE_ATTACHMENT:
+      return "GL_FRAMEBUFFER_INCOMPLETE_ATTACHMENT";
     case GL_FRAMEBUFFER_INCOMPLETE_MISSING_ATTACHMENT:
       return "GL_FRAMEBUFFER_INCOMPLETE_MISSING_ATTACHMENT";
-    case GL_FRAMEBUFFER_UNSUPPORTED: return "GL_FRAMEBUFFER_UNSUPPORTED";
-    case GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE: return "GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE";
-    default: return fmt::format("{:#06x}", status);
+    case GL_FRAMEBUFFER_UNSUPPORTED:
+      return "GL_FRAMEBUFFER_UNSUPPORTED";
+    case GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE:
+      return "GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE";
+    default:
+      return fmt::format("{:#06x}", status);
   }
 }
 
 int bytes_per_pixel(GLenum format, GLenum type) {
   int channels = 1;
   switch (format) {
-    case GL_RG: channels = 2; break;
-    case GL_RGB: channels = 3; break;
-    case GL_RGBA: channels = 4; break;
-    default: channels = 1; break;
+    case GL_RG:
+      channels = 2;
+      break;
+    case GL_RGB:
+      channels = 3;
+      break;
+    case GL_RGBA:
+      channels = 4;
+      break;
+    default:
+      channels = 1;
+      break;
   }
   const int size = (type == GL_FLOAT || type == GL_UNSIGNED_INT || type == GL_INT) ? 4 : 1;
   return channels * size;
@@ -34,9 +48,12 @@ int bytes_per_pixel(GLenum format, GLenum type) {
 
 GLenum gl_internal_format(ColorFormat format) {
   switch (format) {
-    case ColorFormat::kRgba8: return GL_RGBA8;
-    case ColorFormat::kR8: return GL_R8;
-    case ColorFormat::kR32f: return GL_R32F;
+    case ColorFormat::kRgba8:
+      return GL_RGBA8;
+    case ColorFormat::kR8:
+      return GL_R8;
+    case ColorFormat::kR32f:
+      return GL_R32F;
   }
   return GL_RGBA8;
 }
@@ -54,9 +71,8 @@ Result<Framebuffer> Framebuffer::create(const FramebufferOptions& options) {
   fb.depth_format_ = options.depth;
   const SamplerOptions nearest{GL_NEAREST, GL_NEAREST, GL_CLAMP_TO_EDGE};
   for (ColorFormat format : options.color) {
-    FVV_ASSIGN_OR_RETURN(
-        Texture2D t, Texture2D::create(options.width, options.height, gl_internal_format(format),
-                                       1, nearest));
+    FVV_ASSIGN_OR_RETURN(Texture2D t, Texture2D::create(options.width, options.height,
+                                                        gl_internal_format(format), 1, nearest));
     fb.colors_.push_back(std::move(t));
   }
   if (options.depth != DepthFormat::kNone) {
@@ -156,7 +172,8 @@ Status Framebuffer::read_pixels(int attachment, const PixelBox& box, GLenum form
   }
   if (format != GL_STENCIL_INDEX && format != GL_DEPTH_COMPONENT) {
     FVV_TRY(check_attachment(attachment, "read_pixels"));
-    glNamedFramebufferReadBuffer(handle_.get(), GL_COLOR_ATTACHMENT0 + static_cast<GLenum>(attachment));
+    glNamedFramebufferReadBuffer(handle_.get(),
+                                 GL_COLOR_ATTACHMENT0 + static_cast<GLenum>(attachment));
   }
   if (need == 0) return {};
   glBindFramebuffer(GL_READ_FRAMEBUFFER, handle_.get());
@@ -197,14 +214,22 @@ Result<cv::Mat> Framebuffer::read_mat(int attachment) const {
   int type = CV_8UC4;
   GLenum format = GL_RGBA, gl_type = GL_UNSIGNED_BYTE;
   switch (color_format(attachment)) {
-    case ColorFormat::kRgba8: break;
-    case ColorFormat::kR8: type = CV_8UC1; format = GL_RED; break;
-    case ColorFormat::kR32f: type = CV_32FC1; format = GL_RED; gl_type = GL_FLOAT; break;
+    case ColorFormat::kRgba8:
+      break;
+    case ColorFormat::kR8:
+      type = CV_8UC1;
+      format = GL_RED;
+      break;
+    case ColorFormat::kR32f:
+      type = CV_32FC1;
+      format = GL_RED;
+      gl_type = GL_FLOAT;
+      break;
   }
   cv::Mat mat(height_, width_, type);
-  FVV_TRY(read_pixels(attachment, {0, 0, width_, height_}, format, gl_type,
-                      std::span(reinterpret_cast<std::byte*>(mat.data),
-                                mat.total() * mat.elemSize())));
+  FVV_TRY(
+      read_pixels(attachment, {0, 0, width_, height_}, format, gl_type,
+                  std::span(reinterpret_cast<std::byte*>(mat.data), mat.total() * mat.elemSize())));
   return mat;
 }
 

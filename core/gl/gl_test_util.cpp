@@ -88,9 +88,11 @@ ByteMask rasterize_reference(std::span<const std::optional<Eigen::Vector2d>> pix
     if (!(area < 0.0)) continue;
     std::swap(b, c);
     const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({a.x(), b.x(), c.x()}))));
-    const int x1 = std::min(width - 1, static_cast<int>(std::floor(std::max({a.x(), b.x(), c.x()}))));
+    const int x1 =
+        std::min(width - 1, static_cast<int>(std::floor(std::max({a.x(), b.x(), c.x()}))));
     const int y0 = std::max(0, static_cast<int>(std::ceil(std::min({a.y(), b.y(), c.y()}))));
-    const int y1 = std::min(height - 1, static_cast<int>(std::floor(std::max({a.y(), b.y(), c.y()}))));
+    const int y1 =
+        std::min(height - 1, static_cast<int>(std::floor(std::max({a.y(), b.y(), c.y()}))));
     const bool own_ab = owns_edge(a, b), own_bc = owns_edge(b, c), own_ca = owns_edge(c, a);
     for (int y = y0; y <= y1; ++y) {
       for (int x = x0; x <= x1; ++x) {
@@ -100,6 +102,55 @@ ByteMask rasterize_reference(std::span<const std::optional<Eigen::Vector2d>> pix
         const bool in1 = e1 > 0.0 || (e1 == 0.0 && own_bc);
         const bool in2 = e2 > 0.0 || (e2 == 0.0 && own_ca);
         if (in0 && in1 && in2) mask.at(x, y) = 1;
+      }
+    }
+  }
+  return mask;
+}
+
+ByteMask exact_distorted_silhouette(const body::Mesh& mesh, const Camera& pinhole,
+                                    const Camera& distorted) {
+  // Front-facing projected triangles, ordered so that edge functions are positive inside.
+  struct Tri {
+    Eigen::Vector2d a, b, c;
+  };
+  std::vector<Tri> tris;
+  for (const auto& t : mesh.triangles) {
+    const auto a = pinhole.project(mesh.vertices[t[0]].cast<double>());
+    const auto b = pinhole.project(mesh.vertices[t[1]].cast<double>());
+    const auto c = pinhole.project(mesh.vertices[t[2]].cast<double>());
+    if (!a || !b || !c || !(edge(*a, *b, *c) < 0.0)) continue;
+    tris.push_back({*a, *c, *b});
+  }
+  // Bins of 4x4 pinhole pixels over a margin around the image.
+  constexpr int kBin = 4, kMargin = 64;
+  const int bins_x = (pinhole.width() + 2 * kMargin) / kBin + 1;
+  const int bins_y = (pinhole.height() + 2 * kMargin) / kBin + 1;
+  std::vector<std::vector<int>> bins(static_cast<std::size_t>(bins_x * bins_y));
+  auto bin_of = [&](double v, int count) {
+    return std::clamp(static_cast<int>(std::floor((v + kMargin) / kBin)), 0, count - 1);
+  };
+  for (std::size_t i = 0; i < tris.size(); ++i) {
+    const Tri& t = tris[i];
+    const int x0 = bin_of(std::min({t.a.x(), t.b.x(), t.c.x()}), bins_x);
+    const int x1 = bin_of(std::max({t.a.x(), t.b.x(), t.c.x()}), bins_x);
+    const int y0 = bin_of(std::min({t.a.y(), t.b.y(), t.c.y()}), bins_y);
+    const int y1 = bin_of(std::max({t.a.y(), t.b.y(), t.c.y()}), bins_y);
+    for (int by = y0; by <= y1; ++by) {
+      for (int bx = x0; bx <= x1; ++bx) bins[by * bins_x + bx].push_back(static_cast<int>(i));
+    }
+  }
+  ByteMask mask(distorted.width(), distorted.height());
+  for (int y = 0; y < distorted.height(); ++y) {
+    for (int x = 0; x < distorted.width(); ++x) {
+      const auto p = distorted.undistort_pixel({x, y});
+      if (!p) continue;
+      for (int i : bins[bin_of(p->y(), bins_y) * bins_x + bin_of(p->x(), bins_x)]) {
+        const Tri& t = tris[static_cast<std::size_t>(i)];
+        if (edge(t.a, t.b, *p) >= 0.0 && edge(t.b, t.c, *p) >= 0.0 && edge(t.c, t.a, *p) >= 0.0) {
+          mask.at(x, y) = 1;
+          break;
+        }
       }
     }
   }

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "core/body_model.h"
 #include "core/camera.h"
 #include "core/gl/context.h"
 #include "core/mask.h"
@@ -60,6 +61,12 @@ struct ByteMask {
 ByteMask rasterize_reference(std::span<const std::optional<Eigen::Vector2d>> pixels,
                              std::span<const std::array<std::uint32_t, 3>> triangles, int width,
                              int height);
+
+// The exact silhouette of `mesh` through a distorted camera: pixel (x, y) is set when its centre,
+// undistorted by `distorted` (Camera::undistort_pixel), lies inside a front-facing triangle of
+// the mesh projected by `pinhole`, the same camera without distortion (a bin grid makes it fast).
+ByteMask exact_distorted_silhouette(const body::Mesh& mesh, const Camera& pinhole,
+                                    const Camera& distorted);
 
 // The comparison of a GPU mask with a reference: how many pixels differ, how many of those have
 // a reference 3x3 neighbourhood that is not uniform (i.e. lie within 1 px of the reference

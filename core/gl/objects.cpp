@@ -28,8 +28,7 @@ struct ImageUpload {
 };
 ImageUpload image_upload(const Image& image) {
   const int bpp = bytes_per_pixel(image.format);
-  return {bpp == 3 ? static_cast<GLenum>(GL_RGB) : static_cast<GLenum>(GL_RED),
-          image.stride / bpp};
+  return {bpp == 3 ? static_cast<GLenum>(GL_RGB) : static_cast<GLenum>(GL_RED), image.stride / bpp};
 }
 
 Status upload_image(GLuint texture, int layer, const Image& image, int width, int height,
@@ -171,8 +170,8 @@ Result<Texture2D> Texture2D::create(int width, int height, GLenum internal_forma
   t.internal_format_ = internal_format;
   glTextureStorage2D(id, levels, internal_format, width, height);
   apply_sampler(id, sampler);
-  FVV_TRY(check_gl_error(fmt::format("Texture2D::create({}x{}, format {:#x})", width, height,
-                                     internal_format)));
+  FVV_TRY(check_gl_error(
+      fmt::format("Texture2D::create({}x{}, format {:#x})", width, height, internal_format)));
   return t;
 }
 
@@ -215,8 +214,7 @@ Result<Texture2DArray> Texture2DArray::create(int width, int height, int layers,
                       "Texture2DArray::create: {} layers outside 1..{}", layers, max_layers);
   }
   if (levels < 1) {
-    return make_error(ErrorCode::kInvalidArgument, "Texture2DArray::create: levels {} < 1",
-                      levels);
+    return make_error(ErrorCode::kInvalidArgument, "Texture2DArray::create: levels {} < 1", levels);
   }
   FVV_TRY(check_gl_error("an earlier GL call left an error (found before Texture2DArray::create)"));
   GLuint id = 0;
@@ -239,8 +237,7 @@ Status Texture2DArray::upload_layer(int layer, const Image& image) {
     return make_error(ErrorCode::kOutOfRange, "Texture2DArray::upload_layer: layer {} not in 0..{}",
                       layer, layers_ - 1);
   }
-  return upload_image(handle_.get(), layer, image, width_, height_,
-                      "Texture2DArray::upload_layer");
+  return upload_image(handle_.get(), layer, image, width_, height_, "Texture2DArray::upload_layer");
 }
 
 void Texture2DArray::set_sampler(const SamplerOptions& sampler) {
@@ -262,8 +259,8 @@ Result<Renderbuffer> Renderbuffer::create(int width, int height, GLenum internal
   r.height_ = height;
   r.internal_format_ = internal_format;
   glNamedRenderbufferStorage(id, internal_format, width, height);
-  FVV_TRY(check_gl_error(fmt::format("Renderbuffer::create({}x{}, format {:#x})", width, height,
-                                     internal_format)));
+  FVV_TRY(check_gl_error(
+      fmt::format("Renderbuffer::create({}x{}, format {:#x})", width, height, internal_format)));
   return r;
 }
 

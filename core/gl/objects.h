@@ -54,14 +54,30 @@ class Handle {
  private:
   GLuint id_ = 0;
 };
-struct BufferDeleter { static void destroy(GLuint id) { glDeleteBuffers(1, &id); } };
-struct VertexArrayDeleter { static void destroy(GLuint id) { glDeleteVertexArrays(1, &id); } };
-struct TextureDeleter { static void destroy(GLuint id) { glDeleteTextures(1, &id); } };
-struct RenderbufferDeleter { static void destroy(GLuint id) { glDeleteRenderbuffers(1, &id); } };
-struct FramebufferDeleter { static void destroy(GLuint id) { glDeleteFramebuffers(1, &id); } };
-struct QueryDeleter { static void destroy(GLuint id) { glDeleteQueries(1, &id); } };
-struct ProgramDeleter { static void destroy(GLuint id) { glDeleteProgram(id); } };
-struct ShaderDeleter { static void destroy(GLuint id) { glDeleteShader(id); } };
+struct BufferDeleter {
+  static void destroy(GLuint id) { glDeleteBuffers(1, &id); }
+};
+struct VertexArrayDeleter {
+  static void destroy(GLuint id) { glDeleteVertexArrays(1, &id); }
+};
+struct TextureDeleter {
+  static void destroy(GLuint id) { glDeleteTextures(1, &id); }
+};
+struct RenderbufferDeleter {
+  static void destroy(GLuint id) { glDeleteRenderbuffers(1, &id); }
+};
+struct FramebufferDeleter {
+  static void destroy(GLuint id) { glDeleteFramebuffers(1, &id); }
+};
+struct QueryDeleter {
+  static void destroy(GLuint id) { glDeleteQueries(1, &id); }
+};
+struct ProgramDeleter {
+  static void destroy(GLuint id) { glDeleteProgram(id); }
+};
+struct ShaderDeleter {
+  static void destroy(GLuint id) { glDeleteShader(id); }
+};
 }  // namespace detail
 
 // A buffer with immutable storage (glNamedBufferStorage) of a fixed size in bytes.

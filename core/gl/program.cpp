@@ -38,13 +38,20 @@ std::string trim_right(std::string s) {
 
 std::string_view stage_name(GLenum stage) {
   switch (stage) {
-    case GL_VERTEX_SHADER: return "vertex";
-    case GL_FRAGMENT_SHADER: return "fragment";
-    case GL_GEOMETRY_SHADER: return "geometry";
-    case GL_COMPUTE_SHADER: return "compute";
-    case GL_TESS_CONTROL_SHADER: return "tessellation control";
-    case GL_TESS_EVALUATION_SHADER: return "tessellation evaluation";
-    default: return "unknown-stage";
+    case GL_VERTEX_SHADER:
+      return "vertex";
+    case GL_FRAGMENT_SHADER:
+      return "fragment";
+    case GL_GEOMETRY_SHADER:
+      return "geometry";
+    case GL_COMPUTE_SHADER:
+      return "compute";
+    case GL_TESS_CONTROL_SHADER:
+      return "tessellation control";
+    case GL_TESS_EVALUATION_SHADER:
+      return "tessellation evaluation";
+    default:
+      return "unknown-stage";
   }
 }
 
@@ -169,8 +176,8 @@ Result<GLint> Program::require_uniform(const char* uniform) const {
 Status Program::bind_uniform_block(const char* block_name, GLuint binding) const {
   const GLuint index = glGetUniformBlockIndex(handle_.get(), block_name);
   if (index == GL_INVALID_INDEX) {
-    return make_error(ErrorCode::kNotFound, "program '{}' has no active uniform block '{}'",
-                      name_, block_name);
+    return make_error(ErrorCode::kNotFound, "program '{}' has no active uniform block '{}'", name_,
+                      block_name);
   }
   glUniformBlockBinding(handle_.get(), index, binding);
   return {};
