@@ -5,4 +5,7 @@ foreach(src ${FVV_BENCH_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE fvv_core fvv_warnings benchmark::benchmark_main)
   target_compile_definitions(${name} PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}")
+  if(name MATCHES "^gl_")  # GL benchmarks need the GL toolkit
+    target_link_libraries(${name} PRIVATE fvv_gl)
+  endif()
 endforeach()

@@ -60,7 +60,7 @@ constexpr const char* kPackageHint =
     "llvmpipe needs no GPU) and libopengl0, or a GPU driver's EGL (e.g. libnvidia-egl*); "
     "check with `eglinfo -B` (mesa-utils-bin)";
 
-// Tries one display: returns it initialized, or an empty optional with `why` filled in.
+// Tries one display: returns it initialized, or EGL_NO_DISPLAY with `why` filled in.
 EGLDisplay try_initialize(EGLenum platform, void* native, std::string* why) {
   EGLDisplay display = eglGetPlatformDisplay(platform, native, nullptr);
   if (display == EGL_NO_DISPLAY) {
