@@ -2,7 +2,7 @@
 file(GLOB FVV_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(FILTER FVV_SIM_SOURCES EXCLUDE REGEX "_test\\.cpp$")
 add_library(fvv_sim STATIC ${FVV_SIM_SOURCES})
-target_link_libraries(fvv_sim PUBLIC fvv_core PRIVATE fvv_warnings opencv_imgproc)
+target_link_libraries(fvv_sim PUBLIC fvv_core fvv_gl PRIVATE fvv_warnings opencv_imgproc)
 
 file(GLOB FVV_SIM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(FVV_BUILD_TESTS AND FVV_SIM_TESTS)

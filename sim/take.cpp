@@ -62,7 +62,7 @@ body::Shape vary_shape(body::Shape shape, uint64_t seed) {
 }
 
 Result<TakePlan> plan(body::BodyModel actor, std::vector<Pose> motion_poses,
-                      const TakeOptions& o, TakePlan out) {
+                      const TakeOptions& o, TakePlan out, bool vary) {
   FVV_TRY(o.check());
   if (motion_poses.empty()) return make_error(ErrorCode::kInvalidArgument, "the motion is empty");
   const int available = static_cast<int>(motion_poses.size());
@@ -87,7 +87,7 @@ Result<TakePlan> plan(body::BodyModel actor, std::vector<Pose> motion_poses,
     p[body::param::kRootTy] -= mid.y();
   }
   out.path_extent_m = (hi - lo).norm();
-  out.actor_shape = vary_shape(actor.shape(), o.seed);
+  out.actor_shape = vary ? vary_shape(actor.shape(), o.seed) : actor.shape();
   actor.set_shape(out.actor_shape);
 
   // Standing and the initialization pose, where and how the motion starts.
@@ -176,28 +176,29 @@ Status TakeOptions::check() const {
 }
 
 Result<TakePlan> plan_take(const motion::BvhMotion& motion, const std::string& motion_name,
-                           const TakeOptions& o) {
+                           const TakeOptions& o, const body::BodyModel* given) {
   FVV_TRY(o.check());
-  body::BodyModel actor = body::BodyModel::generic();
+  body::BodyModel actor = given ? *given : body::BodyModel::generic();
   body::RetargetOptions ro;
   ro.fps = o.fps;
+  ro.fit_shape = given == nullptr;
   FVV_ASSIGN_OR_RETURN(body::RetargetResult r, body::retarget(motion, &actor, ro));
   TakePlan out;
   out.motion_name = motion_name;
   out.joint_map = r.map.name;
-  return plan(std::move(actor), std::move(r.poses), o, std::move(out));
+  return plan(std::move(actor), std::move(r.poses), o, std::move(out), given == nullptr);
 }
 
-Result<TakePlan> plan_builtin_take(const TakeOptions& o) {
+Result<TakePlan> plan_builtin_take(const TakeOptions& o, const body::BodyModel* given) {
   FVV_TRY(o.check());
-  body::BodyModel actor = body::BodyModel::generic();
+  body::BodyModel actor = given ? *given : body::BodyModel::generic();
   // A shorter, stockier actor than the generic model.
   body::Shape shape;
   for (int s : {body::seg::kLThigh, body::seg::kRThigh, body::seg::kLShank, body::seg::kRShank}) {
     shape.bone_scale[s] = 0.95;
   }
   for (int s : {body::seg::kLowerTrunk, body::seg::kUpperTrunk}) shape.bone_scale[s] = 1.04;
-  actor.set_shape(shape);
+  if (!given) actor.set_shape(shape);
   body::BuiltinMotionOptions mo;
   mo.fps = o.fps;
   mo.seconds = o.frames > 0 ? o.frames / o.fps : 6.0;
@@ -206,7 +207,7 @@ Result<TakePlan> plan_builtin_take(const TakeOptions& o) {
   out.motion_name = "builtin-walk";
   out.joint_map = "none";
   auto poses = body::builtin_walk(actor, mo);
-  return plan(std::move(actor), std::move(poses), o, std::move(out));
+  return plan(std::move(actor), std::move(poses), o, std::move(out), given == nullptr);
 }
 
 }  // namespace fvv::sim

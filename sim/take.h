@@ -67,9 +67,12 @@ struct TakePlan {
 // Plans a take of `motion` (read already) with the options. The actor's shape: bone lengths
 // fitted to the BVH skeleton by retargeting, then limb widths and proportions varied by the seed
 // within human ranges.
+// With `actor` given (e.g. the model fitted to a loaded mesh), the motion is retargeted onto that
+// model's shape as it is, and the shape is not varied.
 Result<TakePlan> plan_take(const motion::BvhMotion& motion, const std::string& motion_name,
-                           const TakeOptions& options);
+                           const TakeOptions& options, const body::BodyModel* actor = nullptr);
 // The same with fvv's built-in walk (no data file needed).
-Result<TakePlan> plan_builtin_take(const TakeOptions& options);
+Result<TakePlan> plan_builtin_take(const TakeOptions& options,
+                                   const body::BodyModel* actor = nullptr);
 
 }  // namespace fvv::sim

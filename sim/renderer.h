@@ -1,0 +1,66 @@
+// The simulated studio's renderer (headless OpenGL 4.5 through fvv::gl): a textured studio (vinyl
+// floor, a backdrop cloth on a ring of walls), a key light from above with soft shadows (the
+// actor's contact shadow on the floor, section 3.1 of the paper), sky and bounce light, the
+// textured actor, and the calibration targets (chessboard, white reference column), seen through
+// each calibrated camera with its lens distortion, supersampled for anti-aliased edges.
+//
+// Threads: create and use on one thread, which owns the GL context.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/body_model.h"
+#include "core/calibration_io.h"
+#include "core/mask.h"
+#include "core/result.h"
+#include "sim/take.h"
+
+namespace fvv::sim {
+
+struct RenderOptions {
+  int supersample = 2;  // rendered at this many times the camera resolution, then box-filtered
+  uint64_t seed = 1;    // textures and the actor's look
+};
+
+class StudioRenderer {
+ public:
+  // Creates the GL context, textures and studio geometry for `rig`'s cameras. The chessboard has
+  // `board_cols` x `board_rows` squares. Errors: no EGL display (kUnsupported naming what was
+  // tried), shader or GL failures (kInternal).
+  static Result<std::unique_ptr<StudioRenderer>> create(const CameraRig& rig, int board_cols,
+                                                        int board_rows, const RenderOptions& options);
+  ~StudioRenderer();
+
+  // The actor's topology: per vertex its dominant segment and position in that segment's frame
+  // (for the cylindrical texture lookup), and the triangles. Called once.
+  Status set_actor(std::span<const uint8_t> segment, std::span<const Eigen::Vector3f> local,
+                   std::span<const std::array<uint32_t, 3>> triangles);
+  // This frame's actor vertices in the world (metres); normals are recomputed.
+  Status update_actor(std::span<const Eigen::Vector3f> world);
+
+  // What is in the studio this frame.
+  void show_actor(bool shown);
+  void show_board(const std::optional<BoardPose>& board);
+  void show_white_reference(bool shown);
+
+  // Linear-light RGB (CV_32FC3, R G B, 1.0 = white paper under the key light) through camera i,
+  // at the camera's resolution.
+  Result<cv::Mat> render(int camera);
+  // The actor's silhouette in camera i (set where the actor covers the pixel centre).
+  Status render_actor_silhouette(int camera, BitMask* out);
+
+  const char* gl_renderer() const;
+
+ private:
+  StudioRenderer();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fvv::sim

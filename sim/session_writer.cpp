@@ -1,0 +1,268 @@
+#include "sim/session_writer.h"
+
+#include <chrono>
+#include <cmath>
+#include <random>
+
+#include <nlohmann/json.hpp>
+
+#include "core/atomic_file.h"
+#include "core/calibration_io.h"
+#include "core/frame_log.h"
+#include "core/identifier.h"
+#include "core/poses_io.h"
+#include "core/session.h"
+#include "sim/renderer.h"
+#include "sim/textures.h"
+
+namespace fvv::sim {
+namespace {
+
+namespace fs = std::filesystem;
+
+nlohmann::json mat_json(const Eigen::Matrix3d& R) {
+  return {{R(0, 0), R(0, 1), R(0, 2)}, {R(1, 0), R(1, 1), R(1, 2)}, {R(2, 0), R(2, 1), R(2, 2)}};
+}
+
+}  // namespace
+
+Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& out,
+                                          const SessionWriteOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  const TakeOptions& to = plan.options;
+  const std::string id = out.filename().string();
+  FVV_TRY(check_identifier("session id (the --out folder's name)", id));
+  const int n_cam = static_cast<int>(plan.rig.cameras.size());
+
+  SessionInfo info;
+  info.id = id;
+  info.rig = "sim-studio";
+  for (int h = 0; h < (n_cam + 1) / 2; ++h) {
+    SessionHost host;
+    host.name = fmt::format("host{}", h);
+    for (int c = 2 * h; c < std::min(n_cam, 2 * h + 2); ++c) host.cameras.push_back(plan.rig.cameras[c].id());
+    info.hosts.push_back(host);
+  }
+  for (int c = 0; c < n_cam; ++c) {
+    const Camera& cam = plan.rig.cameras[c];
+    SessionCamera sc;
+    sc.id = cam.id();
+    sc.serial = fmt::format("SIM-{}-{}", to.seed, c);
+    sc.backend = "sim";
+    sc.width = cam.width();
+    sc.height = cam.height();
+    sc.pixel_format = o.sensor.bayer ? PixelFormat::kBayerRggb8 : PixelFormat::kRgb8;
+    sc.fps = to.fps;
+    info.cameras.push_back(sc);
+  }
+  info.trigger = {"sim", "", to.fps};
+  info.state = SessionState::kRecording;
+  for (const auto& cam : plan.rig.cameras) info.counts.cameras[cam.id()] = {0, 0};
+  FVV_ASSIGN_OR_RETURN(Session session, Session::create(out, info));
+  FVV_TRY(write_calibration(plan.rig, session.calibration_json_path()));
+  std::error_code ec;
+  fs::create_directories(session.truth_folder() / "masks", ec);
+  if (ec) {
+    return make_error(ErrorCode::kIo, "{}: cannot create: {}", (session.truth_folder() / "masks").string(),
+                      ec.message());
+  }
+
+  // The actor's model (shape) and mesh.
+  body::BodyModel model = body::BodyModel::generic();
+  if (o.makehuman) model = o.makehuman->model();
+  model.set_shape(plan.actor_shape);
+  FVV_ASSIGN_OR_RETURN(std::unique_ptr<StudioRenderer> renderer,
+                       StudioRenderer::create(plan.rig, to.board_cols, to.board_rows,
+                                              {o.supersample, to.seed}));
+  std::vector<uint8_t> seg;
+  std::vector<Eigen::Vector3f> local;
+  std::vector<std::array<uint32_t, 3>> tris;
+  if (o.makehuman) {
+    seg = o.makehuman->dominant_segment();
+    local = o.makehuman->segment_local_rest();
+    tris = o.makehuman->triangles();
+  } else {
+    // Texture coordinates come from the generic (unshaped) segment meshes, so the clothes keep
+    // their proportions on any shape; the vertex order is the same.
+    const body::BodyModel generic = body::BodyModel::generic();
+    uint32_t base = 0;
+    for (int s = 0; s < body::kNumSegments; ++s) {
+      const body::Mesh& m = generic.segment_mesh(s);
+      for (const auto& v : m.vertices) {
+        seg.push_back(static_cast<uint8_t>(s));
+        local.push_back(v);
+      }
+      for (const auto& t : m.triangles) tris.push_back({t[0] + base, t[1] + base, t[2] + base});
+      base += static_cast<uint32_t>(m.vertices.size());
+    }
+  }
+  FVV_TRY(renderer->set_actor(seg, local, tris));
+  auto pose_actor = [&](const body::Pose& pose) -> Status {
+    std::vector<Eigen::Vector3f> world;
+    if (o.makehuman) {
+      o.makehuman->posed_vertices(pose, &world);
+    } else {
+      body::SegmentTransforms T;
+      model.segment_transforms(pose, &T);
+      model.posed_vertices(T, &world);
+    }
+    return renderer->update_actor(world);
+  };
+
+  // Frame logs.
+  struct CamLogs {
+    std::unique_ptr<FrameLogWriter> take, background, calibration, mask;
+  };
+  std::vector<CamLogs> logs(n_cam);
+  for (int c = 0; c < n_cam; ++c) {
+    const std::string& cid = plan.rig.cameras[c].id();
+    FVV_ASSIGN_OR_RETURN(logs[c].take, session.create_log(cid, LogKind::kTake));
+    FVV_ASSIGN_OR_RETURN(logs[c].background, session.create_log(cid, LogKind::kBackground));
+    FVV_ASSIGN_OR_RETURN(logs[c].calibration, session.create_log(cid, LogKind::kCalibration));
+    FrameLogHeader mh;
+    mh.camera_id = cid;
+    mh.format = FrameFormat::kMask1;
+    mh.width = plan.rig.cameras[c].width();
+    mh.height = plan.rig.cameras[c].height();
+    FVV_ASSIGN_OR_RETURN(logs[c].mask,
+                         FrameLogWriter::create(session.truth_folder() / "masks" / (cid + ".frames"),
+                                                mh));
+  }
+
+  // Timing: one trigger sequence through the whole take; per-camera clock offsets and latency.
+  std::mt19937_64 rng(to.seed * 13 + 1);
+  std::normal_distribution<double> jitter(0.0, 1.0);
+  std::vector<int64_t> device_offset(n_cam);
+  for (auto& d : device_offset) d = static_cast<int64_t>(1e9 * (100 + 50 * (jitter(rng) + 2)));
+  const int64_t mono0 = 5'000'000'000'000LL;
+  const int64_t real0 = 1'796'000'000'000'000'000LL;  // 2026-12
+  uint64_t trigger = 0;
+  std::vector<SensorResponse> response(n_cam);
+  for (int c = 0; c < n_cam; ++c) response[c] = SensorResponse::from_seed(to.seed, c);
+
+  const int total = to.background_frames + static_cast<int>(plan.boards.size()) + 1 +
+                    static_cast<int>(plan.poses.size());
+  int done = 0;
+  long images = 0;
+  double prof[3] = {0, 0, 0};
+  auto instant = [&](std::unique_ptr<FrameLogWriter> CamLogs::*which, bool with_mask) -> Status {
+    const double t = trigger / to.fps;
+    for (int c = 0; c < n_cam; ++c) {
+      auto t0 = std::chrono::steady_clock::now();
+      FVV_ASSIGN_OR_RETURN(cv::Mat linear, renderer->render(c));
+      auto t1 = std::chrono::steady_clock::now();
+      const Image img = expose(linear, response[c], o.sensor,
+                               to.seed * 1'000'003ULL + trigger * 131ULL + static_cast<uint64_t>(c));
+      auto t2 = std::chrono::steady_clock::now();
+      prof[0] += std::chrono::duration<double>(t1 - t0).count();
+      prof[1] += std::chrono::duration<double>(t2 - t1).count();
+      FrameRecordMeta meta;
+      meta.trigger_index = trigger;
+      meta.device_timestamp_ns = static_cast<uint64_t>(device_offset[c] + static_cast<int64_t>(t * 1e9));
+      const int64_t latency = static_cast<int64_t>(2e6 + 0.3e6 * std::abs(jitter(rng)));
+      meta.host_monotonic_ns = mono0 + static_cast<int64_t>(t * 1e9) + latency;
+      meta.host_realtime_ns = real0 + static_cast<int64_t>(t * 1e9) + latency;
+      meta.exposure_us = 8000.0 * response[c].exposure;
+      meta.gain_db = 0;
+      FVV_TRY((logs[c].*which)->append(meta, img));
+      ++images;
+      if (with_mask) {
+        auto t3 = std::chrono::steady_clock::now();
+        BitMask mask(plan.rig.cameras[c].width(), plan.rig.cameras[c].height());
+        FVV_TRY(renderer->render_actor_silhouette(c, &mask));
+        prof[2] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t3).count();
+        FVV_TRY(logs[c].mask->append(meta, mask));
+      }
+    }
+    ++trigger;
+    if (o.progress) o.progress(++done, total);
+    return {};
+  };
+  // The empty studio.
+  renderer->show_actor(false);
+  for (int k = 0; k < to.background_frames; ++k) FVV_TRY(instant(&CamLogs::background, false));
+  // Calibration targets.
+  nlohmann::ordered_json targets;
+  targets["board"] = {{"cols", to.board_cols - 1}, {"rows", to.board_rows - 1},
+                      {"squares", {to.board_cols, to.board_rows}},
+                      {"corner_convention",
+                       "inner corner (i, j) at board (i * square_m, j * square_m, 0), i < cols, "
+                       "j < rows; world = R * board + t"}};
+  targets["frames"] = nlohmann::ordered_json::array();
+  const uint64_t calib_first_trigger = trigger;
+  for (size_t b = 0; b < plan.boards.size(); ++b) {
+    renderer->show_board(plan.boards[b]);
+    targets["frames"].push_back({{"frame", b}, {"trigger", calib_first_trigger + b},
+                                 {"type", plan.boards[b].on_floor ? "chessboard_floor" : "chessboard"},
+                                 {"square_m", plan.boards[b].square_m},
+                                 {"R", mat_json(plan.boards[b].R)},
+                                 {"t", {plan.boards[b].t.x(), plan.boards[b].t.y(), plan.boards[b].t.z()}}});
+    FVV_TRY(instant(&CamLogs::calibration, false));
+  }
+  renderer->show_board(std::nullopt);
+  renderer->show_white_reference(true);
+  targets["frames"].push_back({{"frame", plan.white_frame}, {"trigger", trigger},
+                               {"type", "white_column"}, {"radius_m", 0.2}, {"height_m", 1.6},
+                               {"albedo", 0.83}});
+  FVV_TRY(instant(&CamLogs::calibration, false));
+  renderer->show_white_reference(false);
+  // The take.
+  renderer->show_actor(true);
+  std::vector<PoseRecord> truth;
+  const uint64_t take_first_trigger = trigger;
+  for (size_t k = 0; k < plan.poses.size(); ++k) {
+    FVV_TRY(pose_actor(plan.poses[k]));
+    PoseRecord r;
+    r.frame = static_cast<int>(k);
+    r.trigger = trigger;
+    r.time_s = (trigger - take_first_trigger) / to.fps;
+    r.params = plan.poses[k];
+    r.compute_joints(model);
+    truth.push_back(r);
+    FVV_TRY(instant(&CamLogs::take, true));
+  }
+  for (auto& l : logs) {
+    FVV_TRY(l.take->close());
+    FVV_TRY(l.background->close());
+    FVV_TRY(l.calibration->close());
+    FVV_TRY(l.mask->close());
+  }
+  FVV_TRY(write_poses_jsonl(truth, session.truth_folder() / "poses.jsonl"));
+  FVV_TRY(write_file_atomically(session.truth_folder() / "calibration_targets.json", targets.dump(2) + "\n"));
+  nlohmann::ordered_json actor;
+  actor["mesh"] = o.makehuman ? "makehuman" : "fvv-body-model";
+  actor["motion"] = plan.motion_name;
+  actor["joint_map"] = plan.joint_map;
+  actor["init_frame"] = plan.init_frame;
+  actor["motion_first_frame"] = plan.motion_first_frame;
+  actor["path_extent_m"] = plan.path_extent_m;
+  actor["bone_scale"] = plan.actor_shape.bone_scale;
+  actor["bezier"] = plan.actor_shape.bezier;
+  const ActorLook look = ActorLook::from_seed(to.seed);
+  actor["shirt_number"] = look.number;
+  actor["seed"] = to.seed;
+  FVV_TRY(write_file_atomically(session.truth_folder() / "actor.json", actor.dump(2) + "\n"));
+
+  SessionInfo final_info = session.info();
+  final_info.state = SessionState::kComplete;
+  final_info.counts.triggers = trigger;
+  for (const auto& cam : plan.rig.cameras) {
+    final_info.counts.cameras[cam.id()] = {static_cast<uint64_t>(plan.poses.size()), 0};
+  }
+  FVV_TRY(session.update(final_info));
+
+  SessionWriteSummary s;
+  s.render_s = prof[0];
+  s.expose_s = prof[1];
+  s.silhouette_s = prof[2];
+  s.cameras = n_cam;
+  s.take_frames = static_cast<int>(plan.poses.size());
+  s.background_frames = to.background_frames;
+  s.calibration_frames = static_cast<int>(plan.boards.size()) + 1;
+  s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  s.images_per_second = images / std::max(s.seconds, 1e-9);
+  s.gl_renderer = renderer->gl_renderer();
+  return s;
+}
+
+}  // namespace fvv::sim
