@@ -1,6 +1,8 @@
 // fvv demo: the main job on its embedded default, no hardware and no data files needed.
-// Today it drives the generic body model through the built-in motion and writes an animated
-// glTF plus a picture; later stages extend it until it runs the whole simulated rig.
+// Today it records a take of the built-in motion in the simulated studio (8 cameras, the
+// session layout the capture daemons write, with ground truth), writes a contact sheet of all
+// cameras at one instant, and the generic body model's motion as an animated glTF; later stages
+// extend it until it runs the whole flow.
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -15,6 +17,9 @@
 #include "core/mesh_io.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "sim/contact_sheet.h"
+#include "sim/session_writer.h"
+#include "sim/take.h"
 
 namespace fvv::cli {
 namespace {
@@ -23,6 +28,7 @@ struct DemoOptions {
   std::string out = "fvv-demo";
   double seconds = 6;
   double fps = 30;
+  int take_frames = 30;  // simulated take: frames after the initialization pose, at 15 fps
 };
 
 int run_demo(const DemoOptions& o) {
@@ -63,10 +69,40 @@ int run_demo(const DemoOptions& o) {
   } catch (const cv::Exception& e) {
     return report_error(make_error(ErrorCode::kIo, "{}: {}", png.string(), e.what()));
   }
+  std::fprintf(stderr, "  animated glTF: %s (opens in Blender, three.js)\n  frames:        %s\n",
+               glb.c_str(), png.c_str());
+
+  // A take in the simulated studio.
+  sim::TakeOptions to;
+  to.frames = o.take_frames;
+  auto plan = sim::plan_builtin_take(to);
+  if (!plan.ok()) return report_error(plan.error());
+  const fs::path session_dir = fs::path(o.out) / "session";
+  fs::remove_all(session_dir, ec);
+  sim::SessionWriteOptions wo;
+  wo.progress = [](int done, int total) {
+    if (done % 10 == 0 || done == total) {
+      std::fprintf(stderr, "\r  simulated studio: %d/%d instants", done, total);
+      if (done == total) std::fprintf(stderr, "\n");
+    }
+  };
+  auto summary = sim::write_session(*plan, session_dir, wo);
+  if (!summary.ok()) return report_error(summary.error());
+  auto session = Session::open(session_dir);
+  if (!session.ok()) return report_error(session.error());
+  const int instant = plan->motion_first_frame + o.take_frames / 2;
+  auto cameras_sheet =
+      sim::contact_sheet(*session, LogKind::kTake, std::min<int>(instant, plan->poses.size() - 1));
+  if (!cameras_sheet.ok()) return report_error(cameras_sheet.error());
+  const fs::path sheet_png = fs::path(o.out) / "contact_sheet.png";
+  if (!cv::imwrite(sheet_png.string(), *cameras_sheet)) {
+    return report_error(make_error(ErrorCode::kIo, "{}: cannot write the picture", sheet_png.string()));
+  }
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::fprintf(stderr, "  animated glTF: %s (opens in Blender, three.js)\n"
-               "  frames:        %s\n  done in %.1f s\n", glb.c_str(), png.c_str(), secs);
+  std::fprintf(stderr, "  session:       %s (%d cameras, %d frames; fvv inspect %s)\n"
+               "  contact sheet: %s\n  done in %.1f s\n", session_dir.c_str(), summary->cameras,
+               summary->take_frames, session_dir.c_str(), sheet_png.c_str(), secs);
   return 0;
 }
 
@@ -78,6 +114,9 @@ void add_demo_command(CLI::App& app, int* exit_code) {
       ->check(CLI::Range(0.1, 600.0))->capture_default_str();
   demo->add_option("--fps", opts->fps, "Frames per second")
       ->check(CLI::Range(1.0, 240.0))->capture_default_str();
+  demo->add_option("--take-frames", opts->take_frames,
+                   "Frames of the simulated take after the initialization pose")
+      ->check(CLI::Range(1, 100000))->capture_default_str();
   demo->callback([opts, exit_code] { *exit_code = run_demo(*opts); });
 }
 

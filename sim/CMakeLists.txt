@@ -6,8 +6,9 @@ target_link_libraries(fvv_sim PUBLIC fvv_core fvv_gl PRIVATE fvv_warnings opencv
 
 file(GLOB FVV_SIM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(FVV_BUILD_TESTS AND FVV_SIM_TESTS)
-  add_executable(sim_tests ${FVV_SIM_TESTS})
+  add_executable(sim_tests ${FVV_SIM_TESTS} ${PROJECT_SOURCE_DIR}/core/gl/gl_test_util.cpp)
   target_link_libraries(sim_tests PRIVATE fvv_sim fvv_warnings GTest::gtest_main)
   target_compile_definitions(sim_tests PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}")
-  gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit)
+  gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit
+                       TIMEOUT 300)
 endif()

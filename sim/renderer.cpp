@@ -203,10 +203,12 @@ struct StudioRenderer::Impl {
   Eigen::Matrix4f light_from_world;
   GLint u_light_from_world_scene = -1, u_light_from_world_shadow = -1;
 
-  Status draw_scene(const gl::Program& program) {
+  // The studio itself casts no shadow (the ceiling would cover everything): only the actor and
+  // the targets are drawn into the shadow map.
+  Status draw_scene(const gl::Program& program, bool with_studio = true) {
     program.use();
     studio_vao.bind();
-    glDrawElements(GL_TRIANGLES, studio_count, GL_UNSIGNED_INT, nullptr);
+    if (with_studio) glDrawElements(GL_TRIANGLES, studio_count, GL_UNSIGNED_INT, nullptr);
     if (board_shown) {
       glDrawElements(GL_TRIANGLES, board_count, GL_UNSIGNED_INT,
                      reinterpret_cast<void*>(uintptr_t{board_first} * 4));
@@ -232,7 +234,7 @@ struct StudioRenderer::Impl {
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LESS);
     glDisable(GL_CULL_FACE);
-    FVV_TRY(draw_scene(shadow));
+    FVV_TRY(draw_scene(shadow, /*with_studio=*/false));
     shadow_dirty = false;
     return {};
   }
