@@ -9,4 +9,7 @@ foreach(src ${FVV_BENCH_SOURCES})
   if(name MATCHES "^gl_")  # GL benchmarks need the GL toolkit
     target_link_libraries(${name} PRIVATE fvv_gl)
   endif()
+  if(name MATCHES "^sim_")  # the simulated studio
+    target_link_libraries(${name} PRIVATE fvv_sim)
+  endif()
 endforeach()
