@@ -24,6 +24,11 @@ target_compile_options(fvv_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
 if(FVV_WERROR)
   target_compile_options(fvv_warnings INTERFACE -Werror)
 endif()
+# GCC 12 at -O3 reports impossible memcpy overlaps inside std::string's operator+ (GCC bug
+# 105651): -Wrestrict has no true positives in C++ strings, so it is off for that compiler.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  target_compile_options(fvv_warnings INTERFACE -Wno-restrict)
+endif()
 if(FVV_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
 #include "core/gl/camera_projection.h"
@@ -310,7 +311,7 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
     len[s] = static_cast<float>(generic.bone_length(s));
   }
   for (int s = 0; s < 16; ++s) {
-    const std::string i = "[" + std::to_string(s) + "]";
+    const std::string i = fmt::format("[{}]", s);
     m.scene.set(m.scene.uniform_location(("u_axis0" + i).c_str()), a0[s]);
     m.scene.set(m.scene.uniform_location(("u_axis1" + i).c_str()), a1[s]);
     m.scene.set(m.scene.uniform_location(("u_bone" + i).c_str()), bone[s]);
@@ -338,7 +339,9 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
 
   // Studio geometry: floor, a ring of backdrop walls, the board and the white column.
   std::vector<uint32_t> idx;
-  add_grid(&m.studio_vertices, &idx, {-6, -6, 0}, {12, 0, 0}, {0, 12, 0}, 48, 48, 12 / 2.0f,
+  // Tessellation: fine enough for per-vertex lens distortion (cells of 0.5 m on the floor, under
+  // 0.3 px of bending at 320x240), coarse enough not to cost more vertex work than the actor.
+  add_grid(&m.studio_vertices, &idx, {-6, -6, 0}, {12, 0, 0}, {0, 12, 0}, 24, 24, 12 / 2.0f,
            12 / 2.0f, kFloorLayer);
   const int walls = 16;
   const float wr = 5.5f, wh = 4.0f;
@@ -346,7 +349,7 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
     const float a = 2 * float(M_PI) * k / walls, b = 2 * float(M_PI) * (k + 1) / walls;
     const Eigen::Vector3f p0(wr * std::cos(a), wr * std::sin(a), 0), p1(wr * std::cos(b), wr * std::sin(b), 0);
     // Inward-facing: from p1 to p0 along the wall, up.
-    add_grid(&m.studio_vertices, &idx, p1, p0 - p1, {0, 0, wh}, 8, 16, 1.0f, 1.0f, kWallLayer);
+    add_grid(&m.studio_vertices, &idx, p1, p0 - p1, {0, 0, wh}, 4, 8, 1.0f, 1.0f, kWallLayer);
   }
   // A dark ceiling grid at the top of the walls (lighting rig), facing down.
   add_grid(&m.studio_vertices, &idx, {-6, 6, wh}, {12, 0, 0}, {0, -12, 0}, 12, 12, 1.0f, 1.0f,
