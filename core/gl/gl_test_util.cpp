@@ -183,11 +183,52 @@ MaskComparison compare_masks(const BitMask& gpu, const ByteMask& reference) {
   return c;
 }
 
+TriangleBins::TriangleBins(const Camera& camera, std::span<const Eigen::Vector3f> vertices,
+                           std::span<const std::array<std::uint32_t, 3>> triangles)
+    : bins_x_((camera.width() + kBin - 1) / kBin),
+      bins_y_((camera.height() + kBin - 1) / kBin),
+      bins_(static_cast<std::size_t>(bins_x_ * bins_y_)) {
+  for (std::size_t i = 0; i < triangles.size(); ++i) {
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    bool behind = false;
+    for (std::uint32_t v : triangles[i]) {
+      const Eigen::Vector3d x_cam = camera.to_camera(vertices[v].cast<double>());
+      const auto p = camera.project(vertices[v].cast<double>());
+      if (x_cam.z() <= 0.0 || !p) {
+        behind = true;
+        break;
+      }
+      x0 = std::min(x0, p->x());
+      y0 = std::min(y0, p->y());
+      x1 = std::max(x1, p->x());
+      y1 = std::max(y1, p->y());
+    }
+    auto bin = [](double v, int count) {
+      return std::clamp(static_cast<int>(std::floor((v + 0.5) / kBin)), 0, count - 1);
+    };
+    const int bx0 = behind ? 0 : bin(x0 - 1.0, bins_x_),
+              bx1 = behind ? bins_x_ - 1 : bin(x1 + 1.0, bins_x_);
+    const int by0 = behind ? 0 : bin(y0 - 1.0, bins_y_),
+              by1 = behind ? bins_y_ - 1 : bin(y1 + 1.0, bins_y_);
+    for (int by = by0; by <= by1; ++by) {
+      for (int bx = bx0; bx <= bx1; ++bx) {
+        bins_[static_cast<std::size_t>(by * bins_x_ + bx)].push_back(static_cast<int>(i));
+      }
+    }
+  }
+}
+
+const std::vector<int>& TriangleBins::at(int x, int y) const {
+  const int bx = std::clamp(x / kBin, 0, bins_x_ - 1), by = std::clamp(y / kBin, 0, bins_y_ - 1);
+  return bins_[static_cast<std::size_t>(by * bins_x_ + bx)];
+}
+
 std::optional<double> ray_cast(const Ray& ray, std::span<const Eigen::Vector3f> vertices,
                                std::span<const std::array<std::uint32_t, 3>> triangles,
-                               double* min_barycentric) {
+                               std::span<const int> candidates, double* min_barycentric) {
   std::optional<double> best;
-  for (const auto& t : triangles) {
+  for (int index : candidates) {
+    const auto& t = triangles[static_cast<std::size_t>(index)];
     const Eigen::Vector3d a = vertices[t[0]].cast<double>();
     const Eigen::Vector3d e1 = vertices[t[1]].cast<double>() - a;
     const Eigen::Vector3d e2 = vertices[t[2]].cast<double>() - a;

@@ -79,11 +79,28 @@ struct MaskComparison {
 };
 MaskComparison compare_masks(const BitMask& gpu, const ByteMask& reference);
 
-// Nearest ray-triangle hit (Moller-Trumbore, both faces), as the ray parameter; nullopt when
-// none. `min_barycentric` is set to the hit's smallest barycentric coordinate (how far inside
-// its triangle the hit lies).
+// Triangle indices binned by the bounding boxes of their projections in `camera` (bins of
+// kBin x kBin pixels), so that a ray through a pixel is tested against the few triangles that can
+// contain it. Triangles with a vertex behind the camera go into every bin.
+class TriangleBins {
+ public:
+  static constexpr int kBin = 8;
+  TriangleBins(const Camera& camera, std::span<const Eigen::Vector3f> vertices,
+               std::span<const std::array<std::uint32_t, 3>> triangles);
+  // The candidates for pixel (x, y) of the image.
+  const std::vector<int>& at(int x, int y) const;
+
+ private:
+  int bins_x_ = 0;
+  int bins_y_ = 0;
+  std::vector<std::vector<int>> bins_;
+};
+
+// Nearest ray-triangle hit (Moller-Trumbore, both faces) among `candidates`, as the ray
+// parameter; nullopt when none. `min_barycentric` is set to the hit's smallest barycentric
+// coordinate (how far inside its triangle the hit lies).
 std::optional<double> ray_cast(const Ray& ray, std::span<const Eigen::Vector3f> vertices,
                                std::span<const std::array<std::uint32_t, 3>> triangles,
-                               double* min_barycentric);
+                               std::span<const int> candidates, double* min_barycentric);
 
 }  // namespace fvv::gl::testing

@@ -186,6 +186,7 @@ TEST_F(MeshRendererTest, DepthMatchesRayCasting) {
   int checked = 0, background = 0;
   double worst = 0.0;
   // Every third pixel of the body's bounding box (plus a margin of background).
+  const testing::TriangleBins bins(c, mesh.vertices, mesh.triangles);
   cv::Mat on_body = *depth > 0.0f;
   const cv::Rect box = cv::boundingRect(on_body);
   ASSERT_GT(box.area(), 1000);
@@ -194,7 +195,8 @@ TEST_F(MeshRendererTest, DepthMatchesRayCasting) {
       const auto ray = c.back_project({x, y});
       ASSERT_TRUE(ray);
       double min_bary = 0.0;
-      const auto t = testing::ray_cast(*ray, mesh.vertices, mesh.triangles, &min_bary);
+      const auto t =
+          testing::ray_cast(*ray, mesh.vertices, mesh.triangles, bins.at(x, y), &min_bary);
       const float gpu = depth->at<float>(y, x);
       if (!t) {
         // Off the body: 0, unless the centre is within rounding of an edge.
