@@ -9,6 +9,12 @@ if(FVV_BUILD_TESTS AND FVV_SIM_TESTS)
   add_executable(sim_tests ${FVV_SIM_TESTS} ${PROJECT_SOURCE_DIR}/core/gl/gl_test_util.cpp)
   target_link_libraries(sim_tests PRIVATE fvv_sim fvv_warnings GTest::gtest_main)
   target_compile_definitions(sim_tests PRIVATE FVV_SHARED_DATA="${FVV_SHARED_DATA}")
+  # llvmpipe leaks small blocks from its JIT code (see core/gl/CMakeLists.txt): leak checking
+  # is off for sim_tests under the sanitizers, the memory-error checks stay on.
+  set(FVV_SIM_TEST_ENV "")
+  if(FVV_SANITIZE)
+    set(FVV_SIM_TEST_ENV ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+  endif()
   gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit
-                       TIMEOUT 300)
+                       TIMEOUT 300 ${FVV_SIM_TEST_ENV})
 endif()
