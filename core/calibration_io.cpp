@@ -8,6 +8,7 @@
 #include <set>
 
 #include "core/atomic_file.h"
+#include "core/json_util.h"
 #include "core/identifier.h"
 
 namespace fvv {
@@ -54,26 +55,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string type_name(const json& v) {
-  switch (v.type()) {
-    case json::value_t::null:
-      return "null";
-    case json::value_t::boolean:
-      return v.get<bool>() ? "true" : "false";
-    case json::value_t::string:
-      return "the string " + v.dump();
-    case json::value_t::number_integer:
-    case json::value_t::number_unsigned:
-    case json::value_t::number_float:
-      return "the number " + v.dump();
-    case json::value_t::object:
-      return "an object";
-    case json::value_t::array:
-      return fmt::format("an array of {}", v.size());
-    default:
-      return "an unsupported value";
-  }
-}
 
 // Where a value is: "file: camera 'cam0' (cameras[0])" and the key under it.
 struct Where {
@@ -111,7 +92,7 @@ Result<const json*> member(const json& object, std::string_view key, const Where
 }
 
 Result<double> number(const json& v, const Where& where, std::string_view key) {
-  if (!v.is_number()) return where.error(key, "expected a number, got " + type_name(v));
+  if (!v.is_number()) return where.error(key, "expected a number, got " + describe_json_value(v));
   const double d = v.get<double>();
   if (!std::isfinite(d)) return where.error(key, "number is out of range: " + v.dump());
   return d;
@@ -119,7 +100,7 @@ Result<double> number(const json& v, const Where& where, std::string_view key) {
 
 Result<int> image_size(const json& v, const Where& where, std::string_view key) {
   if (!v.is_number_integer() || v.get<std::int64_t>() < 1 || v.get<std::int64_t>() > 65535) {
-    return where.error(key, "expected an integer 1..65535 (pixels), got " + type_name(v));
+    return where.error(key, "expected an integer 1..65535 (pixels), got " + describe_json_value(v));
   }
   return static_cast<int>(v.get<std::int64_t>());
 }
@@ -129,7 +110,7 @@ Result<Eigen::Matrix<double, N, 1>> vector_of(const json& v, const Where& where,
                                               std::string_view key) {
   if (!v.is_array() || v.size() != N) {
     return where.error(key,
-                       fmt::format("expected an array of {} numbers, got {}", N, type_name(v)));
+                       fmt::format("expected an array of {} numbers, got {}", N, describe_json_value(v)));
   }
   Eigen::Matrix<double, N, 1> out;
   for (int i = 0; i < N; ++i) {
@@ -141,12 +122,12 @@ Result<Eigen::Matrix<double, N, 1>> vector_of(const json& v, const Where& where,
 Result<Eigen::Matrix3d> matrix3(const json& v, const Where& where, std::string_view key) {
   const char* shape = "expected a 3x3 array of numbers (3 rows of 3)";
   if (!v.is_array() || v.size() != 3) {
-    return where.error(key, fmt::format("{}, got {}", shape, type_name(v)));
+    return where.error(key, fmt::format("{}, got {}", shape, describe_json_value(v)));
   }
   Eigen::Matrix3d m;
   for (int r = 0; r < 3; ++r) {
     if (!v[r].is_array() || v[r].size() != 3) {
-      return where.error(key, fmt::format("{}, row {} is {}", shape, r, type_name(v[r])));
+      return where.error(key, fmt::format("{}, row {} is {}", shape, r, describe_json_value(v[r])));
     }
     for (int c = 0; c < 3; ++c) {
       FVV_ASSIGN_OR_RETURN(m(r, c), number(v[r][c], where, fmt::format("{}[{}][{}]", key, r, c)));
@@ -156,11 +137,11 @@ Result<Eigen::Matrix3d> matrix3(const json& v, const Where& where, std::string_v
 }
 
 Result<Distortion> read_distortion(const json& v, const Where& where) {
-  if (!v.is_object()) return where.error("distortion", "expected an object, got " + type_name(v));
+  if (!v.is_object()) return where.error("distortion", "expected an object, got " + describe_json_value(v));
   FVV_ASSIGN_OR_RETURN(const json* model_value, member(v, "model", where, "distortion.model"));
   if (!model_value->is_string()) {
     return where.error("distortion.model",
-                       "expected \"none\", \"opencv\" or \"tsai\", got " + type_name(*model_value));
+                       "expected \"none\", \"opencv\" or \"tsai\", got " + describe_json_value(*model_value));
   }
   auto model = parse_distortion_model(model_value->get<std::string>());
   if (!model.ok()) return where.error("distortion.model", model.error().message);
@@ -174,7 +155,7 @@ Result<Distortion> read_distortion(const json& v, const Where& where) {
       if (!coeffs->is_array() || coeffs->size() != 5) {
         return where.error(
             "distortion.coeffs",
-            "expected an array of 5 numbers [k1, k2, p1, p2, k3], got " + type_name(*coeffs));
+            "expected an array of 5 numbers [k1, k2, p1, p2, k3], got " + describe_json_value(*coeffs));
       }
       std::array<double, 5> c{};
       for (int i = 0; i < 5; ++i) {
@@ -203,11 +184,11 @@ Result<Camera> read_camera(const json& v, std::size_t index, std::string_view so
   Where where{fmt::format("{}: cameras[{}]", source, index)};
   if (!v.is_object()) {
     return make_error(ErrorCode::kParse, "{}: expected an object, got {}", where.prefix,
-                      type_name(v));
+                      describe_json_value(v));
   }
   FVV_ASSIGN_OR_RETURN(const json* id_value, member(v, "id", where));
   if (!id_value->is_string())
-    return where.error("id", "expected a string, got " + type_name(*id_value));
+    return where.error("id", "expected a string, got " + describe_json_value(*id_value));
   const std::string id = id_value->get<std::string>();
   if (auto s = check_identifier("camera id", id); !s.ok()) {
     return where.error("id", s.error().message);
@@ -299,29 +280,29 @@ Result<CameraRig> parse_calibration(std::string_view json_text, std::string_view
   const Where top{std::string(source_name)};
   if (!doc.is_object()) {
     return make_error(ErrorCode::kParse, "{}: expected a JSON object at the top, got {}",
-                      source_name, type_name(doc));
+                      source_name, describe_json_value(doc));
   }
   FVV_TRY(check_keys(doc, {"world", "cameras"}, top, ""));
   FVV_ASSIGN_OR_RETURN(const json* world, member(doc, "world", top));
   if (!world->is_object()) {
     return top.error("world",
-                     "expected {\"units\": \"m\", \"up\": \"+z\"}, got " + type_name(*world));
+                     "expected {\"units\": \"m\", \"up\": \"+z\"}, got " + describe_json_value(*world));
   }
   FVV_TRY(check_keys(*world, {"units", "up"}, top, "world"));
   FVV_ASSIGN_OR_RETURN(const json* units, member(*world, "units", top, "world.units"));
   if (*units != "m") {
     return top.error("world.units",
-                     "fvv's world frame is in metres: expected \"m\", got " + type_name(*units));
+                     "fvv's world frame is in metres: expected \"m\", got " + describe_json_value(*units));
   }
   FVV_ASSIGN_OR_RETURN(const json* up, member(*world, "up", top, "world.up"));
   if (*up != "+z") {
     return top.error("world.up",
-                     "fvv's world frame has +Z up: expected \"+z\", got " + type_name(*up));
+                     "fvv's world frame has +Z up: expected \"+z\", got " + describe_json_value(*up));
   }
   FVV_ASSIGN_OR_RETURN(const json* cameras, member(doc, "cameras", top));
   if (!cameras->is_array() || cameras->empty()) {
     return top.error("cameras",
-                     "expected a non-empty array of cameras, got " + type_name(*cameras));
+                     "expected a non-empty array of cameras, got " + describe_json_value(*cameras));
   }
   CameraRig rig;
   rig.cameras.reserve(cameras->size());

@@ -1,6 +1,8 @@
 #include "core/calibration_io.h"
 
 #include <gtest/gtest.h>
+
+#include "core/test_temp_dir.h"
 #include <unistd.h>
 
 #include <Eigen/Geometry>
@@ -20,19 +22,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-// A fresh folder under the system temporary folder, removed at the end of the test.
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "fvv_calib_test.XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using fvv::testing::TempDir;
 
 Eigen::Matrix3d random_rotation(std::mt19937& rng) {
   std::normal_distribution<double> n;

@@ -1,6 +1,8 @@
 #include "core/frame_log.h"
 
 #include <gtest/gtest.h>
+
+#include "core/test_temp_dir.h"
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -21,19 +23,7 @@ namespace {
 namespace fs = std::filesystem;
 using Bytes = std::vector<std::uint8_t>;
 
-// A fresh folder under the system temporary folder, removed at the end of the test.
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "fvv_frame_log_test.XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using fvv::testing::TempDir;
 
 Bytes read_all(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);

@@ -6,6 +6,7 @@
 #include <system_error>
 
 #include "core/atomic_file.h"
+#include "core/json_util.h"
 #include "core/identifier.h"
 
 namespace fvv {
@@ -190,26 +191,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string describe(const json& v) {
-  switch (v.type()) {
-    case json::value_t::null:
-      return "null";
-    case json::value_t::boolean:
-      return v.get<bool>() ? "true" : "false";
-    case json::value_t::string:
-      return "the string " + v.dump();
-    case json::value_t::number_integer:
-    case json::value_t::number_unsigned:
-    case json::value_t::number_float:
-      return "the number " + v.dump();
-    case json::value_t::object:
-      return "an object";
-    case json::value_t::array:
-      return fmt::format("an array of {}", v.size());
-    default:
-      return "an unsupported value";
-  }
-}
 
 // Parses one object's keys; every error names the file and the full key.
 class Reader {
@@ -227,8 +208,8 @@ class Reader {
   Status keys(const json& object, std::string_view where,
               std::initializer_list<std::string_view> allowed) const {
     if (!object.is_object()) {
-      return where.empty() ? error("expected a JSON object at the top, got " + describe(object))
-                           : error(where, "expected an object, got " + describe(object));
+      return where.empty() ? error("expected a JSON object at the top, got " + describe_json_value(object))
+                           : error(where, "expected an object, got " + describe_json_value(object));
     }
     const std::string prefix = where.empty() ? "" : std::string(where) + ".";
     for (const auto& item : object.items()) {
@@ -248,27 +229,27 @@ class Reader {
   }
 
   Result<std::string> string(const json& v, std::string_view key) const {
-    if (!v.is_string()) return error(key, "expected a string, got " + describe(v));
+    if (!v.is_string()) return error(key, "expected a string, got " + describe_json_value(v));
     return v.get<std::string>();
   }
   Result<std::uint64_t> count(const json& v, std::string_view key) const {
     if (!v.is_number_unsigned() && !(v.is_number_integer() && v.get<std::int64_t>() >= 0)) {
-      return error(key, "expected an integer >= 0, got " + describe(v));
+      return error(key, "expected an integer >= 0, got " + describe_json_value(v));
     }
     return v.get<std::uint64_t>();
   }
   Result<int> size(const json& v, std::string_view key) const {
     if (!v.is_number_integer() || v.get<std::int64_t>() < 1 || v.get<std::int64_t>() > 65535) {
-      return error(key, "expected an integer 1..65535 (pixels), got " + describe(v));
+      return error(key, "expected an integer 1..65535 (pixels), got " + describe_json_value(v));
     }
     return static_cast<int>(v.get<std::int64_t>());
   }
   Result<double> number(const json& v, std::string_view key) const {
-    if (!v.is_number()) return error(key, "expected a number, got " + describe(v));
+    if (!v.is_number()) return error(key, "expected a number, got " + describe_json_value(v));
     return v.get<double>();
   }
   Result<const json*> array(const json& v, std::string_view key) const {
-    if (!v.is_array()) return error(key, "expected an array, got " + describe(v));
+    if (!v.is_array()) return error(key, "expected an array, got " + describe_json_value(v));
     return &v;
   }
 
@@ -281,7 +262,7 @@ Result<SessionInfo> parse(const json& doc, const Reader& r) {
       r.keys(doc, "", {"version", "id", "rig", "hosts", "cameras", "trigger", "state", "counts"}));
   const json& version = doc["version"];
   if (!version.is_number_integer() || version.get<std::int64_t>() < 1) {
-    return r.error("version", "expected the integer 1, got " + describe(version));
+    return r.error("version", "expected the integer 1, got " + describe_json_value(version));
   }
   if (version.get<std::int64_t>() > SessionInfo::kVersion) {
     return r.error("version", fmt::format("version {} is newer than this fvv reads ({}): update "
@@ -345,7 +326,7 @@ Result<SessionInfo> parse(const json& doc, const Reader& r) {
   const json& per_camera = counts["cameras"];
   if (!per_camera.is_object()) {
     return r.error("counts.cameras",
-                   "expected an object keyed by camera id, got " + describe(per_camera));
+                   "expected an object keyed by camera id, got " + describe_json_value(per_camera));
   }
   for (const auto& item : per_camera.items()) {
     const std::string k = "counts.cameras." + item.key();

@@ -1,6 +1,8 @@
 #include "core/session.h"
 
 #include <gtest/gtest.h>
+
+#include "core/test_temp_dir.h"
 #include <unistd.h>
 
 #include <filesystem>
@@ -16,18 +18,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "fvv_session_test.XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using fvv::testing::TempDir;
 
 // Two hosts, three cameras of different formats, values that do not print short.
 SessionInfo sample_info() {

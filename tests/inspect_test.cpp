@@ -3,6 +3,8 @@
 // with known jitter and skew; a background log for camera 1 only.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+
+#include "core/test_temp_dir.h"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -24,18 +26,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "fvv_inspect_test.XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using fvv::testing::TempDir;
 
 struct CommandRun {
   int exit_code = -1;
