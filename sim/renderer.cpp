@@ -136,13 +136,6 @@ layout(location = 0) out float depth;
 void main() { depth = v_depth; }
 )glsl";
 
-std::string with_camera(std::string_view body) {
-  std::string s = "#version 450 core\n";
-  s += gl::kCameraGlsl;
-  s += "layout(std140, binding = 0) uniform FvvCameraBlock { FvvCamera fvv_camera; };\n";
-  s += body;
-  return s;
-}
 
 Vertex vert(const Eigen::Vector3f& p, const Eigen::Vector3f& n, const Eigen::Vector3f& l, int layer) {
   return {{p.x(), p.y(), p.z()}, {n.x(), n.y(), n.z()}, {l.x(), l.y(), l.z()}, float(layer)};
@@ -275,7 +268,7 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   FVV_ASSIGN_OR_RETURN(gl::CameraSet ss, gl::CameraSet::create(super, 0.05, 50.0));
   m.super_set.emplace(std::move(ss));
 
-  FVV_ASSIGN_OR_RETURN(m.scene, gl::Program::create("sim scene", with_camera(kSceneVertex),
+  FVV_ASSIGN_OR_RETURN(m.scene, gl::Program::create("sim scene", gl::vertex_source_with_camera(kSceneVertex),
                                                     kSceneFragment));
   FVV_ASSIGN_OR_RETURN(m.shadow, gl::Program::create("sim shadow", kShadowVertex, kShadowFragment));
 

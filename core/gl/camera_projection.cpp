@@ -247,4 +247,12 @@ void CameraSet::bind(int i, GLuint binding) const {
                      sizeof(CameraBlock));
 }
 
+std::string vertex_source_with_camera(std::string_view body) {
+  std::string s = "#version 450 core\n";
+  s += kCameraGlsl;
+  s += "layout(std140, binding = 0) uniform FvvCameraBlock { FvvCamera fvv_camera; };\n";
+  s += body;
+  return s;
+}
+
 }  // namespace fvv::gl

@@ -96,6 +96,10 @@ Result<CameraBlock> camera_block(const Camera& camera, double near_m, double far
 // lands in the image is exact.
 extern const std::string_view kCameraGlsl;
 
+// A complete vertex shader source: "#version 450 core", kCameraGlsl, the FvvCameraBlock uniform
+// block at CameraSet::kBinding (as `fvv_camera`), then `body` (which must not start with #version).
+std::string vertex_source_with_camera(std::string_view body);
+
 // The cameras of a rig in one uniform buffer, one CameraBlock per camera at an offset aligned to
 // GL_UNIFORM_BUFFER_OFFSET_ALIGNMENT, with the depth range shared by all.
 class CameraSet {

@@ -11,13 +11,6 @@
 namespace fvv::gl {
 namespace {
 
-std::string with_snippet(std::string_view body) {
-  std::string s = "#version 450 core\n";
-  s += kCameraGlsl;
-  s += "layout(std140, binding = 0) uniform FvvCameraBlock { FvvCamera fvv_camera; };\n";
-  s += body;
-  return s;
-}
 
 constexpr std::string_view kSilhouetteVertex = R"glsl(
 layout(location = 0) in vec3 position;
@@ -267,11 +260,11 @@ Result<MeshRenderer> MeshRenderer::create() {
   MeshRenderer r;
   FVV_ASSIGN_OR_RETURN(
       r.silhouette_program_,
-      Program::create("silhouette", with_snippet(kSilhouetteVertex), kSilhouetteFragment));
+      Program::create("silhouette", vertex_source_with_camera(kSilhouetteVertex), kSilhouetteFragment));
   FVV_ASSIGN_OR_RETURN(r.depth_program_,
-                       Program::create("depth", with_snippet(kDepthVertex), kDepthFragment));
+                       Program::create("depth", vertex_source_with_camera(kDepthVertex), kDepthFragment));
   FVV_ASSIGN_OR_RETURN(r.color_program_,
-                       Program::create("color", with_snippet(kColorVertex), kColorFragment));
+                       Program::create("color", vertex_source_with_camera(kColorVertex), kColorFragment));
   const Program& p = r.color_program_;
   FVV_ASSIGN_OR_RETURN(r.color_uniforms_.mode, p.require_uniform("u_mode"));
   FVV_ASSIGN_OR_RETURN(r.color_uniforms_.light, p.require_uniform("u_light"));
