@@ -42,7 +42,7 @@ void BM_SimInstant(benchmark::State& state) {
     for (const auto& t : model.segment_mesh(s).triangles) tris.push_back({t[0] + base, t[1] + base, t[2] + base});
     base += static_cast<uint32_t>(model.segment_mesh(s).vertices.size());
   }
-  (void)(*r)->set_actor(seg, local, tris);
+  (void)(*r)->set_actor(seg, local, tris, /*closed=*/true);
   (*r)->show_actor(true);
   std::vector<Eigen::Vector3f> world;
   BitMask mask(o.rig.width, o.rig.height);

@@ -192,6 +192,7 @@ struct StudioRenderer::Impl {
   std::optional<gl::GpuMesh> actor_gpu;
   std::optional<gl::MeshRenderer> mesh_renderer;
   std::optional<gl::Framebuffer> shadow_fb, main_fb;
+  bool actor_closed = false;
   bool actor_shown = false, board_shown = false, white_shown = false, shadow_dirty = true;
   Eigen::Vector3f light = Eigen::Vector3f(0.12f, -0.18f, 0.98f).normalized();
   Eigen::Matrix4f light_from_world;
@@ -199,7 +200,7 @@ struct StudioRenderer::Impl {
 
   // The studio itself casts no shadow (the ceiling would cover everything): only the actor and
   // the targets are drawn into the shadow map.
-  Status draw_scene(const gl::Program& program, bool with_studio = true) {
+  Status draw_scene(const gl::Program& program, bool with_studio = true, bool cull_actor = false) {
     program.use();
     studio_vao.bind();
     if (with_studio) glDrawElements(GL_TRIANGLES, studio_count, GL_UNSIGNED_INT, nullptr);
@@ -213,8 +214,15 @@ struct StudioRenderer::Impl {
     }
     if (actor_shown && !actor_triangles.empty()) {
       actor_vao.bind();
+      if (cull_actor) {
+        // Image rows are window rows in fvv::gl (docs/gl.md), so front faces are clockwise.
+        glEnable(GL_CULL_FACE);
+        glFrontFace(GL_CW);
+        glCullFace(GL_BACK);
+      }
       glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(actor_triangles.size() * 3),
                      GL_UNSIGNED_INT, nullptr);
+      glDisable(GL_CULL_FACE);
     }
     return {};
   }
@@ -427,8 +435,10 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
 
 Status StudioRenderer::set_actor(std::span<const uint8_t> segment,
                                  std::span<const Eigen::Vector3f> local,
-                                 std::span<const std::array<uint32_t, 3>> triangles) {
+                                 std::span<const std::array<uint32_t, 3>> triangles,
+                                 bool closed) {
   Impl& m = *impl_;
+  m.actor_closed = closed;
   if (segment.size() != local.size() || segment.empty()) {
     return make_error(ErrorCode::kInvalidArgument, "set_actor: {} segments for {} vertices",
                       segment.size(), local.size());
@@ -520,7 +530,7 @@ Result<cv::Mat> StudioRenderer::render(int camera) {
   m.super_set->bind(camera, gl::CameraSet::kBinding);
   m.textures.bind(0);
   m.shadow_fb->color_texture(0).bind(1);
-  FVV_TRY(m.draw_scene(m.scene));
+  FVV_TRY(m.draw_scene(m.scene, true, m.actor_closed));
   FVV_ASSIGN_OR_RETURN(cv::Mat rgba, m.main_fb->read_mat(0));
   cv::Mat crop = rgba(cv::Rect(0, 0, sc.width(), sc.height()));
   cv::Mat f;

@@ -38,9 +38,10 @@ class StudioRenderer {
   ~StudioRenderer();
 
   // The actor's topology: per vertex its dominant segment and position in that segment's frame
-  // (for the cylindrical texture lookup), and the triangles. Called once.
+  // (for the cylindrical texture lookup), and the triangles. Called once. `closed`: every part is
+  // a closed, outward-facing mesh (the body model), so its back faces are culled in camera views.
   Status set_actor(std::span<const uint8_t> segment, std::span<const Eigen::Vector3f> local,
-                   std::span<const std::array<uint32_t, 3>> triangles);
+                   std::span<const std::array<uint32_t, 3>> triangles, bool closed = false);
   // This frame's actor vertices in the world (metres); normals are recomputed.
   Status update_actor(std::span<const Eigen::Vector3f> world);
 

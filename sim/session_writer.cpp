@@ -96,7 +96,7 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
       base += static_cast<uint32_t>(m.vertices.size());
     }
   }
-  FVV_TRY(renderer->set_actor(seg, local, tris));
+  FVV_TRY(renderer->set_actor(seg, local, tris, /*closed=*/o.makehuman == nullptr));
   auto pose_actor = [&](const body::Pose& pose) -> Status {
     std::vector<Eigen::Vector3f> world;
     if (o.makehuman) {
