@@ -3,6 +3,8 @@
 // session layout the capture daemons write, with ground truth), writes a contact sheet of all
 // cameras at one instant, and the generic body model's motion as an animated glTF; later stages
 // extend it until it runs the whole flow.
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -80,10 +82,12 @@ int run_demo(const DemoOptions& o) {
   const fs::path session_dir = fs::path(o.out) / "session";
   fs::remove_all(session_dir, ec);
   sim::SessionWriteOptions wo;
-  wo.progress = [](int done, int total) {
-    if (done % 10 == 0 || done == total) {
-      std::fprintf(stderr, "\r  simulated studio: %d/%d instants", done, total);
-      if (done == total) std::fprintf(stderr, "\n");
+  // A progress line on a terminal; one line at the end in a log.
+  const bool tty = isatty(STDERR_FILENO);
+  wo.progress = [tty](int done, int total) {
+    if (done == total || (tty && done % 5 == 0)) {
+      std::fprintf(stderr, "%s  simulated studio: %d/%d instants%s", tty ? "\r" : "", done, total,
+                   done == total ? "\n" : "");
     }
   };
   auto summary = sim::write_session(*plan, session_dir, wo);
