@@ -71,8 +71,13 @@ uniform mat4 u_light_from_world;
 uniform float u_shadow_texel;
 const float PI = 3.14159265358979;
 
+uniform vec4 u_caster_box;      // light-space xy bounds of everything that casts a shadow
+
 float shadow_factor(vec3 world, vec3 n) {
   vec4 q = u_light_from_world * vec4(world, 1.0);
+  // A receiver outside the casters' footprint (seen along the light) cannot be in shadow:
+  // most of the floor and all of the walls skip the filter taps.
+  if (any(lessThan(q.xy, u_caster_box.xy)) || any(greaterThan(q.xy, u_caster_box.zw))) return 1.0;
   vec2 uv = q.xy * 0.5 + 0.5;
   if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
   float d = q.z;
@@ -183,6 +188,7 @@ struct StudioRenderer::Impl {
   uint32_t studio_count = 0, board_first = 0, board_count = 0, white_first = 0, white_count = 0;
   uint32_t board_vertex_first = 0;
   std::vector<Vertex> board_template;  // board vertices in the board frame
+  std::vector<Vertex> studio_vertices_board;  // the board's current world vertices
   // The actor.
   std::vector<Vertex> actor_vertices;
   std::vector<std::array<uint32_t, 3>> actor_triangles;
@@ -227,8 +233,34 @@ struct StudioRenderer::Impl {
     return {};
   }
 
+  // The light-space xy bounds of the casters (actor, board, white column), widened by the
+  // filter radius, for the shader's early out.
+  Eigen::Vector4f caster_box() const {
+    Eigen::Vector2f lo(1e9f, 1e9f), hi(-1e9f, -1e9f);
+    auto add = [&](const Eigen::Vector3f& p) {
+      const Eigen::Vector4f q = light_from_world * Eigen::Vector4f(p.x(), p.y(), p.z(), 1.0f);
+      lo = lo.cwiseMin(q.head<2>());
+      hi = hi.cwiseMax(q.head<2>());
+    };
+    if (actor_shown) {
+      for (const auto& p : actor_world) add(p);
+    }
+    if (board_shown) {
+      for (const Vertex& v : studio_vertices_board) add({v.p[0], v.p[1], v.p[2]});
+    }
+    if (white_shown) {
+      add({-0.2f, -0.2f, 0.0f});
+      add({0.2f, 0.2f, 1.6f});
+      add({-0.2f, 0.2f, 1.6f});
+      add({0.2f, -0.2f, 0.0f});
+    }
+    const float margin = 8.0f * 2.0f / kShadowSize;  // the 4x4 taps at 2.5 texels, and then some
+    return {lo.x() - margin, lo.y() - margin, hi.x() + margin, hi.y() + margin};
+  }
+
   Status render_shadow_map() {
     if (!shadow_dirty) return {};
+    scene.set(scene.uniform_location("u_caster_box"), caster_box());
     shadow_fb->bind();
     const float far_depth = 1e9f;
     glClearNamedFramebufferfv(shadow_fb->id(), GL_COLOR, 0, &far_depth);
@@ -510,6 +542,7 @@ void StudioRenderer::show_board(const std::optional<BoardPose>& board) {
   }
   (void)m.studio_vbo.write(m.board_vertex_first * sizeof(Vertex),
                            std::as_bytes(std::span<const Vertex>(v)));
+  m.studio_vertices_board = std::move(v);
 }
 
 Result<cv::Mat> StudioRenderer::render(int camera) {
