@@ -30,19 +30,8 @@ void BM_SimInstant(benchmark::State& state) {
   }
   body::BodyModel model = body::BodyModel::generic();
   model.set_shape(plan->actor_shape);
-  std::vector<uint8_t> seg;
-  std::vector<Eigen::Vector3f> local;
-  std::vector<std::array<uint32_t, 3>> tris;
-  uint32_t base = 0;
-  for (int s = 0; s < body::kNumSegments; ++s) {
-    for (const auto& v : model.segment_mesh(s).vertices) {
-      seg.push_back(static_cast<uint8_t>(s));
-      local.push_back(v);
-    }
-    for (const auto& t : model.segment_mesh(s).triangles) tris.push_back({t[0] + base, t[1] + base, t[2] + base});
-    base += static_cast<uint32_t>(model.segment_mesh(s).vertices.size());
-  }
-  (void)(*r)->set_actor(seg, local, tris, /*closed=*/true);
+  const sim::ActorMesh mesh = sim::body_model_actor_mesh(body::BodyModel::generic());
+  (void)(*r)->set_actor(mesh.segment, mesh.local, mesh.triangles, /*closed=*/true);
   (*r)->show_actor(true);
   std::vector<Eigen::Vector3f> world;
   BitMask mask(o.rig.width, o.rig.height);

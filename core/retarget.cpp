@@ -290,6 +290,17 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// The landmark of a limb's root joint (hip or shoulder); the middle joint and the tip follow it
+// in the Landmark order (+1, +2).
+int limb_root_landmark(int limb) {
+  switch (limb) {
+    case limb::kLArm: return L::kLShoulder;
+    case limb::kRArm: return L::kRShoulder;
+    case limb::kLLeg: return L::kLHip;
+    default: return L::kRHip;
+  }
+}
+
 void set_euler(Pose* pose, int offset, const Eigen::Matrix3d& R) {
   const Eigen::Vector3d e = euler_from_rotation(R);
   for (int k = 0; k < 3; ++k) (*pose)[offset + k] = e[k];
@@ -406,9 +417,7 @@ Result<RetargetResult> retarget(const BvhMotion& motion, BodyModel* model,
       return generic_len > 0 ? std::clamp(measured / generic_len, lo, hi) : 1.0;
     };
     for (int l = 0; l < kNumLimbs; ++l) {
-      const bool leg = l >= limb::kLLeg;
-      const bool right = l == limb::kRArm || l == limb::kRLeg;
-      const int root = leg ? (right ? L::kRHip : L::kLHip) : (right ? L::kRShoulder : L::kLShoulder);
+      const int root = limb_root_landmark(l);
       const int upper = BodyModel::limb_upper_segment(l);
       shape.bone_scale[upper] =
           ratio(dist(root, root + 1), generic.limb_upper_length(l), 0.5, 1.6);
@@ -494,9 +503,7 @@ Result<RetargetResult> retarget(const BvhMotion& motion, BodyModel* model,
     SegmentTransforms T;
     m.segment_transforms(pose, &T);
     for (int l = 0; l < kNumLimbs; ++l) {
-      const bool leg = l >= limb::kLLeg;
-      const bool right = l == limb::kRArm || l == limb::kRLeg;
-      const int root_lm = leg ? (right ? L::kRHip : L::kLHip) : (right ? L::kRShoulder : L::kLShoulder);
+      const int root_lm = limb_root_landmark(l);
       const LimbParams lp = m.limb_params_from_world(l, T[BodyModel::limb_parent_segment(l)],
                                                      s.p[root_lm + 2], s.p[root_lm + 1]);
       const int off = BodyModel::limb_param_offset(l);

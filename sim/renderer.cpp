@@ -166,6 +166,14 @@ void add_grid(std::vector<Vertex>* v, std::vector<uint32_t>* idx, const Eigen::V
   }
 }
 
+// The scene shaders' attribute locations 0-3 fed from an interleaved Vertex buffer.
+void set_vertex_layout(gl::VertexArray& vao, const gl::Buffer& vbo) {
+  vao.attribute(0, vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, p));
+  vao.attribute(1, vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, n));
+  vao.attribute(2, vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, l));
+  vao.attribute(3, vbo, 1, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, layer));
+}
+
 cv::Mat to_layer(const cv::Mat& rgb) {
   cv::Mat out;
   cv::resize(rgb, out, {kTexW, kTexH}, 0, 0, cv::INTER_AREA);
@@ -273,6 +281,19 @@ struct StudioRenderer::Impl {
     return {};
   }
 };
+
+ActorMesh body_model_actor_mesh(const body::BodyModel& model) {
+  ActorMesh a;
+  uint32_t base = 0;
+  for (int s = 0; s < body::kNumSegments; ++s) {
+    const body::Mesh& m = model.segment_mesh(s);
+    a.segment.insert(a.segment.end(), m.vertices.size(), static_cast<uint8_t>(s));
+    a.local.insert(a.local.end(), m.vertices.begin(), m.vertices.end());
+    for (const auto& t : m.triangles) a.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+    base += static_cast<uint32_t>(m.vertices.size());
+  }
+  return a;
+}
 
 StudioRenderer::StudioRenderer() : impl_(std::make_unique<Impl>()) {}
 StudioRenderer::~StudioRenderer() {
@@ -440,13 +461,7 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   FVV_ASSIGN_OR_RETURN(m.studio_vbo, gl::Buffer::create(std::span<const Vertex>(m.studio_vertices)));
   FVV_ASSIGN_OR_RETURN(m.studio_ibo, gl::Buffer::create(std::span<const uint32_t>(idx)));
   FVV_ASSIGN_OR_RETURN(m.studio_vao, gl::VertexArray::create());
-  auto layout = [](gl::VertexArray& vao, const gl::Buffer& vbo) {
-    vao.attribute(0, vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, p));
-    vao.attribute(1, vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, n));
-    vao.attribute(2, vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, l));
-    vao.attribute(3, vbo, 1, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, layer));
-  };
-  layout(m.studio_vao, m.studio_vbo);
+  set_vertex_layout(m.studio_vao, m.studio_vbo);
   m.studio_vao.element_buffer(m.studio_ibo);
 
   gl::FramebufferOptions so;
@@ -483,10 +498,7 @@ Status StudioRenderer::set_actor(std::span<const uint8_t> segment,
   FVV_ASSIGN_OR_RETURN(m.actor_vbo, gl::Buffer::create(std::span<const Vertex>(m.actor_vertices)));
   FVV_ASSIGN_OR_RETURN(m.actor_ibo, gl::Buffer::create(std::span<const std::array<uint32_t, 3>>(m.actor_triangles)));
   FVV_ASSIGN_OR_RETURN(m.actor_vao, gl::VertexArray::create());
-  m.actor_vao.attribute(0, m.actor_vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, p));
-  m.actor_vao.attribute(1, m.actor_vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, n));
-  m.actor_vao.attribute(2, m.actor_vbo, 3, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, l));
-  m.actor_vao.attribute(3, m.actor_vbo, 1, GL_FLOAT, false, sizeof(Vertex), offsetof(Vertex, layer));
+  set_vertex_layout(m.actor_vao, m.actor_vbo);
   m.actor_vao.element_buffer(m.actor_ibo);
   gl::MeshData md;
   m.actor_world.assign(local.begin(), local.end());

@@ -28,6 +28,16 @@ struct RenderOptions {
   uint64_t seed = 1;    // textures and the actor's look
 };
 
+// The body model's segment meshes as an actor for StudioRenderer::set_actor: every vertex's
+// segment and segment-local position, and the triangles of all segments concatenated (the
+// vertex order of BodyModel::posed_vertices).
+struct ActorMesh {
+  std::vector<uint8_t> segment;
+  std::vector<Eigen::Vector3f> local;
+  std::vector<std::array<uint32_t, 3>> triangles;
+};
+ActorMesh body_model_actor_mesh(const body::BodyModel& model);
+
 class StudioRenderer {
  public:
   // Creates the GL context, textures and studio geometry for `rig`'s cameras. The chessboard has

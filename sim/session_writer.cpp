@@ -84,17 +84,10 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
   } else {
     // Texture coordinates come from the generic (unshaped) segment meshes, so the clothes keep
     // their proportions on any shape; the vertex order is the same.
-    const body::BodyModel generic = body::BodyModel::generic();
-    uint32_t base = 0;
-    for (int s = 0; s < body::kNumSegments; ++s) {
-      const body::Mesh& m = generic.segment_mesh(s);
-      for (const auto& v : m.vertices) {
-        seg.push_back(static_cast<uint8_t>(s));
-        local.push_back(v);
-      }
-      for (const auto& t : m.triangles) tris.push_back({t[0] + base, t[1] + base, t[2] + base});
-      base += static_cast<uint32_t>(m.vertices.size());
-    }
+    ActorMesh mesh = body_model_actor_mesh(body::BodyModel::generic());
+    seg = std::move(mesh.segment);
+    local = std::move(mesh.local);
+    tris = std::move(mesh.triangles);
   }
   FVV_TRY(renderer->set_actor(seg, local, tris, /*closed=*/o.makehuman == nullptr));
   auto pose_actor = [&](const body::Pose& pose) -> Status {
