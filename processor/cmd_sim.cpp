@@ -30,6 +30,8 @@ struct SimArgs {
   std::string actor = "model";
   std::string makehuman_dir;
   bool bayer = false;
+  int msaa = 1;
+  int supersample = 2;
   bool json = false;
   std::string contact_sheet;
 };
@@ -79,6 +81,8 @@ int run_sim_render(const SimArgs& a) {
 
   sim::SessionWriteOptions wo;
   wo.sensor.bayer = a.bayer;
+  wo.msaa = a.msaa;
+  wo.supersample = a.supersample;
   wo.makehuman = mh ? &*mh : nullptr;
   const bool tty = isatty(STDERR_FILENO);
   wo.progress = [tty](int done, int total) {
@@ -109,14 +113,18 @@ int run_sim_render(const SimArgs& a) {
                 {"background_frames", summary->background_frames},
                 {"calibration_frames", summary->calibration_frames},
                 {"init_frame", plan->init_frame}, {"seconds", summary->seconds},
+                {"played_seconds", summary->played_seconds},
+                {"real_time_factor", summary->played_seconds / std::max(summary->seconds, 1e-9)},
                 {"images_per_second", summary->images_per_second},
                 {"gl_renderer", summary->gl_renderer}, {"render_s", summary->render_s},
                 {"expose_s", summary->expose_s}, {"silhouette_s", summary->silhouette_s}});
   }
-  std::fprintf(stderr, "  wrote %s in %.1f s (%.0f camera images/s, %s; rendering %.1f s, "
-               "sensor %.1f s, true silhouettes %.1f s)\n", a.out.c_str(), summary->seconds,
+  std::fprintf(stderr, "  wrote %s in %.1f s: a %.1f s take, %.2fx real time (%.0f camera "
+               "images/s, %s; rendering %.1f s, true silhouettes %.1f s, sensor model %.1f s "
+               "alongside)\n", a.out.c_str(), summary->seconds, summary->played_seconds,
+               summary->played_seconds / std::max(summary->seconds, 1e-9),
                summary->images_per_second, summary->gl_renderer.c_str(), summary->render_s,
-               summary->expose_s, summary->silhouette_s);
+               summary->silhouette_s, summary->expose_s);
   return 0;
 }
 
@@ -145,6 +153,12 @@ void add_sim_command(CLI::App& app, int* exit_code) {
                      "Folder with base.obj, default.mhskel, default_weights.mhw "
                      "(default ../shared/data/mesh/makehuman)");
   render->add_flag("--bayer", a->bayer, "Write Bayer RGGB frames instead of RGB");
+  render->add_option("--msaa", a->msaa,
+                     "Multisample anti-aliasing, samples per pixel (1 = off; slow on llvmpipe)")
+      ->check(CLI::IsMember({1, 2, 4}))->capture_default_str();
+  render->add_option("--supersample", a->supersample,
+                     "Render at this many times the image size and box-filter down (anti-aliasing)")
+      ->check(CLI::Range(1, 4))->capture_default_str();
   render->add_flag("--json", a->json, "Print a JSON summary on stdout");
   render->add_option("--contact-sheet", a->contact_sheet,
                      "Also write a PNG of every camera at the initialization pose");

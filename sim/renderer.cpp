@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
@@ -72,31 +73,38 @@ uniform float u_shadow_texel;
 const float PI = 3.14159265358979;
 
 uniform vec4 u_caster_box;      // light-space xy bounds of everything that casts a shadow
+// The studio pass over a cached shadow-free studio image: only the pixels that a caster can
+// shadow are shaded again, every other fragment keeps the cached colour.
+uniform int u_shadow_only;
+
+bool outside_casters(vec3 world) {
+  vec4 q = u_light_from_world * vec4(world, 1.0);
+  return any(lessThan(q.xy, u_caster_box.xy)) || any(greaterThan(q.xy, u_caster_box.zw));
+}
 
 float shadow_factor(vec3 world, vec3 n) {
-  vec4 q = u_light_from_world * vec4(world, 1.0);
   // A receiver outside the casters' footprint (seen along the light) cannot be in shadow:
   // most of the floor and all of the walls skip the filter taps.
-  if (any(lessThan(q.xy, u_caster_box.xy)) || any(greaterThan(q.xy, u_caster_box.zw))) return 1.0;
+  if (outside_casters(world)) return 1.0;
+  vec4 q = u_light_from_world * vec4(world, 1.0);
   vec2 uv = q.xy * 0.5 + 0.5;
   if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
   float d = q.z;
   float bias = 0.004 + 0.01 * (1.0 - max(dot(n, u_light), 0.0));
   // Soft shadow: percentage-closer filtering over a disc of about 3 cm.
   float lit = 0.0;
-  float total = 0.0;
   for (int y = 0; y < 4; ++y) {
     for (int x = 0; x < 4; ++x) {
       vec2 o = (vec2(x, y) - 1.5) * u_shadow_texel * 2.5;
       float occluder = texture(u_shadow, uv + o).r;
       lit += (d - bias <= occluder) ? 1.0 : 0.0;
-      total += 1.0;
     }
   }
-  return lit / total;
+  return lit / 16.0;
 }
 
 void main() {
+  if (u_shadow_only != 0 && outside_casters(v_world)) discard;
   vec3 uvw;
   if (v_layer < 16) {
     vec3 p = v_local;
@@ -108,14 +116,16 @@ void main() {
     vec2 dx = dFdx(uv), dy = dFdy(uv);
     if (dx.x > 0.5) dx.x -= 1.0; if (dx.x < -0.5) dx.x += 1.0;
     if (dy.x > 0.5) dy.x -= 1.0; if (dy.x < -0.5) dy.x += 1.0;
-    vec3 albedo = pow(textureGrad(u_textures, vec3(uv, v_layer), dx, dy).rgb, vec3(2.2));
+    vec3 albedo = textureGrad(u_textures, vec3(uv, v_layer), dx, dy).rgb;
     uvw = albedo;
   } else {
-    uvw = pow(texture(u_textures, vec3(v_local.xy, v_layer)).rgb, vec3(2.2));
+    uvw = texture(u_textures, vec3(v_local.xy, v_layer)).rgb;
   }
   vec3 n = normalize(v_normal);
   if (!gl_FrontFacing) n = -n;
-  float key = max(dot(n, u_light), 0.0) * shadow_factor(v_world, n);
+  // Surfaces turned away from the key light get none of it and need no shadow lookup.
+  float ndl = dot(n, u_light);
+  float key = ndl > 0.0 ? ndl * shadow_factor(v_world, n) : 0.0;
   // Sky from above, bounce from the floor, a weak fill from everywhere.
   float sky = 0.5 + 0.5 * n.z;
   vec3 light = vec3(1.0, 0.98, 0.95) * (0.62 * key) + vec3(0.92, 0.95, 1.0) * (0.22 * sky) +
@@ -186,7 +196,8 @@ struct StudioRenderer::Impl {
   std::unique_ptr<gl::Context> context;
   std::vector<Camera> cameras;  // native resolution
   std::optional<gl::CameraSet> native_set, super_set;
-  int supersample = 2;
+  int supersample = 2, msaa = 1;
+  bool reuse_studio = true;
   gl::Program scene, shadow;
   gl::Texture2DArray textures;
   // Studio, board and white column in one static buffer; the board's vertices are rewritten.
@@ -205,19 +216,37 @@ struct StudioRenderer::Impl {
   gl::VertexArray actor_vao;
   std::optional<gl::GpuMesh> actor_gpu;
   std::optional<gl::MeshRenderer> mesh_renderer;
-  std::optional<gl::Framebuffer> shadow_fb, main_fb;
+  std::optional<gl::Framebuffer> shadow_fb, main_fb, resolve_fb;  // resolve_fb: msaa > 1
+  cv::Mat readback;  // CV_8UC4, the framebuffer's size
   bool actor_closed = false;
   bool actor_shown = false, board_shown = false, white_shown = false, shadow_dirty = true;
   Eigen::Vector3f light = Eigen::Vector3f(0.12f, -0.18f, 0.98f).normalized();
   Eigen::Matrix4f light_from_world;
   GLint u_light_from_world_scene = -1, u_light_from_world_shadow = -1;
+  GLint u_caster_box = -1, u_shadow_only = -1;
+  // The studio triangles' light-space xy bounds, and the ones that meet the casters' footprint
+  // (the only studio triangles the shadow pass draws).
+  std::vector<Eigen::Vector4f> studio_triangle_box;
+  std::vector<uint32_t> studio_indices, patch_indices;
+  gl::Buffer patch_ibo;
+  gl::VertexArray patch_vao;
+  Eigen::Vector4f current_caster_box = Eigen::Vector4f::Zero();
 
-  // The studio itself casts no shadow (the ceiling would cover everything): only the actor and
-  // the targets are drawn into the shadow map.
-  Status draw_scene(const gl::Program& program, bool with_studio = true, bool cull_actor = false) {
-    program.use();
+
+  // The actor, the board and the white column (what moves and casts shadows). The actor first:
+  // it is in front of almost everything, so what is behind it fails the early depth test.
+  void draw_casters(bool cull_actor) {
+    if (actor_shown && !actor_triangles.empty()) {
+      actor_vao.bind();
+      if (cull_actor) {
+        glEnable(GL_CULL_FACE);
+        glCullFace(GL_BACK);
+      }
+      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(actor_triangles.size() * 3),
+                     GL_UNSIGNED_INT, nullptr);
+      glDisable(GL_CULL_FACE);
+    }
     studio_vao.bind();
-    if (with_studio) glDrawElements(GL_TRIANGLES, studio_count, GL_UNSIGNED_INT, nullptr);
     if (board_shown) {
       glDrawElements(GL_TRIANGLES, board_count, GL_UNSIGNED_INT,
                      reinterpret_cast<void*>(uintptr_t{board_first} * 4));
@@ -226,19 +255,18 @@ struct StudioRenderer::Impl {
       glDrawElements(GL_TRIANGLES, white_count, GL_UNSIGNED_INT,
                      reinterpret_cast<void*>(uintptr_t{white_first} * 4));
     }
-    if (actor_shown && !actor_triangles.empty()) {
-      actor_vao.bind();
-      if (cull_actor) {
-        // Image rows are window rows in fvv::gl (docs/gl.md), so front faces are clockwise.
-        glEnable(GL_CULL_FACE);
-        glFrontFace(GL_CW);
-        glCullFace(GL_BACK);
-      }
-      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(actor_triangles.size() * 3),
-                     GL_UNSIGNED_INT, nullptr);
-      glDisable(GL_CULL_FACE);
-    }
-    return {};
+  }
+  // The floor, walls and ceiling (static; they cast no shadow: the ceiling would cover all).
+  void draw_studio() {
+    studio_vao.bind();
+    glDrawElements(GL_TRIANGLES, studio_count, GL_UNSIGNED_INT, nullptr);
+  }
+  // The studio triangles in the casters' light-space footprint (render_shadow_map picks them).
+  void draw_shadow_receivers() {
+    if (patch_indices.empty()) return;
+    patch_vao.bind();
+    glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(patch_indices.size()), GL_UNSIGNED_INT,
+                   nullptr);
   }
 
   // The light-space xy bounds of the casters (actor, board, white column), widened by the
@@ -268,7 +296,17 @@ struct StudioRenderer::Impl {
 
   Status render_shadow_map() {
     if (!shadow_dirty) return {};
-    scene.set(scene.uniform_location("u_caster_box"), caster_box());
+    current_caster_box = caster_box();
+    const Eigen::Vector4f& b = current_caster_box;
+    patch_indices.clear();
+    for (size_t t = 0; t < studio_triangle_box.size(); ++t) {
+      const Eigen::Vector4f& tb = studio_triangle_box[t];
+      if (tb.x() <= b.z() && tb.z() >= b.x() && tb.y() <= b.w() && tb.w() >= b.y()) {
+        patch_indices.insert(patch_indices.end(), studio_indices.begin() + 3 * t,
+                             studio_indices.begin() + 3 * t + 3);
+      }
+    }
+    FVV_TRY(patch_ibo.write(0, std::span<const uint32_t>(patch_indices)));
     shadow_fb->bind();
     const float far_depth = 1e9f;
     glClearNamedFramebufferfv(shadow_fb->id(), GL_COLOR, 0, &far_depth);
@@ -276,8 +314,171 @@ struct StudioRenderer::Impl {
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LESS);
     glDisable(GL_CULL_FACE);
-    FVV_TRY(draw_scene(shadow, /*with_studio=*/false));
+    shadow.use();
+    draw_casters(/*cull_actor=*/false);
     shadow_dirty = false;
+    return {};
+  }
+
+  // main_fb (and resolve_fb) at least width x height.
+  Status ensure_target(int width, int height) {
+    if (main_fb && main_fb->width() >= width && main_fb->height() >= height) return {};
+    gl::FramebufferOptions o;
+    o.width = std::max(width, main_fb ? main_fb->width() : 0);
+    o.height = std::max(height, main_fb ? main_fb->height() : 0);
+    o.depth = gl::DepthFormat::kDepth32f;
+    o.samples = msaa;
+    FVV_ASSIGN_OR_RETURN(gl::Framebuffer fb, gl::Framebuffer::create(o));
+    main_fb.emplace(std::move(fb));
+    if (msaa > 1) {
+      o.samples = 1;
+      o.depth = gl::DepthFormat::kNone;
+      FVV_ASSIGN_OR_RETURN(gl::Framebuffer rfb, gl::Framebuffer::create(o));
+      resolve_fb.emplace(std::move(rfb));
+    }
+    return {};
+  }
+
+  // The studio with nothing in it, in the same tiles as render_tiles() will draw (the same
+  // viewports, so the studio's depth values there are bit-identical), rendered once per layout:
+  // no caster, so no fragment looks up the shadow map.
+  struct StudioAtlas {
+    std::vector<int> views;
+    int columns = 0, cell_w = 0, cell_h = 0;
+    gl::Framebuffer fb;
+  };
+  std::vector<StudioAtlas> studio_atlases;
+
+  void tile_origin(size_t k, int columns, int cell_w, int cell_h, int* x0, int* y0) const {
+    *x0 = static_cast<int>(k % columns) * cell_w;
+    *y0 = static_cast<int>(k / columns) * cell_h;
+  }
+
+  Result<const gl::Framebuffer*> studio_atlas(std::span<const int> views, int columns,
+                                              int cell_w, int cell_h, int width, int height) {
+    for (const StudioAtlas& a : studio_atlases) {
+      if (std::equal(a.views.begin(), a.views.end(), views.begin(), views.end()) &&
+          a.columns == columns && a.cell_w == cell_w && a.cell_h == cell_h) {
+        return &a.fb;
+      }
+    }
+    StudioAtlas a;
+    a.views.assign(views.begin(), views.end());
+    a.columns = columns;
+    a.cell_w = cell_w;
+    a.cell_h = cell_h;
+    gl::FramebufferOptions co;
+    co.width = width;
+    co.height = height;
+    co.depth = gl::DepthFormat::kDepth32f;
+    co.samples = msaa;
+    FVV_ASSIGN_OR_RETURN(a.fb, gl::Framebuffer::create(co));
+    a.fb.bind();
+    const float black[4] = {0, 0, 0, 1};
+    glClearNamedFramebufferfv(a.fb.id(), GL_COLOR, 0, black);
+    glClear(GL_DEPTH_BUFFER_BIT);
+    begin_scene_pass();
+    scene.set(u_caster_box, Eigen::Vector4f(1, 1, -1, -1));  // empty
+    scene.set(u_shadow_only, 0);
+    glDepthFunc(GL_LESS);
+    for (size_t k = 0; k < views.size(); ++k) {
+      set_tile(views[k], k, columns, cell_w, cell_h);
+      draw_studio();
+    }
+    glDisable(GL_SCISSOR_TEST);
+    studio_atlases.push_back(std::move(a));
+    return &studio_atlases.back().fb;
+  }
+
+  // State shared by every pass of the scene program.
+  void begin_scene_pass() {
+    glEnable(GL_DEPTH_TEST);
+    glDisable(GL_CULL_FACE);
+    // Image rows are window rows in fvv::gl (docs/gl.md), so front faces are clockwise; the
+    // shader flips the normals of back faces by gl_FrontFacing.
+    glFrontFace(GL_CW);
+    glEnable(GL_SCISSOR_TEST);
+    textures.bind(0);
+    shadow_fb->color_texture(0).bind(1);
+    scene.use();
+  }
+  // Viewport, scissor and camera of tile k.
+  void set_tile(int view, size_t k, int columns, int cell_w, int cell_h) {
+    const Camera& sc = super_set->camera(view);
+    int x0 = 0, y0 = 0;
+    tile_origin(k, columns, cell_w, cell_h, &x0, &y0);
+    // The scissor keeps every triangle in its tile whatever the driver's guard band does.
+    glViewport(x0, y0, sc.width(), sc.height());
+    glScissor(x0, y0, sc.width(), sc.height());
+    super_set->bind(view, gl::CameraSet::kBinding);
+  }
+
+  // Views side by side in main_fb, `columns` a row, in cells of cell_w x cell_h. Each tile
+  // starts as a copy of its camera's cached studio; the casters are drawn over it, then only
+  // the studio pixels that the casters can shadow are shaded again (the same fragments at the
+  // same depth, hence GL_LEQUAL). No readback in between, so llvmpipe bins one view while its
+  // threads shade the previous one.
+  Status render_tiles(std::span<const int> views, int columns, int cell_w, int cell_h,
+                      int width, int height) {
+    glDisable(GL_SCISSOR_TEST);
+    if (reuse_studio) {
+      FVV_ASSIGN_OR_RETURN(const gl::Framebuffer* studio,
+                           studio_atlas(views, columns, cell_w, cell_h, width, height));
+      glBlitNamedFramebuffer(studio->id(), main_fb->id(), 0, 0, width, height, 0, 0, width,
+                             height, GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+    } else {
+      const float black[4] = {0, 0, 0, 1};
+      glClearNamedFramebufferfv(main_fb->id(), GL_COLOR, 0, black);
+      glClearNamedFramebufferfv(main_fb->id(), GL_DEPTH, 0, black + 3);
+    }
+    main_fb->bind();
+    begin_scene_pass();
+    scene.set(u_caster_box, current_caster_box);
+    for (size_t k = 0; k < views.size(); ++k) {
+      set_tile(views[k], k, columns, cell_w, cell_h);
+      scene.set(u_shadow_only, 0);
+      glDepthFunc(GL_LESS);
+      draw_casters(actor_closed);
+      if (reuse_studio) {
+        scene.set(u_shadow_only, 1);
+        glDepthFunc(GL_LEQUAL);
+        draw_shadow_receivers();
+      } else {
+        draw_studio();
+      }
+    }
+    glDepthFunc(GL_LESS);
+    glDisable(GL_SCISSOR_TEST);
+    return {};
+  }
+
+  // One readback of the tiles, then per view linear RGB at the camera's resolution.
+  Status read_tiles(std::span<const int> views, int columns, int cell_w, int cell_h,
+                    cv::Mat* out) {
+    const int width = std::min(static_cast<int>(views.size()), columns) * cell_w;
+    const int height = static_cast<int>((views.size() + columns - 1) / columns) * cell_h;
+    const gl::Framebuffer* fb = &*main_fb;
+    if (msaa > 1) {
+      FVV_TRY(main_fb->resolve_to(*resolve_fb));
+      fb = &*resolve_fb;
+    }
+    readback.create(height, width, CV_8UC4);
+    FVV_TRY(fb->read_pixels(0, {0, 0, width, height}, GL_RGBA, GL_UNSIGNED_BYTE,
+                            std::span(reinterpret_cast<std::byte*>(readback.data),
+                                      readback.total() * readback.elemSize())));
+    for (size_t k = 0; k < views.size(); ++k) {
+      const Camera& sc = super_set->camera(views[k]);
+      const int x0 = static_cast<int>(k % columns) * cell_w, y0 = static_cast<int>(k / columns) * cell_h;
+      cv::Mat rgb8, rgb;
+      cv::cvtColor(readback(cv::Rect(x0, y0, sc.width(), sc.height())), rgb8, cv::COLOR_RGBA2RGB);
+      rgb8.convertTo(rgb, CV_32FC3, 1.0 / 255.0);
+      if (supersample == 1) {
+        out[k] = std::move(rgb);
+      } else {
+        cv::resize(rgb, out[k], {cameras[views[k]].width(), cameras[views[k]].height()}, 0, 0,
+                   cv::INTER_AREA);
+      }
+    }
     return {};
   }
 };
@@ -310,10 +511,11 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   FVV_ASSIGN_OR_RETURN(m.context, gl::Context::create());
   m.cameras = rig.cameras;
   m.supersample = std::clamp(o.supersample, 1, 4);
+  m.msaa = std::max(o.msaa, 1);
+  m.reuse_studio = o.reuse_studio;
   FVV_ASSIGN_OR_RETURN(gl::CameraSet native, gl::CameraSet::create(m.cameras, 0.05, 50.0));
   m.native_set.emplace(std::move(native));
   std::vector<Camera> super;
-  int max_w = 0, max_h = 0;
   for (const Camera& c : m.cameras) {
     const double s = m.supersample;
     // Pixel centres: native pixel u covers supersampled [s u, s u + s - 1], centre s u + (s-1)/2.
@@ -322,8 +524,6 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
     FVV_ASSIGN_OR_RETURN(Camera sc, Camera::create(c.id(), c.width() * m.supersample,
                                                    c.height() * m.supersample, K, c.distortion(),
                                                    c.rotation(), c.translation()));
-    max_w = std::max(max_w, sc.width());
-    max_h = std::max(max_h, sc.height());
     super.push_back(std::move(sc));
   }
   FVV_ASSIGN_OR_RETURN(gl::CameraSet ss, gl::CameraSet::create(super, 0.05, 50.0));
@@ -337,7 +537,7 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   gl::SamplerOptions sampler;
   sampler.min_filter = GL_LINEAR_MIPMAP_LINEAR;
   sampler.wrap = GL_REPEAT;
-  FVV_ASSIGN_OR_RETURN(m.textures, gl::Texture2DArray::create(kTexW, kTexH, kLayers, GL_RGBA8, 6, sampler));
+  FVV_ASSIGN_OR_RETURN(m.textures, gl::Texture2DArray::create(kTexW, kTexH, kLayers, GL_SRGB8_ALPHA8, 6, sampler));
   const ActorLook look = ActorLook::from_seed(o.seed);
   const auto actor_tex = make_actor_textures(look, o.seed);
   auto upload = [&](int layer, const cv::Mat& rgb) -> Status {
@@ -372,6 +572,9 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
     m.scene.set(m.scene.uniform_location(("u_length" + i).c_str()), len[s]);
   }
   m.scene.set(m.scene.uniform_location("u_light"), m.light);
+  m.u_caster_box = m.scene.uniform_location("u_caster_box");
+  m.u_shadow_only = m.scene.uniform_location("u_shadow_only");
+
   m.scene.set(m.scene.uniform_location("u_shadow_texel"), 1.0f / kShadowSize);
 
   // Light: orthographic along -light, looking down at the volume.
@@ -393,9 +596,10 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
 
   // Studio geometry: floor, a ring of backdrop walls, the board and the white column.
   std::vector<uint32_t> idx;
-  // Tessellation: fine enough for per-vertex lens distortion (cells of 0.5 m on the floor, under
-  // 0.3 px of bending at 320x240), coarse enough not to cost more vertex work than the actor.
-  add_grid(&m.studio_vertices, &idx, {-6, -6, 0}, {12, 0, 0}, {0, 12, 0}, 24, 24, 12 / 2.0f,
+  // Tessellation: fine enough for per-vertex lens distortion (cells of 0.25 m on the floor, under
+  // 0.1 px of bending at 320x240) and for the shadow pass to re-shade little more than the
+  // shadow; the studio is rendered once per camera, so its vertex work hardly counts.
+  add_grid(&m.studio_vertices, &idx, {-6, -6, 0}, {12, 0, 0}, {0, 12, 0}, 48, 48, 12 / 2.0f,
            12 / 2.0f, kFloorLayer);
   const int walls = 16;
   const float wr = 5.5f, wh = 4.0f;
@@ -409,6 +613,17 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   add_grid(&m.studio_vertices, &idx, {-6, 6, wh}, {12, 0, 0}, {0, -12, 0}, 12, 12, 1.0f, 1.0f,
            kBoardBackLayer);
   m.studio_count = static_cast<uint32_t>(idx.size());
+  for (uint32_t t = 0; t + 2 < m.studio_count; t += 3) {
+    Eigen::Vector2f lo(1e9f, 1e9f), hi(-1e9f, -1e9f);
+    for (int k = 0; k < 3; ++k) {
+      const Vertex& v = m.studio_vertices[idx[t + k]];
+      const Eigen::Vector4f q = m.light_from_world * Eigen::Vector4f(v.p[0], v.p[1], v.p[2], 1.0f);
+      lo = lo.cwiseMin(q.head<2>());
+      hi = hi.cwiseMax(q.head<2>());
+    }
+    m.studio_triangle_box.emplace_back(lo.x(), lo.y(), hi.x(), hi.y());
+  }
+  m.studio_indices.assign(idx.begin(), idx.end());
   // Board: the printed face (z+) and a grey back, in the board frame. Pattern inner corners at
   // (i sq, j sq); the texture has a one-square white margin around the squares.
   {
@@ -463,6 +678,10 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   FVV_ASSIGN_OR_RETURN(m.studio_vao, gl::VertexArray::create());
   set_vertex_layout(m.studio_vao, m.studio_vbo);
   m.studio_vao.element_buffer(m.studio_ibo);
+  FVV_ASSIGN_OR_RETURN(m.patch_ibo, gl::Buffer::create(std::span<const uint32_t>(m.studio_indices)));
+  FVV_ASSIGN_OR_RETURN(m.patch_vao, gl::VertexArray::create());
+  set_vertex_layout(m.patch_vao, m.studio_vbo);
+  m.patch_vao.element_buffer(m.patch_ibo);
 
   gl::FramebufferOptions so;
   so.width = so.height = kShadowSize;
@@ -470,11 +689,6 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
   so.depth = gl::DepthFormat::kDepth32f;
   FVV_ASSIGN_OR_RETURN(gl::Framebuffer sfb, gl::Framebuffer::create(so));
   m.shadow_fb.emplace(std::move(sfb));
-  gl::FramebufferOptions mo;
-  mo.width = max_w;
-  mo.height = max_h;
-  FVV_ASSIGN_OR_RETURN(gl::Framebuffer mfb, gl::Framebuffer::create(mo));
-  m.main_fb.emplace(std::move(mfb));
   FVV_ASSIGN_OR_RETURN(gl::MeshRenderer mr, gl::MeshRenderer::create());
   m.mesh_renderer.emplace(std::move(mr));
   return r;
@@ -558,39 +772,58 @@ void StudioRenderer::show_board(const std::optional<BoardPose>& board) {
 }
 
 Result<cv::Mat> StudioRenderer::render(int camera) {
+  const int views[] = {camera};
+  std::vector<cv::Mat> out;
+  FVV_TRY(render_views(views, &out));
+  return std::move(out[0]);
+}
+
+Status StudioRenderer::render_all(std::vector<cv::Mat>* out) {
+  std::vector<int> views(impl_->cameras.size());
+  std::iota(views.begin(), views.end(), 0);
+  return render_views(views, out);
+}
+
+Status StudioRenderer::render_views(std::span<const int> views, std::vector<cv::Mat>* out) {
   Impl& m = *impl_;
-  if (camera < 0 || camera >= static_cast<int>(m.cameras.size())) {
-    return make_error(ErrorCode::kOutOfRange, "camera {} not in 0..{}", camera, m.cameras.size() - 1);
+  out->assign(views.size(), cv::Mat());
+  int cell_w = 1, cell_h = 1;
+  for (int v : views) {
+    if (v < 0 || v >= static_cast<int>(m.cameras.size())) {
+      return make_error(ErrorCode::kOutOfRange, "camera {} not in 0..{}", v, m.cameras.size() - 1);
+    }
+    cell_w = std::max(cell_w, m.super_set->camera(v).width());
+    cell_h = std::max(cell_h, m.super_set->camera(v).height());
   }
   FVV_TRY(m.render_shadow_map());
-  const Camera& sc = m.super_set->camera(camera);
-  m.main_fb->bind();
-  glViewport(0, 0, sc.width(), sc.height());
-  const float black[4] = {0, 0, 0, 1};
-  glClearNamedFramebufferfv(m.main_fb->id(), GL_COLOR, 0, black);
-  glClear(GL_DEPTH_BUFFER_BIT);
-  glEnable(GL_DEPTH_TEST);
-  glDepthFunc(GL_LESS);
-  glDisable(GL_CULL_FACE);
-  m.super_set->bind(camera, gl::CameraSet::kBinding);
-  m.textures.bind(0);
-  m.shadow_fb->color_texture(0).bind(1);
-  FVV_TRY(m.draw_scene(m.scene, true, m.actor_closed));
-  FVV_ASSIGN_OR_RETURN(cv::Mat rgba, m.main_fb->read_mat(0));
-  cv::Mat crop = rgba(cv::Rect(0, 0, sc.width(), sc.height()));
-  cv::Mat f;
-  crop.convertTo(f, CV_32FC4, 1.0 / 255.0);
-  cv::Mat rgb;
-  cv::cvtColor(f, rgb, cv::COLOR_RGBA2RGB);
-  cv::Mat out;
-  cv::resize(rgb, out, {m.cameras[camera].width(), m.cameras[camera].height()}, 0, 0, cv::INTER_AREA);
-  return out;
+  GLint max_w = 0, max_h = 0;
+  glGetIntegerv(GL_MAX_FRAMEBUFFER_WIDTH, &max_w);
+  glGetIntegerv(GL_MAX_FRAMEBUFFER_HEIGHT, &max_h);
+  const int n = static_cast<int>(views.size());
+  const int columns = std::clamp(std::min(4096, static_cast<int>(max_w)) / cell_w, 1, n);
+  const int per_batch = columns * std::max(1, std::min(4096, static_cast<int>(max_h)) / cell_h);
+  for (int first = 0; first < n; first += per_batch) {
+    const int count = std::min(per_batch, n - first);
+    const int width = std::min(count, columns) * cell_w;
+    const int height = ((count + columns - 1) / columns) * cell_h;
+    FVV_TRY(m.ensure_target(width, height));
+    FVV_TRY(m.render_tiles(views.subspan(first, count), columns, cell_w, cell_h, width, height));
+    FVV_TRY(m.read_tiles(views.subspan(first, count), columns, cell_w, cell_h,
+                         out->data() + first));
+  }
+  return {};
 }
 
 Status StudioRenderer::render_actor_silhouette(int camera, BitMask* out) {
   Impl& m = *impl_;
   if (!m.actor_gpu) return make_error(ErrorCode::kInvalidArgument, "no actor set");
   return m.mesh_renderer->render_silhouette(*m.actor_gpu, *m.native_set, camera, out);
+}
+
+Status StudioRenderer::render_actor_silhouettes(std::vector<BitMask>* out) {
+  Impl& m = *impl_;
+  if (!m.actor_gpu) return make_error(ErrorCode::kInvalidArgument, "no actor set");
+  return m.mesh_renderer->render_silhouettes(*m.actor_gpu, *m.native_set, out);
 }
 
 }  // namespace fvv::sim

@@ -2,7 +2,9 @@
 // floor, a backdrop cloth on a ring of walls), a key light from above with soft shadows (the
 // actor's contact shadow on the floor, section 3.1 of the paper), sky and bounce light, the
 // textured actor, and the calibration targets (chessboard, white reference column), seen through
-// each calibrated camera with its lens distortion, supersampled for anti-aliased edges.
+// each calibrated camera with its lens distortion, supersampled (or multisampled) for
+// anti-aliased edges. The empty studio is rendered once per camera and reused: each image starts
+// as a copy of it, then only the actor, the targets and the studio around their shadows are drawn.
 //
 // Threads: create and use on one thread, which owns the GL context.
 #pragma once
@@ -24,8 +26,17 @@
 namespace fvv::sim {
 
 struct RenderOptions {
-  int supersample = 2;  // rendered at this many times the camera resolution, then box-filtered
+  // Anti-aliasing: `msaa` coverage samples per pixel (1 = none; llvmpipe offers 4), and the image
+  // rendered at `supersample` times the camera resolution, then box-filtered (1-4). On llvmpipe
+  // 2x supersampling is both better (it also filters texture detail) and faster than 4x MSAA
+  // (docs/benchmarks.md); on a hardware GPU MSAA is nearly free.
+  int msaa = 1;
+  int supersample = 2;
   uint64_t seed = 1;    // textures and the actor's look
+  // Start every image from the cached empty studio (rendered once per camera) and shade again
+  // only the studio around the casters' shadows; false renders the whole studio every time
+  // (the reference the cached path is tested against).
+  bool reuse_studio = true;
 };
 
 // The body model's segment meshes as an actor for StudioRenderer::set_actor: every vertex's
@@ -63,8 +74,14 @@ class StudioRenderer {
   // Linear-light RGB (CV_32FC3, R G B, 1.0 = white paper under the key light) through camera i,
   // at the camera's resolution.
   Result<cv::Mat> render(int camera);
+  // The same for every camera ((*out)[i] is camera i's), or for `views`: all views into one
+  // framebuffer with a single readback, much faster than one render() per camera.
+  Status render_all(std::vector<cv::Mat>* out);
+  Status render_views(std::span<const int> views, std::vector<cv::Mat>* out);
   // The actor's silhouette in camera i (set where the actor covers the pixel centre).
   Status render_actor_silhouette(int camera, BitMask* out);
+  // The actor's silhouette in every camera at once (one readback): (*out)[i] is camera i's.
+  Status render_actor_silhouettes(std::vector<BitMask>* out);
 
   const char* gl_renderer() const;
 

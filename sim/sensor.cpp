@@ -1,6 +1,7 @@
 #include "sim/sensor.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 
@@ -71,20 +72,26 @@ Image expose(const cv::Mat& linear_rgb, const SensorResponse& response,
   // root of that; in DN this is sqrt(dn * 255 / full_well). Applied after the sRGB encoding, a
   // simplification that keeps the noise level plausible in shadows and highlights alike.
   const float dn_per_electron = static_cast<float>(255.0 / o.full_well_dn);
+  // The noise's standard deviation per table entry of the sRGB lookup.
+  std::array<float, 4097> sigma_lut;
+  for (size_t i = 0; i < sigma_lut.size(); ++i) {
+    sigma_lut[i] = std::sqrt(read * read + std::max(lut[i], 0.0f) * dn_per_electron);
+  }
+  const float vignetting = static_cast<float>(o.vignetting);
   for (int y = 0; y < h; ++y) {
     const float* src = linear_rgb.ptr<float>(y);
     uint8_t* dst = out.row(y);
+    const float dy2 = (y - cy) * (y - cy);
     for (int x = 0; x < w; ++x) {
-      const float r2 = ((x - cx) * (x - cx) + (y - cy) * (y - cy)) / rmax2;
-      const float vig = 1.0f - static_cast<float>(o.vignetting) * r2;
+      const float r2 = ((x - cx) * (x - cx) + dy2) / rmax2;
+      const float vig = 1.0f - vignetting * r2;
       auto sample = [&](int c) {
         const float lin = std::clamp(src[3 * x + c] * gain[c] * vig, 0.0f, 1.0f);
-        float dn = lut[static_cast<int>(lin * 4096.0f + 0.5f)];
+        const int i = static_cast<int>(lin * 4096.0f + 0.5f);
         // Shot noise grows with the signal, read noise does not.
-        const float sigma = std::sqrt(read * read + dn * dn_per_electron);
-        dn += sigma * gauss[k];
+        const float dn = lut[i] + sigma_lut[i] * gauss[k];
         k = (k + step) & mask;
-        return static_cast<uint8_t>(std::clamp(std::lround(dn), 0L, 255L));
+        return static_cast<uint8_t>(std::clamp(dn + 0.5f, 0.0f, 255.0f));
       };
       if (o.bayer) {
         dst[x] = sample(bayer_channel(PixelFormat::kBayerRggb8, x, y));

@@ -1,8 +1,13 @@
 #include "sim/session_writer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
 #include <random>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -23,6 +28,84 @@ namespace fs = std::filesystem;
 nlohmann::json mat_json(const Eigen::Matrix3d& R) {
   return {{R(0, 0), R(0, 1), R(0, 2)}, {R(1, 0), R(1, 1), R(1, 2)}, {R(2, 0), R(2, 1), R(2, 2)}};
 }
+
+// The second stage of the pipeline: exposes rendered images (sensor model) and appends them and
+// the true silhouettes to their frame logs on a worker thread, while the GL thread renders the
+// next camera. Bounded: push() waits while `capacity` jobs are queued. The first error stops
+// the worker; push() and finish() return it.
+class ExposeAndWrite {
+ public:
+  struct Job {
+    cv::Mat linear;  // shared with the background cache: read only
+    SensorResponse response;
+    uint64_t noise_seed = 0;
+    FrameRecordMeta meta;
+    FrameLogWriter* log = nullptr;
+    FrameLogWriter* mask_log = nullptr;  // with `mask`, or null
+    BitMask mask;
+  };
+
+  ExposeAndWrite(const SensorOptions& sensor, size_t capacity)
+      : sensor_(sensor), capacity_(capacity), thread_([this] { run(); }) {}
+  ~ExposeAndWrite() { (void)finish(); }
+
+  Status push(Job job) {
+    std::unique_lock lock(mutex_);
+    space_.wait(lock, [&] { return jobs_.size() < capacity_ || !status_.ok(); });
+    if (!status_.ok()) return status_;
+    jobs_.push_back(std::move(job));
+    ready_.notify_one();
+    return {};
+  }
+  // Waits for every queued job, stops the worker, returns the first error.
+  Status finish() {
+    {
+      std::lock_guard lock(mutex_);
+      done_ = true;
+      ready_.notify_one();
+    }
+    if (thread_.joinable()) thread_.join();
+    return status_;
+  }
+  double expose_seconds() const { return expose_s_; }
+
+ private:
+  void run() {
+    for (;;) {
+      Job job;
+      {
+        std::unique_lock lock(mutex_);
+        ready_.wait(lock, [&] { return !jobs_.empty() || done_; });
+        if (jobs_.empty()) return;
+        job = std::move(jobs_.front());
+        jobs_.pop_front();
+        space_.notify_one();
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      const Image img = expose(job.linear, job.response, sensor_, job.noise_seed);
+      expose_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      Status s = job.log->append(job.meta, img);
+      if (s.ok() && job.mask_log) s = job.mask_log->append(job.meta, job.mask);
+      if (!s.ok()) {
+        std::lock_guard lock(mutex_);
+        status_ = std::move(s);
+        jobs_.clear();
+        space_.notify_all();
+        return;
+      }
+    }
+  }
+
+  const SensorOptions sensor_;
+  const size_t capacity_;
+  std::mutex mutex_;
+  std::condition_variable ready_, space_;
+  std::deque<Job> jobs_;
+  bool done_ = false;
+  Status status_;
+  double expose_s_ = 0;  // worker thread only; read after finish()
+  std::thread thread_;   // last: starts after everything above exists
+};
 
 }  // namespace
 
@@ -68,12 +151,16 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
   }
 
   // The actor's model (shape) and mesh.
-  body::BodyModel model = body::BodyModel::generic();
+  int max_height = 0;
+  for (const Camera& cam : plan.rig.cameras) max_height = std::max(max_height, cam.height());
+  const double resolution =
+      o.actor_resolution > 0 ? o.actor_resolution : std::clamp(max_height / 400.0, 0.6, 1.0);
+  body::BodyModel model = body::BodyModel::generic({resolution});
   if (o.makehuman) model = o.makehuman->model();
   model.set_shape(plan.actor_shape);
   FVV_ASSIGN_OR_RETURN(std::unique_ptr<StudioRenderer> renderer,
                        StudioRenderer::create(plan.rig, to.board_cols, to.board_rows,
-                                              {o.supersample, to.seed}));
+                                              {o.msaa, o.supersample, to.seed}));
   std::vector<uint8_t> seg;
   std::vector<Eigen::Vector3f> local;
   std::vector<std::array<uint32_t, 3>> tris;
@@ -84,7 +171,7 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
   } else {
     // Texture coordinates come from the generic (unshaped) segment meshes, so the clothes keep
     // their proportions on any shape; the vertex order is the same.
-    ActorMesh mesh = body_model_actor_mesh(body::BodyModel::generic());
+    ActorMesh mesh = body_model_actor_mesh(body::BodyModel::generic({resolution}));
     seg = std::move(mesh.segment);
     local = std::move(mesh.local);
     tris = std::move(mesh.triangles);
@@ -137,19 +224,27 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
                     static_cast<int>(plan.poses.size());
   int done = 0;
   long images = 0;
-  double prof[3] = {0, 0, 0};
-  auto instant = [&](std::unique_ptr<FrameLogWriter> CamLogs::*which, bool with_mask) -> Status {
+  double prof[2] = {0, 0};  // render, silhouettes (the GL thread)
+  ExposeAndWrite sink(o.sensor, /*capacity=*/2 * static_cast<size_t>(n_cam));
+  std::vector<BitMask> masks;
+  std::vector<cv::Mat> rendered;
+  // `cache`: when not null, the rendered images of an unchanging scene, filled on first use.
+  auto instant = [&](std::unique_ptr<FrameLogWriter> CamLogs::*which, bool with_mask,
+                     std::vector<cv::Mat>* cache = nullptr) -> Status {
     const double t = trigger / to.fps;
+    std::vector<ExposeAndWrite::Job> jobs(n_cam);
+    auto t0 = std::chrono::steady_clock::now();
+    if (!cache || cache->empty()) {
+      FVV_TRY(renderer->render_all(&rendered));
+      if (cache) *cache = rendered;
+    }
+    prof[0] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     for (int c = 0; c < n_cam; ++c) {
-      auto t0 = std::chrono::steady_clock::now();
-      FVV_ASSIGN_OR_RETURN(cv::Mat linear, renderer->render(c));
-      auto t1 = std::chrono::steady_clock::now();
-      const Image img = expose(linear, response[c], o.sensor,
-                               to.seed * 1'000'003ULL + trigger * 131ULL + static_cast<uint64_t>(c));
-      auto t2 = std::chrono::steady_clock::now();
-      prof[0] += std::chrono::duration<double>(t1 - t0).count();
-      prof[1] += std::chrono::duration<double>(t2 - t1).count();
-      FrameRecordMeta meta;
+      ExposeAndWrite::Job& job = jobs[c];
+      job.linear = cache ? (*cache)[c] : rendered[c];
+      job.response = response[c];
+      job.noise_seed = to.seed * 1'000'003ULL + trigger * 131ULL + static_cast<uint64_t>(c);
+      FrameRecordMeta& meta = job.meta;
       meta.trigger_index = trigger;
       meta.device_timestamp_ns = static_cast<uint64_t>(device_offset[c] + static_cast<int64_t>(t * 1e9));
       const int64_t latency = static_cast<int64_t>(2e6 + 0.3e6 * std::abs(jitter(rng)));
@@ -157,23 +252,31 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
       meta.host_realtime_ns = real0 + static_cast<int64_t>(t * 1e9) + latency;
       meta.exposure_us = 8000.0 * response[c].exposure;
       meta.gain_db = 0;
-      FVV_TRY((logs[c].*which)->append(meta, img));
-      ++images;
-      if (with_mask) {
-        auto t3 = std::chrono::steady_clock::now();
-        BitMask mask(plan.rig.cameras[c].width(), plan.rig.cameras[c].height());
-        FVV_TRY(renderer->render_actor_silhouette(c, &mask));
-        prof[2] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t3).count();
-        FVV_TRY(logs[c].mask->append(meta, mask));
+      job.log = (logs[c].*which).get();
+      // Handed over at once: the sensor model runs while the next instant renders.
+      if (!with_mask) FVV_TRY(sink.push(std::move(job)));
+    }
+    if (with_mask) {
+      auto t3 = std::chrono::steady_clock::now();
+      FVV_TRY(renderer->render_actor_silhouettes(&masks));
+      prof[1] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t3).count();
+      for (int c = 0; c < n_cam; ++c) {
+        jobs[c].mask = std::move(masks[c]);
+        jobs[c].mask_log = logs[c].mask.get();
+        FVV_TRY(sink.push(std::move(jobs[c])));
       }
     }
+    images += n_cam;
     ++trigger;
     if (o.progress) o.progress(++done, total);
     return {};
   };
-  // The empty studio.
+  // The empty studio: nothing moves, so each camera renders once and only the noise differs.
   renderer->show_actor(false);
-  for (int k = 0; k < to.background_frames; ++k) FVV_TRY(instant(&CamLogs::background, false));
+  std::vector<cv::Mat> background_cache;
+  for (int k = 0; k < to.background_frames; ++k) {
+    FVV_TRY(instant(&CamLogs::background, false, &background_cache));
+  }
   // Calibration targets.
   nlohmann::ordered_json targets;
   targets["board"] = {{"cols", to.board_cols - 1}, {"rows", to.board_rows - 1},
@@ -214,6 +317,7 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
     truth.push_back(r);
     FVV_TRY(instant(&CamLogs::take, true));
   }
+  FVV_TRY(sink.finish());
   for (auto& l : logs) {
     FVV_TRY(l.take->close());
     FVV_TRY(l.background->close());
@@ -224,6 +328,7 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
   FVV_TRY(write_file_atomically(session.truth_folder() / "calibration_targets.json", targets.dump(2) + "\n"));
   nlohmann::ordered_json actor;
   actor["mesh"] = o.makehuman ? "makehuman" : "fvv-body-model";
+  if (!o.makehuman) actor["mesh_resolution"] = resolution;
   actor["motion"] = plan.motion_name;
   actor["joint_map"] = plan.joint_map;
   actor["init_frame"] = plan.init_frame;
@@ -246,14 +351,15 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
 
   SessionWriteSummary s;
   s.render_s = prof[0];
-  s.expose_s = prof[1];
-  s.silhouette_s = prof[2];
+  s.expose_s = sink.expose_seconds();
+  s.silhouette_s = prof[1];
   s.cameras = n_cam;
   s.take_frames = static_cast<int>(plan.poses.size());
   s.background_frames = to.background_frames;
   s.calibration_frames = static_cast<int>(plan.boards.size()) + 1;
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   s.images_per_second = images / std::max(s.seconds, 1e-9);
+  s.played_seconds = static_cast<double>(trigger) / to.fps;
   s.gl_renderer = renderer->gl_renderer();
   return s;
 }

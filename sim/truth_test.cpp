@@ -7,8 +7,13 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/atomic_file.h"
 #include "core/calibration_io.h"
 #include "core/frame_log.h"
+#include "core/image.h"
 #include "core/gl/gl_test_util.h"
 #include "core/poses_io.h"
 #include "core/session.h"
@@ -49,7 +54,6 @@ const SmallTake* small_take() {
   const fs::path folder = fs::temp_directory_path() / ("fvv_truth_test_" + std::to_string(getpid()));
   fs::remove_all(folder);
   SessionWriteOptions wo;
-  wo.supersample = 1;
   auto summary = write_session(*plan, folder, wo);
   if (!summary.ok()) {
     std::fprintf(stderr, "cannot render: %s\n", summary.error().message.c_str());
@@ -107,7 +111,11 @@ TEST(SimTruth, RenderedSilhouettesEqualProjectedMesh) {
   REQUIRE_TAKE(t);
   auto rig = read_calibration(t->folder / "calibration.json");
   ASSERT_TRUE(rig.ok());
-  body::BodyModel model = body::BodyModel::generic();
+  // The actor's mesh resolution is chosen from the image size and recorded in actor.json.
+  auto actor = read_file(t->folder / "truth" / "actor.json");
+  ASSERT_TRUE(actor.ok());
+  const double resolution = nlohmann::json::parse(*actor).at("mesh_resolution").get<double>();
+  body::BodyModel model = body::BodyModel::generic({resolution});
   model.set_shape(t->plan.actor_shape);
   for (const Camera& cam : rig->cameras) {
     auto masks = FrameLogReader::open(t->folder / "truth" / "masks" / (cam.id() + ".frames"));
@@ -125,6 +133,50 @@ TEST(SimTruth, RenderedSilhouettesEqualProjectedMesh) {
       EXPECT_GT(cmp.iou, 0.97) << cam.id() << " frame " << f;
       EXPECT_GT(cmp.reference_count, 100u);
     }
+  }
+}
+
+// Catches: background frames that do not show the studio the take shows (the silhouette stage
+// subtracts them): a camera response (exposure, white balance, vignetting) that changes between
+// the two, background frames rendered with other options or lighting, a take whose first frame
+// is not in the take log. Away from the actor and its shadow the two may differ only by noise.
+// (That the renderer's cached studio equals a full render is renderer_test.cpp's job.)
+TEST(SimTruth, BackgroundFramesShowTheTakesStudio) {
+  REQUIRE_TAKE(t);
+  auto session = Session::open(t->folder);
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  for (const auto& cam : session->info().cameras) {
+    auto bg = FrameLogReader::open(*session->log_path(cam.id, LogKind::kBackground));
+    auto take = FrameLogReader::open(*session->log_path(cam.id, LogKind::kTake));
+    auto masks = FrameLogReader::open(t->folder / "truth" / "masks" / (cam.id + ".frames"));
+    ASSERT_TRUE(bg.ok() && take.ok() && masks.ok());
+    auto b = (*bg)->read(0);
+    auto f = (*take)->read(0);
+    auto m = (*masks)->read_mask(0);
+    ASSERT_TRUE(b.ok() && f.ok() && m.ok());
+    // Pixels more than a quarter of the image width from the actor: clear of its shadow too.
+    cv::Mat actor(m->height(), m->width(), CV_8UC1);
+    for (int y = 0; y < m->height(); ++y) {
+      for (int x = 0; x < m->width(); ++x) actor.at<uint8_t>(y, x) = m->get(x, y) ? 0 : 255;
+    }
+    cv::Mat distance;
+    cv::distanceTransform(actor, distance, cv::DIST_L2, 3);
+    const cv::Mat bm = as_mat(*b), fm = as_mat(*f);
+    double sum = 0;
+    long count = 0;
+    for (int y = 0; y < bm.rows; ++y) {
+      for (int x = 0; x < bm.cols; ++x) {
+        if (distance.at<float>(y, x) < bm.cols / 4.0f) continue;
+        for (int c = 0; c < 3; ++c) {
+          sum += std::abs(int(bm.at<cv::Vec3b>(y, x)[c]) - int(fm.at<cv::Vec3b>(y, x)[c]));
+        }
+        count += 3;
+      }
+    }
+    ASSERT_GT(count, bm.total()) << cam.id;  // over a third of the pixels
+    std::printf("%s: mean |background - take| %.2f DN over %ld samples\n", cam.id.c_str(),
+                sum / count, count);
+    EXPECT_LT(sum / count, 3.0) << cam.id << ": mean |background - take| in DN away from the actor";
   }
 }
 

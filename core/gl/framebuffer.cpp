@@ -69,16 +69,25 @@ Result<Framebuffer> Framebuffer::create(const FramebufferOptions& options) {
   fb.height_ = options.height;
   fb.color_formats_ = options.color;
   fb.depth_format_ = options.depth;
+  fb.samples_ = options.samples;
   const SamplerOptions nearest{GL_NEAREST, GL_NEAREST, GL_CLAMP_TO_EDGE};
   for (ColorFormat format : options.color) {
-    FVV_ASSIGN_OR_RETURN(Texture2D t, Texture2D::create(options.width, options.height,
-                                                        gl_internal_format(format), 1, nearest));
-    fb.colors_.push_back(std::move(t));
+    if (options.samples > 1) {
+      FVV_ASSIGN_OR_RETURN(Renderbuffer b,
+                           Renderbuffer::create(options.width, options.height,
+                                                gl_internal_format(format), options.samples));
+      fb.color_buffers_.push_back(std::move(b));
+    } else {
+      FVV_ASSIGN_OR_RETURN(Texture2D t, Texture2D::create(options.width, options.height,
+                                                          gl_internal_format(format), 1, nearest));
+      fb.colors_.push_back(std::move(t));
+    }
   }
   if (options.depth != DepthFormat::kNone) {
     const GLenum format = options.depth == DepthFormat::kDepth24Stencil8 ? GL_DEPTH24_STENCIL8
                                                                          : GL_DEPTH_COMPONENT32F;
-    FVV_ASSIGN_OR_RETURN(fb.depth_, Renderbuffer::create(options.width, options.height, format));
+    FVV_ASSIGN_OR_RETURN(fb.depth_, Renderbuffer::create(options.width, options.height, format,
+                                                         options.samples));
   }
   if (options.color.empty() && options.depth == DepthFormat::kNone) {
     return make_error(ErrorCode::kInvalidArgument,
@@ -91,6 +100,11 @@ Result<Framebuffer> Framebuffer::create(const FramebufferOptions& options) {
   for (std::size_t i = 0; i < fb.colors_.size(); ++i) {
     const GLenum attachment = GL_COLOR_ATTACHMENT0 + static_cast<GLenum>(i);
     glNamedFramebufferTexture(id, attachment, fb.colors_[i].id(), 0);
+    draw_buffers.push_back(attachment);
+  }
+  for (std::size_t i = 0; i < fb.color_buffers_.size(); ++i) {
+    const GLenum attachment = GL_COLOR_ATTACHMENT0 + static_cast<GLenum>(i);
+    glNamedFramebufferRenderbuffer(id, attachment, GL_RENDERBUFFER, fb.color_buffers_[i].id());
     draw_buffers.push_back(attachment);
   }
   if (options.depth == DepthFormat::kDepth24Stencil8) {
@@ -123,7 +137,7 @@ ColorFormat Framebuffer::color_format(int attachment) const {
 }
 
 const Texture2D& Framebuffer::color_texture(int attachment) const {
-  FVV_CHECK(attachment >= 0 && attachment < color_count());
+  FVV_CHECK(attachment >= 0 && attachment < color_count() && samples_ == 1);
   return colors_[static_cast<std::size_t>(attachment)];
 }
 
@@ -135,6 +149,34 @@ void Framebuffer::bind() const {
 void Framebuffer::clear_color(int attachment, const Eigen::Vector4f& value) const {
   FVV_CHECK(attachment >= 0 && attachment < color_count());
   glClearNamedFramebufferfv(handle_.get(), GL_COLOR, attachment, value.data());
+}
+
+Status Framebuffer::resolve_to(const Framebuffer& target, int attachment,
+                               int target_attachment) const {
+  if (attachment < 0 || attachment >= color_count() || target_attachment < 0 ||
+      target_attachment >= target.color_count()) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "Framebuffer::resolve_to: attachment {} -> {} out of range ({} and {} "
+                      "attachments)",
+                      attachment, target_attachment, color_count(), target.color_count());
+  }
+  if (target.width_ != width_ || target.height_ != height_ ||
+      color_format(attachment) != target.color_format(target_attachment)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "Framebuffer::resolve_to: {}x{} format {} into {}x{} format {}", width_,
+                      height_, static_cast<int>(color_format(attachment)), target.width_,
+                      target.height_, static_cast<int>(target.color_format(target_attachment)));
+  }
+  glNamedFramebufferReadBuffer(handle_.get(), GL_COLOR_ATTACHMENT0 + attachment);
+  glNamedFramebufferDrawBuffer(target.id(), GL_COLOR_ATTACHMENT0 + target_attachment);
+  glBlitNamedFramebuffer(handle_.get(), target.id(), 0, 0, width_, height_, 0, 0, width_,
+                         height_, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+  // Restore drawing into every attachment of the target.
+  std::vector<GLenum> draw_buffers;
+  for (int i = 0; i < target.color_count(); ++i) draw_buffers.push_back(GL_COLOR_ATTACHMENT0 + i);
+  glNamedFramebufferDrawBuffers(target.id(), static_cast<GLsizei>(draw_buffers.size()),
+                                draw_buffers.data());
+  return check_gl_error("Framebuffer::resolve_to");
 }
 
 void Framebuffer::clear_depth_stencil(float depth, int stencil) const {
@@ -151,11 +193,23 @@ Status Framebuffer::check_attachment(int attachment, const char* what) const {
                       "Framebuffer::{}: no colour attachment {} (it has {})", what, attachment,
                       color_count());
   }
+  if (samples_ > 1) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "Framebuffer::{}: a {}-sample framebuffer cannot be read back; resolve_to() "
+                      "a single-sample one first",
+                      what, samples_);
+  }
   return {};
 }
 
 Status Framebuffer::read_pixels(int attachment, const PixelBox& box, GLenum format, GLenum type,
                                 std::span<std::byte> out) const {
+  if (samples_ > 1) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "Framebuffer::read_pixels: a {}-sample framebuffer cannot be read back; "
+                      "resolve_to() a single-sample one first",
+                      samples_);
+  }
   if (box.x0 < 0 || box.y0 < 0 || box.x1 > width_ || box.y1 > height_ || box.x0 > box.x1 ||
       box.y0 > box.y1) {
     return make_error(ErrorCode::kInvalidArgument,

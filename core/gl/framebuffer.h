@@ -40,6 +40,11 @@ struct FramebufferOptions {
   // can sample); at most 8, possibly none (depth/stencil only).
   std::vector<ColorFormat> color = {ColorFormat::kRgba8};
   DepthFormat depth = DepthFormat::kDepth24Stencil8;  // a Renderbuffer
+  // Samples per pixel. Above 1 (MSAA: coverage and depth per sample, the fragment shader once
+  // per pixel and triangle) the colour attachments are multisample renderbuffers, not textures:
+  // color_texture() and the readbacks are not available; resolve_to() a single-sample
+  // framebuffer of the same size first.
+  int samples = 1;
 };
 
 class Framebuffer {
@@ -53,10 +58,12 @@ class Framebuffer {
   GLuint id() const { return handle_.get(); }
   int width() const { return width_; }
   int height() const { return height_; }
-  int color_count() const { return static_cast<int>(colors_.size()); }
+  int color_count() const { return static_cast<int>(color_formats_.size()); }
   ColorFormat color_format(int attachment) const;
   DepthFormat depth_format() const { return depth_format_; }
-  // The texture behind colour attachment i (0 <= i < color_count(); a bug otherwise: aborts).
+  int samples() const { return samples_; }
+  // The texture behind colour attachment i (0 <= i < color_count() and samples() == 1; a bug
+  // otherwise: aborts).
   const Texture2D& color_texture(int attachment) const;
 
   // Binds as GL_FRAMEBUFFER (draw and read), draws into every colour attachment, and sets the
@@ -67,6 +74,11 @@ class Framebuffer {
   void clear_color(int attachment, const Eigen::Vector4f& value) const;
   // Depth to `depth` (window depth in [0, 1]) and stencil to `stencil`; only what exists.
   void clear_depth_stencil(float depth = 1.0f, int stencil = 0) const;
+
+  // Averages the samples of colour attachment `attachment` into attachment `target_attachment`
+  // of `target` (glBlitNamedFramebuffer). kInvalidArgument unless both exist, the sizes are
+  // equal and the formats match.
+  Status resolve_to(const Framebuffer& target, int attachment = 0, int target_attachment = 0) const;
 
   // Readback of whole attachments (glReadPixels, waits for rendering). The size is always the
   // framebuffer's; errors are kInvalidArgument for a wrong attachment index or format.
@@ -97,8 +109,10 @@ class Framebuffer {
   detail::Handle<detail::FramebufferDeleter> handle_;
   int width_ = 0;
   int height_ = 0;
-  std::vector<Texture2D> colors_;
+  std::vector<Texture2D> colors_;           // samples_ == 1
+  std::vector<Renderbuffer> color_buffers_;  // samples_ > 1
   std::vector<ColorFormat> color_formats_;
+  int samples_ = 1;
   Renderbuffer depth_;
   DepthFormat depth_format_ = DepthFormat::kNone;
   mutable std::vector<std::uint8_t> scratch_;  // readback staging for the masks

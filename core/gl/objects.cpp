@@ -248,9 +248,17 @@ void Texture2DArray::generate_mipmaps() { glGenerateTextureMipmap(handle_.get())
 
 // --- Renderbuffer ---------------------------------------------------------------------------
 
-Result<Renderbuffer> Renderbuffer::create(int width, int height, GLenum internal_format) {
+Result<Renderbuffer> Renderbuffer::create(int width, int height, GLenum internal_format,
+                                          int samples) {
   FVV_TRY(check_size("Renderbuffer::create", width, height, GL_MAX_RENDERBUFFER_SIZE));
   FVV_TRY(check_gl_error("an earlier GL call left an error (found before Renderbuffer::create)"));
+  GLint max_samples = 1;
+  glGetIntegerv(GL_MAX_SAMPLES, &max_samples);
+  if (samples < 1 || samples > max_samples) {
+    return make_error(ErrorCode::kUnsupported,
+                      "Renderbuffer::create: {} samples, the driver allows 1..{}", samples,
+                      max_samples);
+  }
   GLuint id = 0;
   glCreateRenderbuffers(1, &id);
   Renderbuffer r;
@@ -258,9 +266,14 @@ Result<Renderbuffer> Renderbuffer::create(int width, int height, GLenum internal
   r.width_ = width;
   r.height_ = height;
   r.internal_format_ = internal_format;
-  glNamedRenderbufferStorage(id, internal_format, width, height);
-  FVV_TRY(check_gl_error(
-      fmt::format("Renderbuffer::create({}x{}, format {:#x})", width, height, internal_format)));
+  r.samples_ = samples;
+  if (samples > 1) {
+    glNamedRenderbufferStorageMultisample(id, samples, internal_format, width, height);
+  } else {
+    glNamedRenderbufferStorage(id, internal_format, width, height);
+  }
+  FVV_TRY(check_gl_error(fmt::format("Renderbuffer::create({}x{}, format {:#x}, {} samples)",
+                                     width, height, internal_format, samples)));
   return r;
 }
 

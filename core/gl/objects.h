@@ -220,19 +220,23 @@ class Texture2DArray {
 class Renderbuffer {
  public:
   // kInvalidArgument for a size outside 1..GL_MAX_RENDERBUFFER_SIZE, kNoSpace on
-  // GL_OUT_OF_MEMORY.
-  static Result<Renderbuffer> create(int width, int height, GLenum internal_format);
+  // GL_OUT_OF_MEMORY. `samples` > 1 makes a multisample renderbuffer (kUnsupported above
+  // GL_MAX_SAMPLES).
+  static Result<Renderbuffer> create(int width, int height, GLenum internal_format,
+                                     int samples = 1);
   Renderbuffer() = default;
   GLuint id() const { return handle_.get(); }
   int width() const { return width_; }
   int height() const { return height_; }
   GLenum internal_format() const { return internal_format_; }
+  int samples() const { return samples_; }
 
  private:
   detail::Handle<detail::RenderbufferDeleter> handle_;
   int width_ = 0;
   int height_ = 0;
   GLenum internal_format_ = 0;
+  int samples_ = 1;
 };
 
 // A query object: GL_TIME_ELAPSED (GPU time, ns), GL_SAMPLES_PASSED (fragments that passed the

@@ -311,6 +311,66 @@ void main() { if (gl_FragCoord.x > 10.0) discard; mask = 1.0; }
   EXPECT_TRUE(timer->result().ok());
 }
 
+// Catches: a multisample framebuffer that is not multisampled (hard edges after the resolve),
+// a resolve that shifts or flips the image, or a readback of the multisample buffer itself
+// (undefined in GL) that is not refused. A half-plane x < 4.5 + 0.25 y is drawn: pixels fully
+// inside read 255, fully outside 0, and the pixels the edge crosses a fraction in between.
+TEST_F(ObjectsTest, MultisampleFramebufferResolvesToPartialCoverage) {
+  FramebufferOptions o{16, 8, {ColorFormat::kR8}, DepthFormat::kDepth32f};
+  o.samples = 4;
+  auto msaa = Framebuffer::create(o);
+  ASSERT_TRUE(msaa.ok()) << msaa.error().message;
+  EXPECT_EQ(msaa->samples(), 4);
+  auto single = Framebuffer::create({16, 8, {ColorFormat::kR8}, DepthFormat::kNone});
+  ASSERT_TRUE(single.ok());
+  const std::string vertex = R"glsl(#version 450 core
+void main() {
+  // Window x = 4.5 + 0.25 y on the right edge: a quad from x = -1 to that line.
+  const vec2 p[4] = vec2[](vec2(0.0, 0.0), vec2(4.5, 0.0), vec2(0.0, 8.0), vec2(6.5, 8.0));
+  vec2 w = p[gl_VertexID];
+  gl_Position = vec4(w.x / 8.0 - 1.0, w.y / 4.0 - 1.0, 0.0, 1.0);
+}
+)glsl";
+  const std::string fragment = R"glsl(#version 450 core
+layout(location = 0) out float mask;
+void main() { mask = 1.0; }
+)glsl";
+  auto program = Program::create("edge", vertex, fragment);
+  ASSERT_TRUE(program.ok()) << program.error().message;
+  auto vao = VertexArray::create();
+  msaa->bind();
+  msaa->clear_color(0, Eigen::Vector4f::Zero());
+  vao->bind();
+  program->use();
+  glDisable(GL_DEPTH_TEST);
+  glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
+  auto refused = msaa->read_mono8(0);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.error().message.find("resolve_to"), std::string::npos);
+  ASSERT_TRUE(msaa->resolve_to(*single).ok());
+  auto img = single->read_mono8(0);
+  ASSERT_TRUE(img.ok()) << img.error().message;
+  int partial = 0;
+  for (int y = 0; y < 8; ++y) {
+    const double edge = 4.5 + 0.25 * (y + 0.5);
+    for (int x = 0; x < 16; ++x) {
+      const uint8_t v = img->row(y)[x];
+      if (x + 1 <= edge - 0.01) {
+        EXPECT_EQ(v, 255) << x << "," << y;
+      } else if (x >= edge + 0.01) {
+        EXPECT_EQ(v, 0) << x << "," << y;
+      } else if (v > 0 && v < 255) {
+        ++partial;
+      }
+    }
+  }
+  EXPECT_GE(partial, 6);  // nearly every row's edge pixel is partly covered
+  // A size or format mismatch is an error, not a silent partial copy.
+  auto small = Framebuffer::create({8, 8, {ColorFormat::kR8}, DepthFormat::kNone});
+  ASSERT_TRUE(small.ok());
+  EXPECT_FALSE(msaa->resolve_to(*small).ok());
+}
+
 // Catches: framebuffer creation that accepts impossible sizes instead of reporting them.
 TEST_F(ObjectsTest, FramebufferAndTextureSizesAreChecked) {
   auto zero = Framebuffer::create({0, 10});
