@@ -63,6 +63,8 @@ set(FVV_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Public te
 
 add_subdirectory(core)
 add_subdirectory(sim)
+add_subdirectory(trigger)
+add_subdirectory(daemon)
 add_subdirectory(processor)
 if(FVV_BUILD_TESTS)
   add_subdirectory(tests)

@@ -15,7 +15,8 @@ endif()
 file(GLOB FVV_PY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.py)
 foreach(py ${FVV_PY_TESTS})
   get_filename_component(name ${py} NAME_WE)
-  add_test(NAME py.${name} COMMAND python3 ${py} --fvv $<TARGET_FILE:fvv> --data ${FVV_SHARED_DATA})
+  add_test(NAME py.${name} COMMAND python3 ${py} --fvv $<TARGET_FILE:fvv>
+           --captured $<TARGET_FILE:fvv-captured> --data ${FVV_SHARED_DATA})
   set_tests_properties(py.${name} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 endforeach()
 

@@ -37,6 +37,7 @@ def check(glb, expect_animation):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured", help="fvv-captured (not used here)")
     ap.add_argument("--data", required=False)
     args = ap.parse_args()
     if shutil.which("node") is None:

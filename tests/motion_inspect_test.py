@@ -311,6 +311,7 @@ def check_cli(fvv, tmp):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured", help="fvv-captured (not used here)")
     ap.add_argument("--data", required=True)
     args = ap.parse_args()
 

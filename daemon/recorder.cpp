@@ -1,0 +1,174 @@
+#include "daemon/recorder.h"
+
+#include <chrono>
+#include <condition_variable>
+#include <cstring>
+#include <deque>
+#include <mutex>
+#include <thread>
+
+#include "core/log.h"
+
+namespace fvv::daemon {
+
+struct Recorder::Impl {
+  struct Buffer {
+    std::vector<std::uint8_t> data;
+    int camera = 0;
+    FrameRecordMeta meta;
+  };
+  std::vector<std::unique_ptr<FrameLogWriter>> logs;
+  std::vector<FrameLogHeader> headers;
+  std::vector<Buffer> buffers;
+  std::vector<std::size_t> free_list;
+  std::deque<std::size_t> queue;
+  mutable std::mutex mutex;
+  std::condition_variable ready;
+  bool done = false, finished = false;
+  Status status, finish_status;
+  RecorderStats stats;
+  std::chrono::steady_clock::time_point last_drop_report{};
+  std::uint64_t drops_since_report = 0;
+  std::thread writer;
+
+  void run() {
+    for (;;) {
+      std::size_t b = 0;
+      {
+        std::unique_lock lock(mutex);
+        ready.wait(lock, [&] { return !queue.empty() || done; });
+        if (queue.empty()) return;
+        b = queue.front();
+        queue.pop_front();
+        stats.queued = queue.size();
+      }
+      Buffer& buf = buffers[b];
+      const std::size_t bytes = headers[buf.camera].frame_bytes();
+      Status s = status.ok() ? logs[buf.camera]->append(buf.meta, std::span(buf.data.data(), bytes))
+                             : status;
+      std::lock_guard lock(mutex);
+      RecorderCameraStats& cs = stats.cameras[buf.camera];
+      if (s.ok()) {
+        ++cs.frames;
+        cs.bytes += bytes;
+        cs.trigger_indices.push_back(buf.meta.trigger_index);
+      } else {
+        ++cs.dropped;
+        if (status.ok()) {
+          status = s;
+          spdlog::error("recorder: writing camera '{}' failed, recording stops: {}", cs.id,
+                        s.error().message);
+        }
+      }
+      free_list.push_back(b);
+    }
+  }
+};
+
+Recorder::Recorder() : impl_(std::make_unique<Impl>()) {}
+
+Recorder::~Recorder() { (void)finish(); }
+
+Result<std::unique_ptr<Recorder>> Recorder::create(const Session& session,
+                                                   const std::vector<FrameLogHeader>& cameras,
+                                                   const RecorderOptions& o) {
+  std::unique_ptr<Recorder> r(new Recorder());
+  Impl& m = *r->impl_;
+  std::size_t largest = 0;
+  for (const FrameLogHeader& h : cameras) largest = std::max(largest, h.frame_bytes());
+  const std::size_t count = largest == 0 ? 0 : o.pool_bytes / largest;
+  if (cameras.empty() || count < 2 * cameras.size()) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "recording.buffer_pool_mb: {} MiB holds {} frames of {} bytes; at least 2 "
+                      "per camera ({}) are needed",
+                      o.pool_bytes >> 20, count, largest, 2 * cameras.size());
+  }
+  FrameLogWriterOptions wo;
+  wo.buffer_bytes = o.write_buffer_bytes;
+  wo.direct_io = o.o_direct;
+  for (const FrameLogHeader& h : cameras) {
+    FVV_ASSIGN_OR_RETURN(auto log, session.create_log(h.camera_id, LogKind::kTake, wo));
+    m.logs.push_back(std::move(log));
+    m.headers.push_back(h);
+    RecorderCameraStats cs;
+    cs.id = h.camera_id;
+    m.stats.cameras.push_back(std::move(cs));
+  }
+  m.buffers.resize(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    m.buffers[i].data.resize(largest);
+    m.free_list.push_back(count - 1 - i);
+  }
+  m.stats.buffers = count;
+  m.writer = std::thread([&m] { m.run(); });
+  return r;
+}
+
+void Recorder::submit(int camera, const FrameRecordMeta& meta, std::span<const std::uint8_t> pixels) {
+  Impl& m = *impl_;
+  std::unique_lock lock(m.mutex);
+  if (camera < 0 || camera >= static_cast<int>(m.logs.size())) return;
+  RecorderCameraStats& cs = m.stats.cameras[camera];
+  if (m.free_list.empty() || !m.status.ok() || m.done ||
+      pixels.size() != m.headers[camera].frame_bytes()) {
+    ++cs.dropped;
+    ++m.drops_since_report;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - m.last_drop_report > std::chrono::seconds(1)) {
+      spdlog::warn("recorder: DROPPING FRAMES: {} in the last second (camera '{}' at trigger {}): {}",
+                   m.drops_since_report, cs.id, meta.trigger_index,
+                   !m.status.ok() ? "the recording stopped after a write error"
+                   : pixels.size() != m.headers[camera].frame_bytes()
+                       ? "the frame has the wrong size"
+                       : "the disk is not keeping up and the buffer pool is full");
+      m.last_drop_report = now;
+      m.drops_since_report = 0;
+    }
+    return;
+  }
+  const std::size_t b = m.free_list.back();
+  m.free_list.pop_back();
+  lock.unlock();
+  // The copy happens outside the lock: the buffer belongs to this thread until it is queued.
+  Impl::Buffer& buf = m.buffers[b];
+  std::memcpy(buf.data.data(), pixels.data(), pixels.size());
+  buf.camera = camera;
+  buf.meta = meta;
+  lock.lock();
+  m.queue.push_back(b);
+  m.stats.queued = m.queue.size();
+  m.stats.max_queued = std::max(m.stats.max_queued, m.queue.size());
+  m.ready.notify_one();
+}
+
+Status Recorder::status() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->status;
+}
+
+Status Recorder::finish() {
+  Impl& m = *impl_;
+  {
+    std::lock_guard lock(m.mutex);
+    if (m.finished) return m.finish_status;
+    m.done = true;
+    m.ready.notify_one();
+  }
+  if (m.writer.joinable()) m.writer.join();
+  Status first = m.status;
+  for (auto& log : m.logs) {
+    Status s = log->close();
+    if (first.ok() && !s.ok()) first = s;
+  }
+  std::lock_guard lock(m.mutex);
+  m.finished = true;
+  m.finish_status = first;
+  return first;
+}
+
+RecorderStats Recorder::stats() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->stats;
+}
+
+}  // namespace fvv::daemon

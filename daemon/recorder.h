@@ -1,0 +1,69 @@
+// The recorder: frames from the camera threads into the session's frame logs, without ever
+// blocking a camera thread. Each submitted frame is copied into a buffer of a bounded pool
+// (sized from the config) and queued; one writer thread appends the frames to their logs, which
+// gather them into large (optionally O_DIRECT, block-aligned) writes. When the pool is empty
+// because the disk cannot keep up, the frame is dropped, counted per camera and reported
+// loudly, and recording goes on. A write error (a full disk) stops the writer: status() returns
+// it, later frames are counted as dropped, and every frame written before it stays readable.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/frame_log.h"
+#include "core/result.h"
+#include "core/session.h"
+
+namespace fvv::daemon {
+
+struct RecorderOptions {
+  std::size_t pool_bytes = 256u << 20;         // all frame buffers together
+  bool o_direct = false;                       // frame logs opened with O_DIRECT
+  std::size_t write_buffer_bytes = 4u << 20;   // per log: bytes gathered into one write
+};
+
+struct RecorderCameraStats {
+  std::string id;
+  std::uint64_t frames = 0;   // appended to the log
+  std::uint64_t dropped = 0;  // lost: no free buffer, or after a write error
+  std::uint64_t bytes = 0;    // payload bytes appended
+  std::vector<std::uint64_t> trigger_indices;  // of the frames appended, in order
+};
+
+struct RecorderStats {
+  std::vector<RecorderCameraStats> cameras;
+  std::size_t queued = 0;       // frames waiting for the writer now
+  std::size_t max_queued = 0;   // the most that ever waited
+  std::size_t buffers = 0;      // frame buffers in the pool
+};
+
+class Recorder {
+ public:
+  // One take log per entry of `cameras` (their headers give id, format and size) in `session`.
+  // kInvalidArgument when the pool cannot hold two frames per camera.
+  static Result<std::unique_ptr<Recorder>> create(const Session& session,
+                                                  const std::vector<FrameLogHeader>& cameras,
+                                                  const RecorderOptions& options);
+  ~Recorder();
+
+  // From a camera thread: copies the frame (exactly its header's frame_bytes()) into a free
+  // buffer and queues it, or counts a drop. Never waits for the disk.
+  void submit(int camera, const FrameRecordMeta& meta, std::span<const std::uint8_t> pixels);
+
+  // The first write error (kNoSpace for a full disk), or OK.
+  Status status() const;
+  // Writes everything queued, closes the logs (index and footer), stops the writer. Returns the
+  // first error. Idempotent.
+  Status finish();
+  RecorderStats stats() const;
+
+ private:
+  Recorder();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fvv::daemon

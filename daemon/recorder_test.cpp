@@ -1,0 +1,137 @@
+// The recorder and the sim camera together: what fvv-captured records is what the cameras saw.
+#include "daemon/recorder.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
+
+#include "core/test_temp_dir.h"
+#include "daemon/camera.h"
+#include "trigger/trigger.h"
+
+namespace fvv::daemon {
+namespace {
+
+Result<Session> make_session(const std::filesystem::path& folder, const std::vector<std::string>& ids,
+                             int w, int h) {
+  SessionInfo info;
+  info.id = folder.filename().string();
+  info.rig = "test";
+  SessionHost host{"host0", ids};
+  info.hosts.push_back(host);
+  for (const auto& id : ids) {
+    info.cameras.push_back({id, "SIM-" + id, "sim", w, h, PixelFormat::kMono8, 200.0});
+    info.counts.cameras[id] = {0, 0};
+  }
+  info.trigger = {"sim", "", 200.0};
+  return Session::create(folder, info);
+}
+
+// Catches: frames written under the wrong camera or pulse index, lost or duplicated frames when
+// two camera threads submit at once, pixels corrupted on the way through the buffer pool (each
+// frame's burnt-in pulse index must read back), and logs that are not closed properly.
+TEST(Recorder, RecordsEveryPulseOfTwoSimCameras) {
+  testing::TempDir dir("fvv_recorder");
+  auto session = make_session(dir.path() / "take1", {"cam0", "cam1"}, 320, 240);
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  trigger::TriggerOptions to;
+  to.rate_hz = 200;
+  auto trig = trigger::create_trigger("sim", to);
+  ASSERT_TRUE(trig.ok());
+  std::vector<std::unique_ptr<Camera>> cams;
+  std::vector<FrameLogHeader> headers;
+  for (const char* id : {"cam0", "cam1"}) {
+    DaemonConfig::Camera c;
+    c.id = id;
+    c.width = 320;
+    c.height = 240;
+    c.fps = 200;
+    auto cam = create_camera(c, trig->get());
+    ASSERT_TRUE(cam.ok()) << cam.error().message;
+    cams.push_back(std::move(*cam));
+    headers.push_back({id, FrameFormat::kMono8, 320, 240});
+  }
+  RecorderOptions ro;
+  ro.pool_bytes = 16u << 20;
+  auto rec = Recorder::create(*session, headers, ro);
+  ASSERT_TRUE(rec.ok()) << rec.error().message;
+  for (int i = 0; i < 2; ++i) {
+    Recorder* r = rec->get();
+    ASSERT_TRUE(cams[i]->start([r, i](const FrameRecordMeta& m, std::span<const std::uint8_t> px) {
+      r->submit(i, m, px);
+    }).ok());
+  }
+  ASSERT_TRUE((*trig)->start().ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  (*trig)->stop();
+  for (auto& c : cams) c->stop();
+  ASSERT_TRUE((*rec)->finish().ok());
+  const RecorderStats stats = (*rec)->stats();
+  const std::uint64_t pulses = (*trig)->stats().pulses;
+  ASSERT_GE(pulses, 150u);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(stats.cameras[i].dropped, 0u);
+    EXPECT_EQ(stats.cameras[i].frames, pulses) << headers[i].camera_id;
+    auto log = FrameLogReader::open(*session->log_path(headers[i].camera_id, LogKind::kTake));
+    ASSERT_TRUE(log.ok()) << log.error().message;
+    EXPECT_FALSE((*log)->report().index_rebuilt);
+    ASSERT_EQ((*log)->frame_count(), pulses);
+    for (std::size_t f = 0; f < (*log)->frame_count(); ++f) {
+      auto bytes = (*log)->read_bytes(f);
+      ASSERT_TRUE(bytes.ok());
+      EXPECT_EQ((*log)->meta(f).trigger_index, f);
+      EXPECT_EQ(read_burnt_in_index(*bytes, 320, 1), static_cast<std::int64_t>(f));
+    }
+  }
+}
+
+// Catches: a recorder that blocks the camera thread when the disk is slow (submit must return
+// at once), or that loses frames without counting them: with a pool of only 4 buffers and a
+// burst of 2,000 frames from one thread, frames written + frames dropped = frames submitted,
+// drops are counted, and every written frame is intact and in order.
+TEST(Recorder, APoolThatRunsOutCountsEveryDrop) {
+  testing::TempDir dir("fvv_recorder");
+  auto session = make_session(dir.path() / "burst", {"cam0"}, 640, 480);
+  ASSERT_TRUE(session.ok());
+  RecorderOptions ro;
+  ro.pool_bytes = 4 * 640 * 480;
+  auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 640, 480}}, ro);
+  ASSERT_TRUE(rec.ok()) << rec.error().message;
+  std::vector<std::uint8_t> frame(640 * 480);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (std::uint64_t k = 0; k < 2000; ++k) {
+    frame[0] = static_cast<std::uint8_t>(k);
+    FrameRecordMeta m;
+    m.trigger_index = k;
+    (*rec)->submit(0, m, frame);
+  }
+  const double submit_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE((*rec)->finish().ok());
+  const auto s = (*rec)->stats().cameras[0];
+  EXPECT_EQ(s.frames + s.dropped, 2000u);
+  EXPECT_GT(s.dropped, 0u);
+  EXPECT_LT(submit_s, 5.0);  // not a timing assertion: a blocked submit would take far longer
+  auto log = FrameLogReader::open(*session->log_path("cam0", LogKind::kTake));
+  ASSERT_TRUE(log.ok());
+  ASSERT_EQ((*log)->frame_count(), s.frames);
+  std::uint64_t last = 0;
+  for (std::size_t f = 0; f < (*log)->frame_count(); ++f) {
+    const std::uint64_t k = (*log)->meta(f).trigger_index;
+    if (f > 0) {
+      EXPECT_GT(k, last);
+    }
+    last = k;
+    auto bytes = (*log)->read_bytes(f);
+    ASSERT_TRUE(bytes.ok());
+    EXPECT_EQ((*bytes)[0], static_cast<std::uint8_t>(k));
+  }
+  // Too small a pool is refused up front.
+  ro.pool_bytes = 640 * 480;
+  auto tiny = Recorder::create(*session, {{"cam1", FrameFormat::kMono8, 640, 480}}, ro);
+  ASSERT_FALSE(tiny.ok());
+  EXPECT_NE(tiny.error().message.find("buffer_pool_mb"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace fvv::daemon

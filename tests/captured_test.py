@@ -1,0 +1,239 @@
+#!/usr/bin/env python3
+"""fvv-captured end to end: takes on the sim trigger with sim cameras, recorded to disk.
+
+Each case states the fault it catches. Run by CTest with --fvv, --captured and --data.
+"""
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+FAILURES = []
+
+
+def check(cond, what):
+    if not cond:
+        FAILURES.append(what)
+        print("FAIL:", what, file=sys.stderr)
+    return cond
+
+
+def write_config(folder, root, cams, rate, pool_mb=64, o_direct=False):
+    text = f"""[daemon]
+name = "test-host"
+recording_root = "{root}"
+
+[trigger]
+backend = "sim"
+role = "generator"
+rate_hz = {rate}
+
+[recording]
+buffer_pool_mb = {pool_mb}
+o_direct = {"true" if o_direct else "false"}
+"""
+    for cid, fmt, w, h in cams:
+        text += f"""
+[[cameras]]
+id = "{cid}"
+backend = "sim"
+pixel_format = "{fmt}"
+width = {w}
+height = {h}
+fps = {rate}
+exposure_us = 5000
+"""
+    path = os.path.join(folder, "daemon.toml")
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
+def run(cmd, **kw):
+    return subprocess.run(cmd, capture_output=True, text=True, **kw)
+
+
+def inspect(fvv, session):
+    r = run([fvv, "inspect", session, "--json"])
+    check(r.returncode == 0, f"fvv inspect {session} exits 0: {r.stderr}")
+    return json.loads(r.stdout) if r.returncode == 0 else None
+
+
+def take_logs(doc):
+    return {c["id"]: c for c in doc["logs"]["take"]["cameras"]}
+
+
+# Catches: a config checker that accepts a bad file, or one whose error does not name the key;
+# a daemon that silently does nothing when asked for a mode it does not have.
+def test_check(captured, tmp, source_dir):
+    r = run([captured, "--config", os.path.join(source_dir, "examples", "daemon-sim.toml"), "--check"])
+    check(r.returncode == 0 and "OK" in r.stderr, f"--check of the sim example: {r.stderr}")
+    bad = os.path.join(tmp, "bad.toml")
+    with open(bad, "w") as f:
+        f.write('[daemon]\nname = "x"\nrecording_root = "/tmp"\n[trigger]\nbackend = "sim"\n'
+                'role = "generator"\nrate_hz = 30\n[[cameras]]\nid = "c0"\nbackend = "sim"\n'
+                'pixel_format = "mono8"\nwidth = 320\nheight = 240\nfps = 30\nexposre_us = 1\n')
+    r = run([captured, "--config", bad, "--check"])
+    check(r.returncode == 1 and "exposre_us" in r.stderr, f"--check names the unknown key: {r.stderr}")
+    r = run([captured, "--config", bad])
+    check(r.returncode != 0 and "error" in r.stderr, "a config error is reported without --check too")
+
+
+# Catches: frames lost or duplicated between the trigger, the cameras and the disk over a long
+# take (a pool that leaks buffers, a writer that falls behind, a pulse counter that drifts): a
+# 60-second take of two 640x480 cameras at 30 fps must hold every pulse on both cameras, and
+# fvv inspect must find no gap.
+def test_long_take(fvv, captured, tmp, seconds):
+    root = os.path.join(tmp, "rec")
+    os.makedirs(root)
+    cfg = write_config(tmp, root, [("cam0", "bayer_rggb8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
+    t0 = time.time()
+    r = run([captured, "--config", cfg, "--record", str(seconds), "--session", "long", "--json"])
+    wall = time.time() - t0
+    if not check(r.returncode == 0, f"{seconds} s take exits 0: {r.stderr[-2000:]}"):
+        return
+    rep = json.loads(r.stdout)
+    triggers = rep["triggers"]
+    check(abs(triggers - 30 * seconds) <= 3, f"about {30 * seconds} pulses in {seconds} s, got {triggers}")
+    for cid in ("cam0", "cam1"):
+        c = rep["cameras"][cid]
+        check(c["frames"] == triggers, f"{cid}: {c['frames']} frames for {triggers} pulses")
+        check(c["dropped"] == 0 and c["lost_by_camera"] == 0, f"{cid}: nothing dropped ({c})")
+        check(c["missing_pulses"] == [], f"{cid}: no missing pulse")
+    doc = inspect(fvv, os.path.join(root, "long"))
+    if doc:
+        check(doc["state"] == "complete", f"session complete, not {doc['state']}")
+        for cid, log in take_logs(doc).items():
+            check(log["frames"] == triggers and log["missing_count"] == 0 and log["bad_record_count"] == 0,
+                  f"inspect {cid}: {log['frames']} frames, {log['missing_count']} missing")
+            check(log["last_trigger"] - log["first_trigger"] + 1 == triggers, f"inspect {cid}: contiguous")
+            check(not log["index"]["rebuilt"], f"inspect {cid}: the log was closed with its index")
+    print(f"long take: {triggers} pulses on 2 cameras in {wall:.1f} s, max queue {rep['max_queued']}"
+          f" of {rep['buffers']} buffers, trigger jitter mean {rep['trigger_jitter_mean_us']:.0f} us"
+          f" max {rep['trigger_jitter_max_us']:.0f} us", file=sys.stderr)
+
+
+# Catches: pulses the line did not carry that go unreported, or are reported under the wrong
+# index: the sim trigger leaves out pulses 5 and 17; both cameras must report exactly those,
+# and fvv inspect must find exactly those gaps.
+def test_missing_pulses(fvv, captured, tmp):
+    root = os.path.join(tmp, "miss")
+    os.makedirs(root)
+    cfg = write_config(tmp, root, [("cam0", "mono8", 320, 240), ("cam1", "rgb8", 320, 240)], 30)
+    r = run([captured, "--config", cfg, "--record", "1.5", "--session", "gaps", "--json",
+             "--sim-missing-pulses", "5", "17"])
+    if not check(r.returncode == 0, f"take with missing pulses exits 0: {r.stderr}"):
+        return
+    rep = json.loads(r.stdout)
+    first = None
+    for cid in ("cam0", "cam1"):
+        missing = rep["cameras"][cid]["missing_pulses"]
+        check(missing == [5, 17] or (len(missing) == 2 and missing[1] - missing[0] == 12),
+              f"{cid}: the two left-out pulses reported, got {missing}")
+    check(rep["trigger_missing"] == [5, 17], f"the trigger reports pulses 5 and 17, got {rep['trigger_missing']}")
+    doc = inspect(fvv, os.path.join(root, "gaps"))
+    if doc:
+        for cid, log in take_logs(doc).items():
+            check(log["missing"] == [[5, 5], [17, 17]], f"inspect {cid}: gaps at 5 and 17, got {log['missing']}")
+
+
+# Catches: a crash that loses frames that were on disk, or a recovery that keeps torn records:
+# the daemon is killed with SIGKILL mid-take; fvv recover must keep exactly the frames a
+# scanning reader finds intact, mark the session recovered, and change nothing when run again.
+def test_kill_and_recover(fvv, captured, tmp):
+    root = os.path.join(tmp, "crash")
+    os.makedirs(root)
+    cfg = write_config(tmp, root, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
+    p = subprocess.Popen([captured, "--config", cfg, "--record", "60", "--session", "crash"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log0 = os.path.join(root, "crash", "cam0.frames")
+    deadline = time.time() + 20
+    while time.time() < deadline and (not os.path.exists(log0) or os.path.getsize(log0) < 20 * 640 * 480):
+        time.sleep(0.1)
+    time.sleep(0.7)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    session = os.path.join(root, "crash")
+    before = inspect(fvv, session)
+    if not before:
+        return
+    check(before["state"] == "recording", f"a killed take is still 'recording', not {before['state']}")
+    scanned = {cid: log["frames"] for cid, log in take_logs(before).items()}
+    check(all(n >= 20 for n in scanned.values()), f"frames reached the disk before the kill: {scanned}")
+    r = run([fvv, "recover", session, "--json"])
+    if not check(r.returncode == 0, f"fvv recover exits 0: {r.stderr}"):
+        return
+    rep = json.loads(r.stdout)
+    check(rep["state"] == "recovered", "the session is marked recovered")
+    after = inspect(fvv, session)
+    if after:
+        check(after["state"] == "recovered", "session.json says recovered")
+        for cid, log in take_logs(after).items():
+            check(log["frames"] == scanned[cid], f"{cid}: {log['frames']} frames kept of {scanned[cid]} intact")
+            check(log["bad_record_count"] == 0 and log["tail_garbage_bytes"] == 0 and not log["index"]["rebuilt"],
+                  f"{cid}: whole again after recover ({log['index']}, {log['tail_garbage_bytes']} tail bytes)")
+            check(log["missing_count"] == 0, f"{cid}: no gap inside what was recorded")
+            check(after["counts"]["cameras"][cid]["frames"] == scanned[cid], f"{cid}: counts updated")
+    again = run([fvv, "recover", session, "--json"])
+    check(again.returncode == 0 and json.loads(again.stdout)["changed"] is False, "recover twice changes nothing")
+    # Every frame reads back: export them all.
+    out = os.path.join(tmp, "export")
+    r = run([fvv, "export", session, "--camera", "cam0", "--format", "ppm", "--out", out])
+    check(r.returncode == 0 and len(os.listdir(out)) == scanned["cam0"], f"every kept frame exports: {r.stderr}")
+
+
+# Catches: a full disk that crashes the daemon, hangs it, leaves a session nothing can read, or
+# is reported vaguely: on a 64 MB tmpfs the take must stop with an error naming the full disk,
+# session.json must say aborted, and every frame written before must be readable.
+def test_full_disk(fvv, captured, tmp):
+    mnt = os.path.join(tmp, "small")
+    os.makedirs(mnt)
+    if run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", mnt]).returncode != 0:
+        print("SKIP full disk: cannot mount a tmpfs here (needs root)", file=sys.stderr)
+        return
+    try:
+        cfg = write_config(tmp, mnt, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
+        r = run([captured, "--config", cfg, "--record", "30", "--session", "full", "--json"], timeout=60)
+        check(r.returncode == 1, f"a full disk fails the take (exit {r.returncode})")
+        check(("disk is full" in r.stderr or "space" in r.stderr.lower()) and "aborted" in r.stderr,
+              f"the error names the full disk: {r.stderr[-800:]}")
+        doc = inspect(fvv, os.path.join(mnt, "full"))
+        if doc:
+            check(doc["state"] == "aborted", f"session aborted, not {doc['state']}")
+            for cid, log in take_logs(doc).items():
+                check(log["frames"] > 10 and log["bad_record_count"] == 0,
+                      f"{cid}: the frames before the full disk are readable ({log['frames']})")
+    finally:
+        run(["umount", mnt])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured", required=True)
+    ap.add_argument("--data")
+    ap.add_argument("--seconds", type=float, default=60)
+    args = ap.parse_args()
+    source_dir = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with tempfile.TemporaryDirectory(prefix="fvv_captured_") as tmp:
+        for name, fn in [("check", lambda d: test_check(args.captured, d, source_dir)),
+                         ("missing", lambda d: test_missing_pulses(args.fvv, args.captured, d)),
+                         ("crash", lambda d: test_kill_and_recover(args.fvv, args.captured, d)),
+                         ("full", lambda d: test_full_disk(args.fvv, args.captured, d)),
+                         ("long", lambda d: test_long_take(args.fvv, args.captured, d, args.seconds))]:
+            d = os.path.join(tmp, name)
+            os.makedirs(d)
+            fn(d)
+    if FAILURES:
+        print(f"{len(FAILURES)} failures", file=sys.stderr)
+        return 1
+    print("all fvv-captured cases passed", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

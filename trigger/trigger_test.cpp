@@ -1,0 +1,77 @@
+#include "trigger/trigger.h"
+
+#include "core/clock.h"
+
+#include <gtest/gtest.h>
+#include <time.h>
+
+#include <chrono>
+#include <mutex>
+#include <thread>
+
+namespace fvv::trigger {
+namespace {
+
+struct Received {
+  std::mutex mutex;
+  std::vector<Pulse> pulses;
+};
+
+// Catches: a schedule that drifts (pulses timed by relative sleeps), indices that skip or repeat,
+// missing pulses that are delivered anyway or not reported by index, and two daemons with the
+// same start that disagree about which pulse is which (frames are matched by index across hosts).
+TEST(SimTrigger, TwoTriggersShareTheScheduleAndReportMissingPulses) {
+  TriggerOptions o;
+  o.rate_hz = 100;
+  o.start_realtime_ns = realtime_ns() + 50'000'000;
+  o.missing = {7, 20};
+  auto a = create_trigger("sim", o);
+  o.missing = {};
+  auto b = create_trigger("sim", o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  Received ra, rb;
+  (*a)->subscribe([&](const Pulse& p) { std::lock_guard l(ra.mutex); ra.pulses.push_back(p); });
+  (*b)->subscribe([&](const Pulse& p) { std::lock_guard l(rb.mutex); rb.pulses.push_back(p); });
+  ASSERT_TRUE((*a)->start().ok());
+  ASSERT_TRUE((*b)->start().ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(50 + 400));
+  (*a)->stop();
+  (*b)->stop();
+  ASSERT_GE(rb.pulses.size(), 30u);
+  for (size_t i = 0; i < rb.pulses.size(); ++i) {
+    EXPECT_EQ(rb.pulses[i].index, i);
+    // On schedule: pulse k at start + 10 ms k (a loaded CI machine may be a few ms late).
+    const double late_ms = (rb.pulses[i].realtime_ns - o.start_realtime_ns - 10'000'000.0 * i) / 1e6;
+    EXPECT_GT(late_ms, -0.1) << i;
+    EXPECT_LT(late_ms, 30) << i;
+  }
+  for (const Pulse& p : ra.pulses) EXPECT_TRUE(p.index != 7 && p.index != 20) << p.index;
+  EXPECT_EQ((*a)->stats().missing, (std::vector<std::uint64_t>{7, 20}));
+  EXPECT_TRUE((*b)->stats().missing.empty());
+  // The same index arrives at the same time on both.
+  for (const Pulse& p : ra.pulses) {
+    if (p.index < rb.pulses.size()) {
+      EXPECT_LT(std::abs(p.realtime_ns - rb.pulses[p.index].realtime_ns), 20'000'000) << p.index;
+    }
+  }
+  EXPECT_EQ((*b)->stats().pulses, rb.pulses.size());
+}
+
+// Catches: a registry that accepts an unknown backend or a nonsense rate, or a sim "listener"
+// that silently produces pulses nobody sent.
+TEST(SimTrigger, BadOptionsAreClearErrors) {
+  TriggerOptions o;
+  o.rate_hz = 30;
+  auto unknown = create_trigger("gpio", o);
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_EQ(unknown.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(unknown.error().message.find("sim"), std::string::npos) << unknown.error().message;
+  o.rate_hz = 0;
+  EXPECT_EQ(create_trigger("sim", o).error().code, ErrorCode::kInvalidArgument);
+  o.rate_hz = 30;
+  o.role = TriggerRole::kListener;
+  EXPECT_EQ(create_trigger("sim", o).error().code, ErrorCode::kUnsupported);
+}
+
+}  // namespace
+}  // namespace fvv::trigger
