@@ -112,9 +112,10 @@ bool is_usb_device(std::string_view s) {
   return true;
 }
 
-// "Line0".."Line99" or "Software" (GenICam TriggerSource names the daemon may set).
+// "Line0".."Line99", "Software" (GenICam TriggerSource names the daemon may set) or "Off"
+// (free-running, no trigger).
 bool is_trigger_source(std::string_view s) {
-  if (s == "Software") return true;
+  if (s == "Software" || s == "Off") return true;
   if (s.size() < 5 || s.size() > 6 || s.substr(0, 4) != "Line") return false;
   for (char c : s.substr(4)) {
     if (!std::isdigit(static_cast<unsigned char>(c))) return false;
@@ -202,7 +203,8 @@ Result<DaemonConfig::Recording> read_recording(const ConfigTable& root) {
 Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
   DaemonConfig::Camera camera;
   FVV_TRY(t.check_keys({"id", "backend", "serial", "address", "device", "trigger_source",
-                        "pixel_format", "width", "height", "fps", "exposure_us", "gain_db"}));
+                        "packet_size", "stream_buffers", "pixel_format", "width", "height", "fps",
+                        "exposure_us", "gain_db"}));
   FVV_ASSIGN_OR_RETURN(camera.id, t.get_identifier("id", "camera id"));
   FVV_ASSIGN_OR_RETURN(const std::string backend,
                        t.get_choice("backend", {"aravis", "v4l2", "sim"}));
@@ -229,9 +231,19 @@ Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
     FVV_ASSIGN_OR_RETURN(camera.trigger_source, t.get_string_or("trigger_source", "Line0"));
     if (!is_trigger_source(camera.trigger_source)) {
       return t.error("trigger_source",
-                     fmt::format("expected \"Line0\"..\"Line99\" or \"Software\", got \"{}\"",
+                     fmt::format("expected \"Line0\"..\"Line99\", \"Software\" or \"Off\", got "
+                                 "\"{}\"",
                                  camera.trigger_source));
     }
+    FVV_ASSIGN_OR_RETURN(const std::int64_t packet, t.get_int_or("packet_size", 0, 0, 16384));
+    if (packet != 0 && packet < 576) {
+      return t.error("packet_size",
+                     fmt::format("expected 0 (negotiate) or 576..16384 bytes, got {}", packet),
+                     ErrorCode::kOutOfRange);
+    }
+    camera.packet_size = static_cast<int>(packet);
+    FVV_ASSIGN_OR_RETURN(const std::int64_t buffers, t.get_int_or("stream_buffers", 16, 2, 1024));
+    camera.stream_buffers = static_cast<int>(buffers);
     FVV_TRY(t.reject_key("device", "only valid with backend \"v4l2\""));
   } else if (backend == "v4l2") {
     camera.backend = CameraBackend::kV4l2;
@@ -241,12 +253,13 @@ Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
                                            "\"/dev/video0\"), got \"{}\"",
                                            camera.device));
     }
-    for (const char* key : {"serial", "address", "trigger_source"}) {
+    for (const char* key : {"serial", "address", "trigger_source", "packet_size", "stream_buffers"}) {
       FVV_TRY(t.reject_key(key, "only valid with backend \"aravis\""));
     }
   } else {
     camera.backend = CameraBackend::kSim;
-    for (const char* key : {"serial", "address", "trigger_source", "device"}) {
+    for (const char* key : {"serial", "address", "trigger_source", "packet_size", "stream_buffers",
+                            "device"}) {
       FVV_TRY(t.reject_key(key, "not used by backend \"sim\" (a simulated camera)"));
     }
   }

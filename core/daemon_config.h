@@ -8,7 +8,7 @@
 //               chip + line (gpiod), device [+ line] (usb)
 //   [recording] buffer_pool_mb, o_direct                     (optional table)
 //   [[cameras]] id, backend = aravis|v4l2|sim, serial | address (aravis), device (v4l2),
-//               trigger_source (aravis), pixel_format, width, height, fps, exposure_us, gain_db
+//               trigger_source, packet_size, stream_buffers (aravis), pixel_format, width, height, fps, exposure_us, gain_db
 //
 // Loading validates everything and rejects unknown keys, and keys that belong to another backend,
 // naming file, line and key (see core/config.h). It reads only the config file itself: a token
@@ -62,7 +62,10 @@ struct DaemonConfig {
     std::string serial;          // aravis: device serial number (or empty, then address)
     std::string address;         // aravis: IPv4 address of a GigE camera (or empty)
     std::string device;          // v4l2: device node, e.g. /dev/video0 or /dev/v4l/by-id/...
-    std::string trigger_source;  // aravis: GenICam TriggerSource ("Line0".."Line7", "Software")
+    std::string trigger_source;  // aravis: GenICam TriggerSource ("Line0".."Line99", "Software"),
+                                 // or "Off" (free-running at fps)
+    int packet_size = 0;         // aravis GigE: stream packet bytes; 0 = negotiate the largest
+    int stream_buffers = 16;     // aravis: frame buffers queued to the stream
     PixelFormat pixel_format = PixelFormat::kMono8;
     int width = 0;             // pixels
     int height = 0;            // pixels

@@ -7,7 +7,12 @@ namespace {
 
 // Built-ins listed here (see trigger/trigger.cpp for why not by self-registering objects).
 Registry<CameraFactory>& registry() {
-  static Registry<CameraFactory> r({{"sim", detail::make_sim_camera}});
+  static Registry<CameraFactory> r({
+      {"sim", detail::make_sim_camera},
+#ifdef FVV_HAVE_ARAVIS
+      {"aravis", detail::make_aravis_camera},
+#endif
+  });
   return r;
 }
 

@@ -25,8 +25,9 @@ namespace fvv::daemon {
 using FrameSink = std::function<void(const FrameRecordMeta&, std::span<const std::uint8_t>)>;
 
 struct CameraStats {
-  std::uint64_t frames = 0;  // frames delivered to the sink
-  std::uint64_t lost = 0;    // frames the camera or its transport lost (detected by frame id)
+  std::uint64_t frames = 0;       // frames delivered to the sink
+  std::uint64_t lost = 0;         // frames the camera or its transport lost (detected by frame id)
+  std::uint64_t disconnects = 0;  // times the camera stopped answering (and was reopened)
 };
 
 class Camera {
@@ -58,6 +59,15 @@ std::vector<std::string> camera_backends();
 namespace detail {
 Result<std::unique_ptr<Camera>> make_sim_camera(const DaemonConfig::Camera& config,
                                                 trigger::Trigger* trigger);
+#ifdef FVV_HAVE_ARAVIS
+// The built-in "aravis" camera (camera_aravis.cpp): opened and configured here, so a wrong
+// address, format or size is an error before the take.
+Result<std::unique_ptr<Camera>> make_aravis_camera(const DaemonConfig::Camera& config,
+                                                   trigger::Trigger* trigger);
+// The ArvCamera* behind an aravis camera (nullptr for another backend), for tests that drive
+// Aravis' in-process fake camera.
+void* aravis_native_camera(Camera& camera);
+#endif
 }  // namespace detail
 
 // The pulse index that make_sim_camera burnt into row 0 of a frame of `width` pixels and

@@ -199,6 +199,21 @@ int record(const DaemonConfig& config, double seconds, std::string session_id, b
     }
   }
   (*trig)->stop();
+  // The frames of the last pulses are still on their way (exposure, readout, transfer): wait
+  // until every camera has delivered the last pulse, or for at most a second.
+  if (failure.ok()) {
+    const std::uint64_t last_pulse = (*trig)->stats().last_index;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+    while (std::chrono::steady_clock::now() < deadline) {
+      const RecorderStats rs = (*recorder)->stats();
+      bool all = true;
+      for (const auto& c : rs.cameras) {
+        all &= !c.trigger_indices.empty() && c.trigger_indices.back() >= last_pulse;
+      }
+      if (all) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  }
   for (auto& cam : cameras) cam->stop();
   std::filesystem::remove(reserve, ec);
   Status closed = (*recorder)->finish();
@@ -240,7 +255,8 @@ int record(const DaemonConfig& config, double seconds, std::string session_id, b
     const auto missing = first == UINT64_MAX ? std::vector<std::uint64_t>{}
                                              : missing_indices(c.trigger_indices, first, last);
     report["cameras"][c.id] = {{"frames", on_disk}, {"dropped", final_info.counts.cameras[c.id].dropped},
-                               {"lost_by_camera", cst.lost}, {"missing_pulses", missing},
+                               {"lost_by_camera", cst.lost}, {"disconnects", cst.disconnects},
+                               {"missing_pulses", missing},
                                {"bytes", c.bytes}};
     std::fprintf(stderr, "  %s: %llu frames, %llu dropped, %zu pulses missing%s%s\n", c.id.c_str(),
                  static_cast<unsigned long long>(on_disk),

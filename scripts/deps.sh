@@ -11,6 +11,9 @@ PACKAGES=(
   libcli11-dev libspdlog-dev libfmt-dev libtinygltf-dev libzstd-dev libtbb-dev
   # GL toolkit (headless EGL on Mesa llvmpipe)
   libegl-dev libgles-dev libgl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri libgbm-dev
+  # capture appliance: Aravis (GigE Vision / USB3 Vision; its pkg-config needs libusb), the
+  # fake GigE camera the tests record from (aravis-tools), network namespaces for those tests
+  libaravis-dev libusb-1.0-0-dev aravis-tools iproute2 util-linux
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
 )

@@ -12,14 +12,8 @@ import sys
 import tempfile
 import time
 
-FAILURES = []
-
-
-def check(cond, what):
-    if not cond:
-        FAILURES.append(what)
-        print("FAIL:", what, file=sys.stderr)
-    return cond
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from testlib import check, finish  # noqa: E402
 
 
 def write_config(folder, root, cams, rate, pool_mb=64, o_direct=False):
@@ -228,11 +222,7 @@ def main():
             d = os.path.join(tmp, name)
             os.makedirs(d)
             fn(d)
-    if FAILURES:
-        print(f"{len(FAILURES)} failures", file=sys.stderr)
-        return 1
-    print("all fvv-captured cases passed", file=sys.stderr)
-    return 0
+    return finish("fvv-captured")
 
 
 if __name__ == "__main__":
