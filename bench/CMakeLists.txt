@@ -13,3 +13,7 @@ foreach(src ${FVV_BENCH_SOURCES})
     target_link_libraries(${name} PRIVATE fvv_sim)
   endif()
 endforeach()
+
+# Programs that print a table (no Google Benchmark): *_table.cpp.
+add_executable(recorder_table recorder_table.cpp)
+target_link_libraries(recorder_table PRIVATE fvv_daemon fvv_core fvv_warnings)

@@ -92,6 +92,7 @@ class AravisCamera final : public Camera {
       FVV_TRY(start_stream_locked());
     }
     sink_ = std::move(sink);
+    have_pulse_ = false;  // pulses of an earlier take (or the preflight) do not count
     running_ = true;
     thread_ = std::thread([this] { run(); });
     return {};

@@ -14,6 +14,8 @@ PACKAGES=(
   # capture appliance: Aravis (GigE Vision / USB3 Vision; its pkg-config needs libusb), the
   # fake GigE camera the tests record from (aravis-tools), network namespaces for those tests
   libaravis-dev libusb-1.0-0-dev aravis-tools iproute2 util-linux
+  # the daemon's HTTP control API and its systemd integration
+  libcpp-httplib-dev libsystemd-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
 )

@@ -61,6 +61,27 @@ def take_logs(doc):
     return {c["id"]: c for c in doc["logs"]["take"]["cameras"]}
 
 
+# Catches: a preflight that lets a take start that cannot fit on the disk (it would end aborted
+# halfway), or that refuses without saying which check failed and by how much.
+def test_preflight_refuses(captured, tmp):
+    mnt = os.path.join(tmp, "tiny")
+    os.makedirs(mnt)
+    if run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", mnt]).returncode != 0:
+        print("SKIP preflight: cannot mount a tmpfs here (needs root)", file=sys.stderr)
+        return
+    try:
+        cfg = write_config(tmp, mnt, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
+        r = run([captured, "--config", cfg, "--record", "60", "--session", "nofit"], timeout=60)
+        check(r.returncode == 1 and "refusing to record" in r.stderr and "disk_space" in r.stderr
+              and "FAIL" in r.stderr, f"a take that cannot fit is refused before it starts: {r.stderr[-800:]}")
+        check(not os.path.exists(os.path.join(mnt, "nofit")), "no session is created for a refused take")
+        r = run([captured, "--config", cfg, "--record", "1", "--session", "fits"], timeout=60)
+        check(r.returncode == 0 and "preflight cameras" in r.stderr and "ok" in r.stderr,
+              f"a take that fits passes every check: {r.stderr[-800:]}")
+    finally:
+        run(["umount", mnt])
+
+
 # Catches: a config checker that accepts a bad file, or one whose error does not name the key;
 # a daemon that silently does nothing when asked for a mode it does not have.
 def test_check(captured, tmp, source_dir):
@@ -191,7 +212,9 @@ def test_full_disk(fvv, captured, tmp):
         return
     try:
         cfg = write_config(tmp, mnt, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
-        r = run([captured, "--config", cfg, "--record", "30", "--session", "full", "--json"], timeout=60)
+        # Without the preflight (which would refuse: 30 s do not fit) the take runs into the wall.
+        r = run([captured, "--config", cfg, "--record", "30", "--session", "full", "--json",
+                 "--no-preflight"], timeout=60)
         check(r.returncode == 1, f"a full disk fails the take (exit {r.returncode})")
         check(("disk is full" in r.stderr or "space" in r.stderr.lower()) and "aborted" in r.stderr,
               f"the error names the full disk: {r.stderr[-800:]}")
@@ -218,6 +241,7 @@ def main():
                          ("missing", lambda d: test_missing_pulses(args.fvv, args.captured, d)),
                          ("crash", lambda d: test_kill_and_recover(args.fvv, args.captured, d)),
                          ("full", lambda d: test_full_disk(args.fvv, args.captured, d)),
+                         ("preflight", lambda d: test_preflight_refuses(args.captured, d)),
                          ("long", lambda d: test_long_take(args.fvv, args.captured, d, args.seconds))]:
             d = os.path.join(tmp, name)
             os.makedirs(d)

@@ -58,8 +58,9 @@ class Trigger {
   // A line or device description for session.json ("" when there is none).
   virtual std::string device() const = 0;
   virtual void subscribe(PulseCallback callback) = 0;
-  // Starts pulsing (generator) or listening (listener). kUnsupported for a role the backend does
-  // not offer; device errors name the device.
+  // Starts pulsing (generator) or listening (listener); stats() start again from zero. May be
+  // called again after stop(). kUnsupported for a role the backend does not offer; device
+  // errors name the device.
   virtual Status start() = 0;
   virtual void stop() = 0;
   virtual TriggerStats stats() const = 0;

@@ -27,6 +27,10 @@ class SimTrigger final : public Trigger {
 
   Status start() override {
     if (thread_.joinable()) return make_error(ErrorCode::kInvalidArgument, "sim trigger: already started");
+    {
+      std::lock_guard lock(mutex_);
+      stats_ = {};  // every start is a new take
+    }
     start_ns_ = o_.start_realtime_ns;
     if (start_ns_ == 0) {
       const std::int64_t step = 100'000'000;

@@ -1,0 +1,326 @@
+#include "daemon/api.h"
+
+#include <sys/stat.h>
+
+#include <httplib.h>
+
+#include <fstream>
+#include <optional>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/atomic_file.h"
+#include "core/daemon_config.h"
+#include "core/identifier.h"
+#include "core/image.h"
+#include "core/log.h"
+#include "core/session.h"
+#include "daemon/status_page.h"
+
+namespace fvv::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr std::size_t kMaxBody = 64 * 1024;
+
+void send_json(httplib::Response& res, int status, const nlohmann::ordered_json& body) {
+  res.status = status;
+  res.set_content(body.dump(2) + "\n", "application/json");
+}
+
+void send_error(httplib::Response& res, int status, const std::string& message) {
+  send_json(res, status, {{"error", message}});
+}
+
+int http_status(ErrorCode code) {
+  switch (code) {
+    case ErrorCode::kInvalidArgument:
+    case ErrorCode::kParse:
+    case ErrorCode::kOutOfRange:
+      return 400;
+    case ErrorCode::kNotFound:
+      return 404;
+    case ErrorCode::kBusy:
+      return 409;
+    case ErrorCode::kNoSpace:
+      return 507;
+    case ErrorCode::kUnsupported:
+      return 501;
+    case ErrorCode::kTimeout:
+      return 504;
+    default:
+      return 500;
+  }
+}
+
+// The request's JSON object body ({} when empty), or nullopt after answering 400.
+std::optional<nlohmann::json> json_body(const httplib::Request& req, httplib::Response& res) {
+  if (req.body.empty()) return nlohmann::json::object();
+  nlohmann::json body;
+  try {
+    body = nlohmann::json::parse(req.body);
+  } catch (const nlohmann::json::exception& e) {
+    send_error(res, 400, std::string("the body is not JSON: ") + e.what());
+    return std::nullopt;
+  }
+  if (!body.is_object()) {
+    send_error(res, 400, "the body must be a JSON object");
+    return std::nullopt;
+  }
+  return body;
+}
+
+bool constant_time_equal(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char d = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) d |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return d == 0;
+}
+
+// A relative path inside a session: components that are identifiers (so no "..", no "/", no
+// hidden files), at most 4 deep.
+Result<fs::path> session_relative_path(const std::string& text) {
+  fs::path out;
+  std::size_t start = 0;
+  int depth = 0;
+  while (start <= text.size()) {
+    const std::size_t slash = text.find('/', start);
+    const std::string part = text.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
+    FVV_TRY(check_identifier("file path component", part));
+    out /= part;
+    if (++depth > 4) return make_error(ErrorCode::kInvalidArgument, "file path '{}': too deep", text);
+    if (slash == std::string::npos) break;
+    start = slash + 1;
+  }
+  return out;
+}
+
+}  // namespace
+
+Result<std::string> read_token_file(const fs::path& path) {
+  struct stat st{};
+  if (::stat(path.c_str(), &st) != 0) {
+    return make_error(ErrorCode::kNotFound, "api.token_file {}: {}", path.string(), std::strerror(errno));
+  }
+  if ((st.st_mode & 077) != 0) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "api.token_file {}: mode {:04o} lets others read it; chmod 600 {}",
+                      path.string(), st.st_mode & 07777, path.string());
+  }
+  FVV_ASSIGN_OR_RETURN(std::string text, read_file(path));
+  const auto b = text.find_first_not_of(" \t\r\n"), e = text.find_last_not_of(" \t\r\n");
+  if (b == std::string::npos) {
+    return make_error(ErrorCode::kInvalidArgument, "api.token_file {}: empty", path.string());
+  }
+  return text.substr(b, e - b + 1);
+}
+
+Result<std::unique_ptr<ApiServer>> ApiServer::create(CaptureHost* host, const DaemonConfig::Api& api) {
+  std::unique_ptr<ApiServer> s(new ApiServer());
+  s->host_ = host;
+  if (!api.token_file.empty()) {
+    FVV_ASSIGN_OR_RETURN(s->token_, read_token_file(api.token_file));
+  } else if (!is_loopback_address(api.bind)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "api.bind = \"{}\" is reachable from the network: set api.token_file to a "
+                      "file of mode 0600 holding a bearer token",
+                      api.bind);
+  }
+  s->server_ = std::make_unique<httplib::Server>();
+  httplib::Server& srv = *s->server_;
+  srv.set_payload_max_length(kMaxBody);
+  srv.set_read_timeout(5, 0);
+  srv.set_write_timeout(10, 0);
+  srv.set_keep_alive_max_count(100);
+  srv.set_keep_alive_timeout(5);
+  srv.set_logger([](const httplib::Request& req, const httplib::Response& res) {
+    if (res.status >= 400) {
+      spdlog::warn("api: {} {} from {}: {}", req.method, req.path, req.remote_addr, res.status);
+    } else {
+      spdlog::debug("api: {} {} from {}: {}", req.method, req.path, req.remote_addr, res.status);
+    }
+  });
+  s->routes();
+  if (api.port == 0) {
+    s->port_ = srv.bind_to_any_port(api.bind);
+    if (s->port_ <= 0) return make_error(ErrorCode::kIo, "api: cannot listen on {}", api.bind);
+  } else {
+    if (!srv.bind_to_port(api.bind, api.port)) {
+      return make_error(ErrorCode::kIo, "api: cannot listen on {}:{} (in use, or not an address of this host)",
+                        api.bind, api.port);
+    }
+    s->port_ = api.port;
+  }
+  return s;
+}
+
+ApiServer::~ApiServer() { stop(); }
+
+void ApiServer::start() {
+  thread_ = std::thread([this] { server_->listen_after_bind(); });
+}
+
+void ApiServer::stop() {
+  if (server_) server_->stop();
+  if (thread_.joinable()) thread_.join();
+}
+
+void ApiServer::routes() {
+  httplib::Server& srv = *server_;
+  const std::string token = token_;
+  CaptureHost* host = host_;
+
+  // Bearer token on everything but the page itself.
+  srv.set_pre_routing_handler([token](const httplib::Request& req, httplib::Response& res) {
+    if (token.empty() || req.path == "/" || req.path == "/index.html") {
+      return httplib::Server::HandlerResponse::Unhandled;
+    }
+    const std::string auth = req.get_header_value("Authorization");
+    if (auth.rfind("Bearer ", 0) == 0 && constant_time_equal(auth.substr(7), token)) {
+      return httplib::Server::HandlerResponse::Unhandled;
+    }
+    res.set_header("WWW-Authenticate", "Bearer");
+    send_error(res, 401, "a bearer token is required (Authorization: Bearer ...)");
+    return httplib::Server::HandlerResponse::Handled;
+  });
+  srv.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+    std::string what = "internal error";
+    try {
+      if (ep) std::rethrow_exception(ep);
+    } catch (const std::exception& e) {
+      what = e.what();
+    } catch (...) {
+    }
+    send_error(res, 500, what);
+  });
+
+  srv.Get("/", [](const httplib::Request&, httplib::Response& res) {
+    res.set_content(std::string(kStatusPageHtml), "text/html; charset=utf-8");
+  });
+  srv.Get("/v1/status", [host](const httplib::Request&, httplib::Response& res) {
+    send_json(res, 200, host->status());
+  });
+  srv.Get("/metrics", [host](const httplib::Request&, httplib::Response& res) {
+    res.set_content(host->metrics(), "text/plain; version=0.0.4");
+  });
+  srv.Post("/v1/preflight", [host](const httplib::Request& req, httplib::Response& res) {
+    const auto body = json_body(req, res);
+    if (!body) return;
+    if (body->contains("seconds") && !(*body)["seconds"].is_number()) {
+      return send_error(res, 400, "expected {\"seconds\": N}");
+    }
+    const double seconds = body->value("seconds", 60.0);
+    if (!(seconds > 0 && seconds <= 86400)) return send_error(res, 400, "\"seconds\" must be in (0, 86400]");
+    nlohmann::ordered_json report;
+    const Status st = host->preflight(seconds, &report);
+    if (!st.ok()) {
+      report["error"] = st.error().message;
+      return send_json(res, st.error().code == ErrorCode::kBusy ? 409 : 412, report);
+    }
+    send_json(res, 200, report);
+  });
+  srv.Post("/v1/takes", [host](const httplib::Request& req, httplib::Response& res) {
+    std::string id;
+    const auto body = json_body(req, res);
+    if (!body) return;
+    if (body->contains("session")) {
+      if (!(*body)["session"].is_string()) return send_error(res, 400, "\"session\" must be a string");
+      id = (*body)["session"].get<std::string>();
+    }
+    if (id.empty()) {
+      const std::time_t t = std::time(nullptr);
+      std::tm tm{};
+      gmtime_r(&t, &tm);
+      char buf[64];
+      std::strftime(buf, sizeof buf, "take-%Y%m%d-%H%M%S", &tm);
+      id = buf;
+    }
+    if (auto st = host->start_take(id); !st.ok()) {
+      return send_error(res, http_status(st.error().code), st.error().message);
+    }
+    send_json(res, 201, {{"session", id}, {"state", "recording"}});
+  });
+  srv.Post("/v1/takes/stop", [host](const httplib::Request&, httplib::Response& res) {
+    auto report = host->stop_take();
+    if (!report.ok()) return send_error(res, http_status(report.error().code), report.error().message);
+    send_json(res, 200, *report);
+  });
+  srv.Get("/v1/sessions", [host](const httplib::Request&, httplib::Response& res) {
+    nlohmann::ordered_json list = nlohmann::ordered_json::array();
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(host->config().recording_root, ec)) {
+      if (!entry.is_directory() || !check_identifier("session", entry.path().filename().string()).ok()) continue;
+      auto s = Session::open(entry.path());
+      if (!s.ok()) continue;
+      list.push_back({{"id", s->info().id}, {"state", std::string(to_string(s->info().state))},
+                      {"triggers", s->info().counts.triggers}});
+    }
+    send_json(res, 200, {{"sessions", list}});
+  });
+  // One session: its session.json, and the list of its files with sizes.
+  srv.Get(R"(/v1/sessions/([^/]+))", [host](const httplib::Request& req, httplib::Response& res) {
+    const std::string id = req.matches[1];
+    if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
+    const fs::path folder = host->config().recording_root / id;
+    auto s = Session::open(folder);
+    if (!s.ok()) return send_error(res, http_status(s.error().code), s.error().message);
+    nlohmann::ordered_json files = nlohmann::ordered_json::array();
+    std::error_code ec;
+    for (auto it = fs::recursive_directory_iterator(folder, ec); it != fs::recursive_directory_iterator(); it.increment(ec)) {
+      if (ec) break;
+      if (!it->is_regular_file()) continue;
+      const std::string rel = fs::relative(it->path(), folder).string();
+      if (!session_relative_path(rel).ok()) continue;  // the reserve file and other hidden files
+      files.push_back({{"path", rel}, {"bytes", it->file_size()}});
+    }
+    auto json = read_file(s->session_json_path());
+    send_json(res, 200, {{"session", nlohmann::ordered_json::parse(json.ok() ? *json : "{}")}, {"files", files}});
+  });
+  // A file of a session, with Range support (the coordinator resumes collection with it).
+  srv.Get(R"(/v1/sessions/([^/]+)/files/(.+))", [host](const httplib::Request& req, httplib::Response& res) {
+    const std::string id = req.matches[1];
+    if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
+    auto rel = session_relative_path(req.matches[2]);
+    if (!rel.ok()) return send_error(res, 400, rel.error().message);
+    const fs::path path = host->config().recording_root / id / *rel;
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec)) return send_error(res, 404, "no such file in session '" + id + "'");
+    const std::uint64_t size = fs::file_size(path, ec);
+    auto file = std::make_shared<std::ifstream>(path, std::ios::binary);
+    if (!*file) return send_error(res, 500, "cannot open " + rel->string());
+    res.set_content_provider(
+        static_cast<std::size_t>(size), "application/octet-stream",
+        [file](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+          std::vector<char> buf(std::min<std::size_t>(length, 1 << 20));
+          file->seekg(static_cast<std::streamoff>(offset));
+          file->read(buf.data(), static_cast<std::streamsize>(buf.size()));
+          const auto got = file->gcount();
+          if (got <= 0) return false;
+          return sink.write(buf.data(), static_cast<std::size_t>(got));
+        });
+  });
+  srv.Get(R"(/v1/cameras/([^/]+)/preview\.jpg)", [host](const httplib::Request& req, httplib::Response& res) {
+    const std::string id = req.matches[1];
+    if (auto st = check_identifier("camera", id); !st.ok()) return send_error(res, 400, st.error().message);
+    auto img = host->preview(id);
+    if (!img.ok()) return send_error(res, 404, img.error().message);
+    Image shown = std::move(*img);
+    if (is_bayer(shown.format)) {
+      auto rgb = demosaic(shown);
+      if (!rgb.ok()) return send_error(res, 500, rgb.error().message);
+      shown = std::move(*rgb);
+    }
+    cv::Mat m = as_mat(shown), bgr;
+    if (shown.format == PixelFormat::kRgb8) {
+      cv::cvtColor(m, bgr, cv::COLOR_RGB2BGR);
+    } else {
+      bgr = m;
+    }
+    std::vector<uchar> jpeg;
+    cv::imencode(".jpg", bgr, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80});
+    res.set_header("Cache-Control", "no-store");
+    res.set_content(std::string(jpeg.begin(), jpeg.end()), "image/jpeg");
+  });
+}
+
+}  // namespace fvv::daemon

@@ -1,0 +1,511 @@
+#include "daemon/host.h"
+
+#include <fcntl.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <chrono>
+#include <cstring>
+#include <set>
+#include <thread>
+
+#include "core/clock.h"
+#include "core/frame_log.h"
+#include "core/identifier.h"
+#include "core/log.h"
+
+namespace fvv::daemon {
+namespace {
+
+std::uint64_t free_bytes(const std::filesystem::path& path) {
+  struct statvfs s{};
+  if (statvfs(path.c_str(), &s) != 0) return 0;
+  return static_cast<std::uint64_t>(s.f_bavail) * s.f_frsize;
+}
+
+// The space held back during a take (fvv recover deletes a leftover one).
+constexpr char kReserveName[] = ".fvv-reserve";
+Status make_reserve(const std::filesystem::path& path, std::size_t bytes) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    return make_error(ErrorCode::kIo, "{}: cannot create: {}", path.string(), std::strerror(errno));
+  }
+  const int err = posix_fallocate(fd, 0, static_cast<off_t>(bytes));
+  ::close(fd);
+  if (err != 0) {
+    return make_error(err == ENOSPC ? ErrorCode::kNoSpace : ErrorCode::kIo,
+                      "{}: cannot reserve {} MiB: {}", path.string(), bytes >> 20,
+                      std::strerror(err));
+  }
+  return {};
+}
+
+std::vector<std::uint64_t> missing_indices(const std::vector<std::uint64_t>& recorded,
+                                           std::uint64_t first, std::uint64_t last) {
+  std::vector<std::uint64_t> missing;
+  const std::set<std::uint64_t> have(recorded.begin(), recorded.end());
+  for (std::uint64_t k = first; k <= last; ++k) {
+    if (!have.count(k)) missing.push_back(k);
+  }
+  return missing;
+}
+
+}  // namespace
+
+struct CaptureHost::Take {
+  std::optional<Session> session;
+  std::unique_ptr<Recorder> recorder;
+  std::filesystem::path reserve;
+  std::uint64_t min_free = 0;
+  std::chrono::steady_clock::time_point started;
+};
+
+Result<std::unique_ptr<CaptureHost>> CaptureHost::create(const DaemonConfig& config,
+                                                         const HostOptions& options) {
+  std::unique_ptr<CaptureHost> h(new CaptureHost());
+  h->started_ns_ = monotonic_ns();
+  h->config_ = config;
+  trigger::TriggerOptions to;
+  to.role = config.trigger.role;
+  to.rate_hz = config.trigger.rate_hz;
+  to.chip = config.trigger.chip;
+  to.line = config.trigger.line;
+  to.device = config.trigger.device;
+  to.missing = options.sim_missing_pulses;
+  auto trig = trigger::create_trigger(to_string(config.trigger.backend), to);
+  if (!trig.ok()) return trig.error().with_context("[trigger]");
+  h->trigger_ = std::move(*trig);
+  for (const auto& c : config.cameras) {
+    FVV_ASSIGN_OR_RETURN(auto cam, create_camera(c, h->trigger_.get()));
+    h->cameras_.push_back(std::move(cam));
+    h->previews_.push_back(std::make_unique<Preview>());
+  }
+  return h;
+}
+
+CaptureHost::~CaptureHost() {
+  if (recording()) (void)stop_take();
+}
+
+bool CaptureHost::recording() const {
+  std::lock_guard lock(mutex_);
+  return take_ != nullptr;
+}
+
+std::string CaptureHost::session_id() const {
+  std::lock_guard lock(mutex_);
+  return last_session_;
+}
+
+void CaptureHost::on_frame(int camera, const FrameRecordMeta& meta,
+                           std::span<const std::uint8_t> pixels) {
+  // Twice a second, a copy for the preview (camera thread; only the preview's own lock).
+  Preview& p = *previews_[camera];
+  const std::int64_t now = meta.host_monotonic_ns;
+  std::unique_lock lock(p.mutex, std::try_to_lock);
+  if (!lock.owns_lock() || now - p.taken_ns < 500'000'000) return;
+  const auto& c = cameras_[camera]->config();
+  if (p.image.width != c.width || p.image.height != c.height) {
+    auto img = Image::create(c.width, c.height, c.pixel_format);
+    if (!img.ok()) return;
+    p.image = std::move(*img);
+  }
+  if (p.image.data.size() >= pixels.size()) std::memcpy(p.image.data.data(), pixels.data(), pixels.size());
+  p.taken_ns = now;
+}
+
+Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
+  std::lock_guard lock(mutex_);
+  *report = nlohmann::ordered_json::object();
+  if (take_) return make_error(ErrorCode::kBusy, "preflight: a take is running ('{}')", last_session_);
+  Status first_failure;
+  auto verdict = [&](const char* name, bool ok, nlohmann::ordered_json detail, Status failure) {
+    detail["ok"] = ok;
+    (*report)[name] = std::move(detail);
+    if (!ok && first_failure.ok()) first_failure = std::move(failure);
+  };
+  // 1. Free space.
+  double bytes_per_s = 0;
+  for (const auto& cam : cameras_) {
+    const auto& c = cam->config();
+    bytes_per_s += static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height)) *
+                   std::max(c.fps, config_.trigger.rate_hz);
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(config_.recording_root, ec);
+  const double need = bytes_per_s * seconds + 2.0 * cameras_.size() * (4u << 20) + (16u << 20);
+  const double have = static_cast<double>(free_bytes(config_.recording_root));
+  verdict("disk_space", have >= need,
+          {{"need_bytes", need}, {"free_bytes", have}, {"seconds", seconds}, {"rate_bytes_per_s", bytes_per_s}},
+          make_error(ErrorCode::kNoSpace, "preflight: {} s at {:.1f} MB/s need {:.0f} MB on {}, {:.0f} MB are free",
+                     seconds, bytes_per_s / 1e6, need / 1e6, config_.recording_root.string(), have / 1e6));
+  // 2. Write speed.
+  {
+    const std::filesystem::path probe = config_.recording_root / ".fvv-preflight";
+    const std::size_t block = 4u << 20;
+    const std::size_t limit = std::min<std::size_t>(256u << 20, static_cast<std::size_t>(std::max(have / 4, 0.0)));
+    int flags = O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC;
+    if (config_.recording.o_direct) flags |= O_DIRECT;
+    const int fd = ::open(probe.c_str(), flags, 0600);
+    double mb_s = 0;
+    std::string problem;
+    if (fd < 0) {
+      problem = fmt::format("cannot write {}: {}", probe.string(), std::strerror(errno));
+    } else {
+      void* buf = nullptr;
+      if (posix_memalign(&buf, 4096, block) == 0) {
+        std::memset(buf, 0x5a, block);
+        std::size_t written = 0;
+        const auto t0 = std::chrono::steady_clock::now();
+        while (written + block <= limit &&
+               std::chrono::steady_clock::now() - t0 < std::chrono::seconds(2)) {
+          if (::write(fd, buf, block) != static_cast<ssize_t>(block)) {
+            problem = fmt::format("writing {}: {}", probe.string(), std::strerror(errno));
+            break;
+          }
+          written += block;
+        }
+        ::fdatasync(fd);
+        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        mb_s = s > 0 ? written / 1e6 / s : 0;
+        std::free(buf);
+      }
+      ::close(fd);
+    }
+    std::filesystem::remove(probe, ec);
+    const double need_mb_s = 1.5 * bytes_per_s / 1e6;
+    verdict("write_speed", problem.empty() && mb_s >= need_mb_s,
+            {{"measured_mb_s", mb_s}, {"need_mb_s", need_mb_s}, {"o_direct", config_.recording.o_direct}},
+            make_error(ErrorCode::kUnsupported, "preflight: {}",
+                       problem.empty() ? fmt::format("the disk writes {:.0f} MB/s, the cameras need {:.0f} "
+                                                     "(1.5x their {:.0f} MB/s)",
+                                                     mb_s, need_mb_s, bytes_per_s / 1e6)
+                                       : problem));
+  }
+  // 3. Every camera streaming on the trigger for a second.
+  {
+    std::vector<std::atomic<std::uint64_t>> counts(cameras_.size());
+    bool started = true;
+    std::string problem;
+    for (std::size_t i = 0; i < cameras_.size() && started; ++i) {
+      auto* count = &counts[i];
+      auto st = cameras_[i]->start([count](const FrameRecordMeta&, std::span<const std::uint8_t>) { ++*count; });
+      if (!st.ok()) {
+        problem = st.error().message;
+        for (std::size_t k = 0; k < i; ++k) cameras_[k]->stop();
+        started = false;
+      }
+    }
+    if (started) {
+      if (auto st = trigger_->start(); !st.ok()) {
+        problem = st.error().message;
+      } else {
+        // The schedule starts on the next whole 100 ms: count from the first pulse.
+        const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+        while (trigger_->stats().pulses == 0 && std::chrono::steady_clock::now() < give_up) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+        trigger_->stop();
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+      for (auto& cam : cameras_) cam->stop();
+    }
+    const std::uint64_t pulses = trigger_->stats().pulses;  // counted from this start()
+    const double expected = config_.trigger.rate_hz * 1.0 + 1;
+    nlohmann::ordered_json cams = nlohmann::ordered_json::object();
+    std::string silent;
+    for (std::size_t i = 0; i < cameras_.size(); ++i) {
+      const std::uint64_t n = counts[i];
+      cams[cameras_[i]->config().id] = n;
+      if (n < 0.8 * pulses || n == 0) silent += (silent.empty() ? "" : ", ") + cameras_[i]->config().id;
+    }
+    const bool trigger_ok = problem.empty() && std::abs(static_cast<double>(pulses) - expected) <= 0.1 * expected + 1;
+    verdict("trigger", trigger_ok, {{"pulses", pulses}, {"expected", expected}},
+            make_error(ErrorCode::kTimeout, "preflight: {}",
+                       problem.empty() ? fmt::format("the trigger gave {} pulses in 1 s, expected {:.0f}",
+                                                     pulses, expected)
+                                       : problem));
+    verdict("cameras", problem.empty() && silent.empty(), {{"frames", cams}},
+            make_error(ErrorCode::kTimeout, "preflight: {}",
+                       problem.empty() ? fmt::format("no frames (or under 80 % of the pulses) from {}", silent)
+                                       : problem));
+  }
+  (*report)["ok"] = first_failure.ok();
+  return first_failure;
+}
+
+Status CaptureHost::start_take(const std::string& session_id) {
+  std::lock_guard lock(mutex_);
+  if (take_) {
+    return make_error(ErrorCode::kBusy, "a take is running (session '{}'): stop it first",
+                      last_session_);
+  }
+  FVV_TRY(check_identifier("session id", session_id));
+  auto t = std::make_unique<Take>();
+  SessionInfo info;
+  info.id = session_id;
+  info.rig = config_.name;
+  SessionHost host;
+  host.name = config_.name;
+  std::vector<FrameLogHeader> headers;
+  for (const auto& cam : cameras_) {
+    const auto& c = cam->config();
+    host.cameras.push_back(c.id);
+    info.cameras.push_back({c.id, cam->serial(), std::string(to_string(c.backend)), c.width,
+                            c.height, c.pixel_format, c.fps});
+    info.counts.cameras[c.id] = {0, 0};
+    headers.push_back({c.id, to_frame_format(c.pixel_format), c.width, c.height});
+  }
+  info.hosts.push_back(host);
+  info.trigger = {std::string(to_string(config_.trigger.backend)), trigger_->device(),
+                  config_.trigger.rate_hz};
+  std::error_code ec;
+  std::filesystem::create_directories(config_.recording_root, ec);
+  FVV_ASSIGN_OR_RETURN(Session session, Session::create(config_.recording_root / session_id, info));
+  t->session.emplace(std::move(session));
+  RecorderOptions ro;
+  ro.pool_bytes = static_cast<std::size_t>(config_.recording.buffer_pool_mb) << 20;
+  ro.o_direct = config_.recording.o_direct;
+  // Stop before the disk is full: room for every log's write buffer twice, and some.
+  t->min_free = 2 * headers.size() * ro.write_buffer_bytes + (8u << 20);
+  t->reserve = t->session->folder() / kReserveName;
+  auto abandon = [&](const Error& e) -> Status {
+    std::filesystem::remove(t->reserve, ec);
+    SessionInfo aborted = t->session->info();
+    aborted.state = SessionState::kAborted;
+    (void)t->session->update(aborted);
+    return e;
+  };
+  if (auto st = make_reserve(t->reserve, 1u << 20); !st.ok()) return abandon(st.error());
+  if (free_bytes(t->session->folder()) < t->min_free) {
+    return abandon(make_error(ErrorCode::kNoSpace,
+                              "{}: only {} MiB free, a take needs at least {} MiB",
+                              config_.recording_root.string(),
+                              free_bytes(t->session->folder()) >> 20, t->min_free >> 20));
+  }
+  auto recorder = Recorder::create(*t->session, headers, ro);
+  if (!recorder.ok()) return abandon(recorder.error());
+  t->recorder = std::move(*recorder);
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    Recorder* rec = t->recorder.get();
+    const int index = static_cast<int>(i);
+    auto st = cameras_[i]->start([this, rec, index](const FrameRecordMeta& m,
+                                                    std::span<const std::uint8_t> px) {
+      rec->submit(index, m, px);
+      on_frame(index, m, px);
+    });
+    if (!st.ok()) {
+      for (std::size_t k = 0; k < i; ++k) cameras_[k]->stop();
+      (void)t->recorder->finish();
+      return abandon(st.error());
+    }
+  }
+  if (auto st = trigger_->start(); !st.ok()) {
+    for (auto& cam : cameras_) cam->stop();
+    (void)t->recorder->finish();
+    return abandon(st.error().with_context("[trigger]"));
+  }
+  t->started = std::chrono::steady_clock::now();
+  take_ = std::move(t);
+  last_session_ = session_id;
+  pending_report_.reset();
+  spdlog::info("recording {}: {} cameras, {} trigger at {} Hz", take_->session->folder().string(),
+               cameras_.size(), std::string(to_string(config_.trigger.backend)), config_.trigger.rate_hz);
+  return {};
+}
+
+Status CaptureHost::poll() {
+  std::lock_guard lock(mutex_);
+  if (!take_) return {};
+  Status failure = take_->recorder->status();
+  if (failure.ok()) {
+    if (const std::uint64_t left = free_bytes(take_->session->folder()); left < take_->min_free) {
+      failure = make_error(ErrorCode::kNoSpace,
+                           "the disk is full: {} MiB free on {} (the take needs {} MiB in hand)",
+                           left >> 20, config_.recording_root.string(), take_->min_free >> 20);
+    }
+  }
+  if (failure.ok()) return {};
+  pending_report_ = end_take_locked(failure);
+  return failure;
+}
+
+Result<nlohmann::ordered_json> CaptureHost::stop_take() {
+  std::lock_guard lock(mutex_);
+  if (!take_) {
+    if (pending_report_) {
+      auto r = std::move(*pending_report_);
+      pending_report_.reset();
+      return r;
+    }
+    return make_error(ErrorCode::kNotFound, "no take is running");
+  }
+  return end_take_locked(Status{});
+}
+
+nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure) {
+  Take& t = *take_;
+  Status failure = given_failure;
+  trigger_->stop();
+  // The frames of the last pulses are still on their way (exposure, readout, transfer): wait
+  // until every camera has delivered the last pulse, or for at most a second.
+  if (failure.ok()) {
+    const std::uint64_t last_pulse = trigger_->stats().last_index;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+    while (std::chrono::steady_clock::now() < deadline) {
+      const RecorderStats rs = t.recorder->stats();
+      bool all = true;
+      for (const auto& c : rs.cameras) {
+        all &= !c.trigger_indices.empty() && c.trigger_indices.back() >= last_pulse;
+      }
+      if (all) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  }
+  for (auto& cam : cameras_) cam->stop();
+  std::error_code ec;
+  std::filesystem::remove(t.reserve, ec);
+  Status closed = t.recorder->finish();
+  if (failure.ok() && !closed.ok()) failure = closed;
+
+  const trigger::TriggerStats ts = trigger_->stats();
+  const RecorderStats rs = t.recorder->stats();
+  SessionInfo info = t.session->info();
+  info.state = failure.ok() ? SessionState::kComplete : SessionState::kAborted;
+  std::uint64_t first = UINT64_MAX, last = 0;
+  for (const auto& c : rs.cameras) {
+    if (!c.trigger_indices.empty()) {
+      first = std::min(first, c.trigger_indices.front());
+      last = std::max(last, c.trigger_indices.back());
+    }
+  }
+  if (ts.pulses > 0) last = std::max(last, ts.last_index);
+  info.counts.triggers = first == UINT64_MAX ? 0 : last - first + 1;
+  nlohmann::ordered_json report;
+  report["session"] = t.session->folder().string();
+  report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t.started).count();
+  report["triggers"] = info.counts.triggers;
+  report["trigger_missing"] = ts.missing;
+  report["trigger_jitter_mean_us"] = ts.jitter_mean_us;
+  report["trigger_jitter_max_us"] = ts.jitter_max_us;
+  report["max_queued"] = rs.max_queued;
+  report["buffers"] = rs.buffers;
+  report["cameras"] = nlohmann::ordered_json::object();
+  for (std::size_t i = 0; i < rs.cameras.size(); ++i) {
+    const auto& c = rs.cameras[i];
+    const CameraStats cst = cameras_[i]->stats();
+    // What is on disk: a write error can lose frames the recorder had buffered.
+    std::uint64_t on_disk = c.frames;
+    if (auto path = t.session->log_path(c.id, LogKind::kTake); path.ok()) {
+      if (auto log = FrameLogReader::open(*path); log.ok()) on_disk = (*log)->frame_count();
+    }
+    const std::uint64_t submitted = c.frames + c.dropped;
+    info.counts.cameras[c.id] = {on_disk, submitted - std::min(submitted, on_disk) + cst.lost};
+    report["cameras"][c.id] = {
+        {"frames", on_disk},
+        {"dropped", info.counts.cameras[c.id].dropped},
+        {"lost_by_camera", cst.lost},
+        {"disconnects", cst.disconnects},
+        {"missing_pulses", first == UINT64_MAX ? std::vector<std::uint64_t>{}
+                                               : missing_indices(c.trigger_indices, first, last)},
+        {"bytes", c.bytes}};
+  }
+  if (auto st = t.session->update(info); !st.ok() && failure.ok()) failure = st;
+  report["state"] = std::string(to_string(info.state));
+  if (!failure.ok()) report["error"] = failure.error().message;
+  take_.reset();
+  return report;
+}
+
+nlohmann::ordered_json CaptureHost::status() const {
+  std::lock_guard lock(mutex_);
+  nlohmann::ordered_json s;
+  s["host"] = config_.name;
+  s["state"] = take_ ? "recording" : "idle";
+  s["session"] = last_session_;
+  s["uptime_s"] = (monotonic_ns() - started_ns_) / 1e9;
+  s["disk_free_bytes"] = free_bytes(config_.recording_root);
+  s["recording_root"] = config_.recording_root.string();
+  const trigger::TriggerStats ts = trigger_->stats();
+  s["trigger"] = {{"backend", std::string(to_string(config_.trigger.backend))},
+                  {"role", std::string(to_string(config_.trigger.role))},
+                  {"rate_hz", config_.trigger.rate_hz},
+                  {"pulses", ts.pulses},
+                  {"missing", ts.missing.size()},
+                  {"jitter_mean_us", ts.jitter_mean_us},
+                  {"jitter_max_us", ts.jitter_max_us}};
+  const double seconds =
+      take_ ? std::chrono::duration<double>(std::chrono::steady_clock::now() - take_->started).count() : 0;
+  s["take_seconds"] = seconds;
+  std::optional<RecorderStats> rs;
+  if (take_) rs = take_->recorder->stats();
+  s["recorder"] = {{"queued", rs ? rs->queued : 0}, {"max_queued", rs ? rs->max_queued : 0},
+                   {"buffers", rs ? rs->buffers : 0}};
+  s["cameras"] = nlohmann::ordered_json::array();
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    const auto& c = cameras_[i]->config();
+    const CameraStats cst = cameras_[i]->stats();
+    const std::uint64_t frames = rs ? rs->cameras[i].frames : 0;
+    s["cameras"].push_back({{"id", c.id},
+                            {"backend", std::string(to_string(c.backend))},
+                            {"serial", cameras_[i]->serial()},
+                            {"width", c.width},
+                            {"height", c.height},
+                            {"pixel_format", std::string(to_string(c.pixel_format))},
+                            {"fps", c.fps},
+                            {"frames", frames},
+                            {"dropped", rs ? rs->cameras[i].dropped : 0},
+                            {"lost", cst.lost},
+                            {"disconnects", cst.disconnects},
+                            {"rate_fps", seconds > 0.5 ? frames / seconds : 0.0},
+                            {"bytes", rs ? rs->cameras[i].bytes : 0}});
+  }
+  return s;
+}
+
+std::string CaptureHost::metrics() const {
+  const nlohmann::ordered_json s = status();
+  std::string out;
+  auto metric = [&](const char* name, const char* type, const char* help) {
+    out += fmt::format("# HELP {} {}\n# TYPE {} {}\n", name, help, name, type);
+  };
+  const std::string host = s["host"].get<std::string>();
+  metric("fvv_recording", "gauge", "1 while a take is being recorded");
+  out += fmt::format("fvv_recording{{host=\"{}\"}} {}\n", host, s["state"] == "recording" ? 1 : 0);
+  metric("fvv_disk_free_bytes", "gauge", "Free bytes on the recording root's file system");
+  out += fmt::format("fvv_disk_free_bytes{{host=\"{}\"}} {}\n", host, s["disk_free_bytes"].get<std::uint64_t>());
+  metric("fvv_trigger_pulses_total", "counter", "Trigger pulses of the current or last take");
+  out += fmt::format("fvv_trigger_pulses_total{{host=\"{}\"}} {}\n", host, s["trigger"]["pulses"].get<std::uint64_t>());
+  metric("fvv_recorder_queue_depth", "gauge", "Frames waiting for the disk writer");
+  out += fmt::format("fvv_recorder_queue_depth{{host=\"{}\"}} {}\n", host, s["recorder"]["queued"].get<std::size_t>());
+  const char* per_camera[][3] = {{"frames", "fvv_camera_frames_total", "Frames recorded in the current take"},
+                                 {"dropped", "fvv_camera_dropped_total", "Frames dropped by the recorder (no buffer or a write error)"},
+                                 {"lost", "fvv_camera_lost_total", "Frames the camera or its link lost"},
+                                 {"bytes", "fvv_camera_bytes_total", "Payload bytes recorded in the current take"}};
+  for (const auto& m : per_camera) {
+    metric(m[1], "counter", m[2]);
+    for (const auto& c : s["cameras"]) {
+      out += fmt::format("{}{{host=\"{}\",camera=\"{}\"}} {}\n", m[1], host, c["id"].get<std::string>(),
+                         c[m[0]].get<std::uint64_t>());
+    }
+  }
+  return out;
+}
+
+Result<Image> CaptureHost::preview(const std::string& camera_id) const {
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    if (cameras_[i]->config().id != camera_id) continue;
+    std::lock_guard lock(previews_[i]->mutex);
+    if (previews_[i]->taken_ns == 0) {
+      return make_error(ErrorCode::kNotFound, "camera '{}': no frame yet", camera_id);
+    }
+    return previews_[i]->image;
+  }
+  return make_error(ErrorCode::kNotFound, "no camera '{}' on this host", camera_id);
+}
+
+}  // namespace fvv::daemon

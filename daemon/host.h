@@ -1,0 +1,99 @@
+// The capture host: this PC's cameras and trigger line, created once when fvv-captured starts
+// (so a missing camera or a bad trigger is an error at start), and the takes recorded with them
+// one after another. Used by the one-shot `--record` mode and by the HTTP control API alike.
+//
+// A take: a session folder under the recording root (session.json "recording", a 1 MiB
+// reserve file), the recorder, the cameras streaming into it, then the trigger. poll() (every
+// 100 ms) watches the recorder and the free space and ends the take on an error. stop_take()
+// stops the trigger, waits (up to 1 s) for the last pulse's frames, stops the cameras, closes the
+// logs, deletes the reserve and writes session.json ("complete" or "aborted", with the counts of
+// what is on disk). The report says, per camera, frames, drops, lost frames, disconnects and the
+// pulse indices it lacks.
+//
+// Threads: every method may be called from any thread; they are serialised.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/daemon_config.h"
+#include "core/image.h"
+#include "core/result.h"
+#include "core/session.h"
+#include "daemon/camera.h"
+#include "daemon/recorder.h"
+#include "trigger/trigger.h"
+
+namespace fvv::daemon {
+
+struct HostOptions {
+  std::vector<std::uint64_t> sim_missing_pulses;  // test aid for the sim trigger
+};
+
+class CaptureHost {
+ public:
+  static Result<std::unique_ptr<CaptureHost>> create(const DaemonConfig& config,
+                                                     const HostOptions& options = {});
+  ~CaptureHost();
+
+  const DaemonConfig& config() const { return config_; }
+
+  // Before a take of `seconds`: free space for it (frames at the configured rates, plus the
+  // write buffers), a write-speed test of the recording root against those rates (2 s or
+  // 256 MiB of 4 MiB writes, O_DIRECT when configured; at least 1.5x the rate is needed), and
+  // 1 s of every camera streaming on the trigger (every camera at least 80 % of the pulses, the
+  // trigger at its rate within 10 %). The report lists each check with what it measured;
+  // the status is the first failed check (kNoSpace, kUnsupported for a slow disk, kTimeout for a
+  // silent camera or trigger), naming it. kBusy while a take runs.
+  Status preflight(double seconds, nlohmann::ordered_json* report);
+
+  // kInvalidArgument for a bad session id, kBusy while a take runs (naming it); kNoSpace
+  // when the disk cannot hold a take; camera and trigger errors as they come.
+  Status start_take(const std::string& session_id);
+  // Ends the running take on a recorder error or a full disk; returns that error once (OK
+  // otherwise, also when no take runs).
+  Status poll();
+  // Ends the take and returns its report (kNotFound when none runs). A take that ended on an
+  // error in poll() is reported here too, with "state": "aborted" and "error".
+  Result<nlohmann::ordered_json> stop_take();
+  bool recording() const;
+  std::string session_id() const;  // of the running or last take ("" before the first)
+
+  // Everything a status page shows: host, state, session, per camera frames / drops / lost /
+  // disconnects / measured rate, trigger pulses and jitter, recorder queue, free disk.
+  nlohmann::ordered_json status() const;
+  // The same as Prometheus text exposition format (docs/captured.md lists the metrics).
+  std::string metrics() const;
+  // The latest frame of a camera as RGB or mono (kept every 0.5 s while recording); kNotFound
+  // for an unknown camera or before its first frame.
+  Result<Image> preview(const std::string& camera_id) const;
+
+ private:
+  CaptureHost() = default;
+  struct Take;
+  void on_frame(int camera, const FrameRecordMeta& meta, std::span<const std::uint8_t> pixels);
+  nlohmann::ordered_json end_take_locked(const Status& failure);
+
+  DaemonConfig config_;
+  std::unique_ptr<trigger::Trigger> trigger_;
+  std::vector<std::unique_ptr<Camera>> cameras_;
+  mutable std::mutex mutex_;
+  std::unique_ptr<Take> take_;
+  std::string last_session_;
+  std::optional<nlohmann::ordered_json> pending_report_;  // a take that ended in poll()
+  struct Preview {
+    std::mutex mutex;
+    Image image;
+    std::int64_t taken_ns = 0;
+  };
+  std::vector<std::unique_ptr<Preview>> previews_;
+  std::int64_t started_ns_ = 0;
+};
+
+}  // namespace fvv::daemon
