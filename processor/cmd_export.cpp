@@ -1,5 +1,5 @@
-// fvv export SESSION --camera ID --format png|ppm --out DIR: one picture file per frame of a
-// camera's frame log, named by frame number.
+// fvv export SESSION --camera ID --format png|ppm|mkv --out DIR: one picture file per frame of a
+// camera's frame log, named by frame number, or one lossless video.
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -14,6 +14,7 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 #include <system_error>
+#include <sys/wait.h>
 
 #include "core/frame_log.h"
 #include "core/image.h"
@@ -85,6 +86,69 @@ Status write_netpbm(const fs::path& path, const FrameLogReader& log, std::size_t
   return {};
 }
 
+// mkv: every selected frame, lossless, into OUT/<camera>-<log>.mkv through the `ffmpeg` program
+// (FFV1 level 3, the stored samples unchanged: rgb8 as rgb24, mono8, raw Bayer mosaics and masks
+// as 8-bit grey), at the camera's frame rate, plus OUT/<camera>-<log>.csv with each frame's
+// number, trigger index and timestamps (the container keeps none of them).
+Status write_mkv(const fs::path& out, const std::string& stem, const FrameLogReader& log,
+                 const std::vector<std::size_t>& selected, double fps, bool progress) {
+  const FrameLogHeader& h = log.header();
+  const fs::path mkv = out / (stem + ".mkv"), csv = out / (stem + ".csv");
+  const char* pix = h.format == FrameFormat::kRgb8 ? "rgb24" : "gray";
+  const std::string cmd = fmt::format(
+      "ffmpeg -hide_banner -loglevel error -y -f rawvideo -pix_fmt {} -s {}x{} -framerate {} -i - "
+      "-c:v ffv1 -level 3 -g 1 -metadata:s:v:0 fvv_format={} '{}' 2>&1",
+      pix, h.width, h.height, fps > 0 ? fps : 25.0, to_string(h.format), mkv.string());
+  FILE* pipe = ::popen(cmd.c_str(), "w");
+  if (pipe == nullptr) {
+    return make_error(ErrorCode::kUnsupported, "--format mkv needs the ffmpeg program: {}",
+                      std::strerror(errno));
+  }
+  std::ofstream table(csv, std::ios::trunc);
+  table << "frame,trigger,device_timestamp_ns,host_monotonic_ns,host_realtime_ns,exposure_us,gain_db\n";
+  std::vector<std::uint8_t> bytes;
+  Status failure;
+  for (std::size_t k = 0; k < selected.size() && failure.ok(); ++k) {
+    const std::size_t i = selected[k];
+    if (h.format == FrameFormat::kMask1) {
+      auto mask = log.read_mask(i);
+      if (!mask.ok()) {
+        failure = mask.error();
+        break;
+      }
+      const cv::Mat m = mask->to_mat();
+      bytes.assign(m.datastart, m.dataend);
+    } else if (auto st = log.read_bytes(i, &bytes); !st.ok()) {
+      failure = st;
+      break;
+    }
+    if (std::fwrite(bytes.data(), 1, bytes.size(), pipe) != bytes.size()) {
+      failure = make_error(ErrorCode::kIo, "ffmpeg stopped reading frames (is it installed? "
+                                           "apt-get install ffmpeg)");
+    }
+    const FrameRecordMeta& m = log.meta(i);
+    table << log.info(i).frame_number << ',' << m.trigger_index << ',' << m.device_timestamp_ns
+          << ',' << m.host_monotonic_ns << ',' << m.host_realtime_ns << ',' << m.exposure_us << ','
+          << m.gain_db << '\n';
+    if (progress) {
+      fmt::print(stderr, "\rencoding {}: {}/{} frames", mkv.filename().string(), k + 1, selected.size());
+      std::fflush(stderr);
+    }
+  }
+  if (progress) std::fputc('\n', stderr);
+  const int rc = ::pclose(pipe);
+  if (!failure.ok()) return failure;
+  if (rc != 0) {
+    return make_error(ErrorCode::kUnsupported,
+                      "ffmpeg failed (exit {}) writing {}; --format mkv needs the ffmpeg program "
+                      "(apt-get install ffmpeg)",
+                      WIFEXITED(rc) ? WEXITSTATUS(rc) : rc, mkv.string());
+  }
+  table.close();
+  if (!table) return make_error(ErrorCode::kIo, "{}: cannot write the table", csv.string());
+  return {};
+}
+
 Status prepare_folder(const fs::path& dir) {
   std::error_code ec;
   if (fs::exists(dir, ec) && !fs::is_directory(dir, ec)) {
@@ -136,6 +200,16 @@ int run_export(const ExportArgs& args) {
   }
   if (auto st = prepare_folder(args.out); !st.ok()) return report_error(st.error());
 
+  if (args.format == "mkv") {
+    const std::string stem = args.camera + "-" + args.log;
+    const auto* cam = session->info().find_camera(args.camera);
+    if (auto st = write_mkv(args.out, stem, r, selected, cam->fps, ::isatty(STDERR_FILENO) == 1); !st.ok()) {
+      return report_error(st.error());
+    }
+    fmt::print(stderr, "wrote {} frames of camera {} ({} log) to {}/{}.mkv (FFV1, lossless) and {}.csv\n",
+               selected.size(), args.camera, args.log, args.out, stem, stem);
+    return 0;
+  }
   const bool png = args.format == "png";
   const char* extension =
       png ? ".png" : (r.header().format == FrameFormat::kRgb8 ? ".ppm" : ".pgm");
@@ -173,13 +247,14 @@ void add_export_command(CLI::App& app, int* exit_code) {
       "export",
       "Write a camera's frames as pictures named by frame number (000042.png). png: Bayer "
       "demosaiced to RGB, mono8 grey, masks 0/255. ppm: the stored samples as binary Netpbm, "
-      "nothing converted (rgb8 as .ppm, mono8 and raw Bayer mosaics as .pgm). MKV export through "
-      "FFmpeg is not implemented yet");
+      "nothing converted (rgb8 as .ppm, mono8 and raw Bayer mosaics as .pgm). mkv: one lossless "
+      "FFV1 video of the stored samples through ffmpeg, with a .csv of each frame's trigger "
+      "index and timestamps");
   exp->add_option("session", args->session, "The session folder")->required();
   exp->add_option("--camera", args->camera, "Camera id (as in session.json)")->required();
-  exp->add_option("--format", args->format, "png or ppm")
+  exp->add_option("--format", args->format, "png, ppm or mkv")
       ->required()
-      ->check(CLI::IsMember({"png", "ppm"}));
+      ->check(CLI::IsMember({"png", "ppm", "mkv"}));
   exp->add_option("--out", args->out, "Output folder (created if missing)")->required();
   exp->add_option("--first", args->first, "First frame number to export (default 0)");
   exp->add_option("--count", args->count, "How many frames (default: all from --first on)")

@@ -14,8 +14,10 @@ PACKAGES=(
   # capture appliance: Aravis (GigE Vision / USB3 Vision; its pkg-config needs libusb), the
   # fake GigE camera the tests record from (aravis-tools), network namespaces for those tests
   libaravis-dev libusb-1.0-0-dev aravis-tools iproute2 util-linux
-  # the daemon's HTTP control API and its systemd integration
-  libcpp-httplib-dev libsystemd-dev
+  # the daemon's HTTP control API and its systemd integration; the status page's browser test
+  libcpp-httplib-dev libsystemd-dev chromium
+  # fvv export --format mkv (FFV1 through the ffmpeg program)
+  ffmpeg
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
 )

@@ -375,10 +375,11 @@ TEST(FvvExport, ExplainsBadArguments) {
   EXPECT_NE(past.err.find("no frames from --first 50 on (frame numbers 0..17)"), std::string::npos)
       << past.err;
 
-  const CommandRun format = fvv("export " + folder.string() + " --camera cam1 --format mkv --out " +
+  const CommandRun format = fvv("export " + folder.string() + " --camera cam1 --format avi --out " +
                                     (dir.path() / "z").string(),
                                 dir.path());
   EXPECT_EQ(format.exit_code, 2);
+  EXPECT_NE(format.err.find("--format"), std::string::npos) << format.err;
   const CommandRun no_inspect = fvv("inspect " + (dir.path() / "nope").string(), dir.path());
   EXPECT_EQ(no_inspect.exit_code, 1);
   EXPECT_NE(no_inspect.err.find("no such session folder"), std::string::npos);

@@ -1,0 +1,136 @@
+#!/usr/bin/env python3
+"""The status page of fvv-captured in a real browser: headless Chromium loads GET /, runs its
+script against the live API of a recording daemon, and must show what a technician needs.
+
+Chromium may contact Google's services on its own, so the browser and the daemon run inside a
+network namespace of their own (the script re-runs itself under `unshare -n`): nothing leaves.
+"""
+import argparse
+import json
+import os
+import random
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from testlib import check, finish  # noqa: E402
+
+SKIP = 77
+
+
+def chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+# Catches: a status page whose script fails against the real API (a renamed JSON field, an
+# exception in the page, thumbnails that never load) so that a technician sees a frozen or
+# empty page while cameras record: after a few seconds in Chromium the page must say
+# "recording", name the session, list both cameras with their serials and frame counts above
+# zero, show no error, and have a JPEG thumbnail in each camera's card.
+def test_page(captured, browser, tmp, keep_png):
+    port = random.randint(20000, 60000)
+    root = os.path.join(tmp, "rec")
+    cfg = os.path.join(tmp, "d.toml")
+    with open(cfg, "w") as f:
+        f.write(f"""[daemon]
+name = "page-host"
+recording_root = "{root}"
+[api]
+bind = "127.0.0.1"
+port = {port}
+[trigger]
+backend = "sim"
+role = "generator"
+rate_hz = 30
+[[cameras]]
+id = "cam0"
+backend = "sim"
+pixel_format = "rgb8"
+width = 320
+height = 240
+fps = 30
+exposure_us = 5000
+[[cameras]]
+id = "cam1"
+backend = "sim"
+pixel_format = "bayer_rggb8"
+width = 320
+height = 240
+fps = 30
+exposure_us = 5000
+""")
+    d = subprocess.Popen([captured, "--config", cfg], stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(100):
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.05)
+        req = urllib.request.Request(f"http://127.0.0.1:{port}/v1/takes", data=b'{"session": "pagetake"}',
+                                     method="POST")
+        urllib.request.urlopen(req, timeout=5).close()
+        time.sleep(1.5)
+        profile = os.path.join(tmp, "profile")
+        common = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  f"--user-data-dir={profile}", "--window-size=1280,800", "--virtual-time-budget=6000"]
+        r = subprocess.run(common + ["--dump-dom", f"http://127.0.0.1:{port}/"], capture_output=True,
+                           text=True, timeout=120)
+        dom = r.stdout
+        check(r.returncode == 0 and "<main" in dom, f"Chromium rendered the page: {r.stderr[-500:]}")
+        check(re.search(r'id="state" class="state recording">recording<', dom) is not None,
+              "the page says recording")
+        check('id="session">pagetake<' in dom, "the page names the session")
+        for cam, serial in (("cam0", "SIM-cam0"), ("cam1", "SIM-cam1")):
+            check(f"<h2>{cam} <small>sim {serial}" in dom, f"{cam}'s card with its serial")
+        frames = [int(x) for x in re.findall(r'<td class="frames">(\d+)</td>', dom)]
+        check(len(frames) == 2 and all(n > 0 for n in frames), f"frame counts above zero: {frames}")
+        check(len(re.findall(r'<img alt="cam\d preview" src="blob:', dom)) == 2, "a thumbnail in each card")
+        check(re.search(r'<div id="error"></div>', dom) is not None, "no error on the page")
+        shot = os.path.join(tmp, "status.png")
+        subprocess.run(common + [f"--screenshot={shot}", f"http://127.0.0.1:{port}/"], capture_output=True,
+                       timeout=120)
+        check(os.path.exists(shot) and os.path.getsize(shot) > 20000, "a screenshot of the page")
+        if keep_png and os.path.exists(shot):
+            shutil.copy(shot, keep_png)
+    finally:
+        d.send_signal(signal.SIGTERM)
+        d.communicate(timeout=20)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured", required=True)
+    ap.add_argument("--data")
+    ap.add_argument("--screenshot", help="also keep the page's screenshot here")
+    args = ap.parse_args()
+    browser = chromium()
+    if browser is None:
+        print("SKIP: no Chromium (apt-get install chromium)", file=sys.stderr)
+        return SKIP
+    if os.environ.get("FVV_IN_NETNS") != "1":
+        cmd = ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", sys.executable] + sys.argv
+        r = subprocess.run(cmd, env=dict(os.environ, FVV_IN_NETNS="1"))
+        if r.returncode in (126, 127):
+            print("SKIP: cannot make a network namespace here (unshare -n needs root)", file=sys.stderr)
+            return SKIP
+        return r.returncode
+    with tempfile.TemporaryDirectory(prefix="fvv_page_") as tmp:
+        test_page(os.path.abspath(args.captured), browser, tmp, args.screenshot)
+    return finish("status page")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
