@@ -1,5 +1,7 @@
 #include "core/identifier.h"
 
+#include <ctime>
+
 #include <string>
 
 namespace fvv {
@@ -63,6 +65,15 @@ Status check_identifier(std::string_view what, std::string_view id) {
     }
   }
   return {};
+}
+
+std::string default_take_id() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[64];
+  std::strftime(buf, sizeof buf, "take-%Y%m%d-%H%M%S", &tm);
+  return buf;
 }
 
 }  // namespace fvv

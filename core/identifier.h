@@ -22,4 +22,7 @@ bool is_identifier(std::string_view id);
 // Non-printable characters are shown as \xNN so that the message is always one printable line.
 Status check_identifier(std::string_view what, std::string_view id);
 
+// A session id for a take started now: "take-YYYYMMDD-HHMMSS" (UTC).
+std::string default_take_id();
+
 }  // namespace fvv

@@ -37,3 +37,4 @@ if(FVV_BUILD_TESTS AND FVV_DAEMON_TESTS)
   gtest_discover_tests(daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit TIMEOUT 120
                        ${FVV_DAEMON_TEST_ENV})
 endif()
+add_subdirectory(rig)

@@ -10,6 +10,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/atomic_file.h"
+#include "core/clock.h"
+#include "core/crc32c.h"
 #include "core/daemon_config.h"
 #include "core/identifier.h"
 #include "core/image.h"
@@ -68,6 +70,18 @@ std::optional<nlohmann::json> json_body(const httplib::Request& req, httplib::Re
     return std::nullopt;
   }
   return body;
+}
+
+Result<std::uint32_t> file_crc32c(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return make_error(ErrorCode::kIo, "{}: cannot open", path.string());
+  std::vector<std::uint8_t> buf(1 << 20);
+  std::uint32_t crc = 0;
+  while (in) {
+    in.read(reinterpret_cast<char*>(buf.data()), static_cast<std::streamsize>(buf.size()));
+    crc = crc32c_extend(crc, std::span(buf.data(), static_cast<std::size_t>(in.gcount())));
+  }
+  return crc;
 }
 
 bool constant_time_equal(const std::string& a, const std::string& b) {
@@ -227,15 +241,18 @@ void ApiServer::routes() {
       if (!(*body)["session"].is_string()) return send_error(res, 400, "\"session\" must be a string");
       id = (*body)["session"].get<std::string>();
     }
-    if (id.empty()) {
-      const std::time_t t = std::time(nullptr);
-      std::tm tm{};
-      gmtime_r(&t, &tm);
-      char buf[64];
-      std::strftime(buf, sizeof buf, "take-%Y%m%d-%H%M%S", &tm);
-      id = buf;
+    std::int64_t start_ns = 0;
+    if (body->contains("trigger_start_realtime_ns")) {
+      const auto& v = (*body)["trigger_start_realtime_ns"];
+      if (!v.is_number_integer()) return send_error(res, 400, "\"trigger_start_realtime_ns\" must be an integer");
+      start_ns = v.get<std::int64_t>();
+      const std::int64_t now = realtime_ns();
+      if (start_ns < now - 1'000'000'000LL || start_ns > now + 60'000'000'000LL) {
+        return send_error(res, 400, "\"trigger_start_realtime_ns\" must be within 60 s from now (check the clocks)");
+      }
     }
-    if (auto st = host->start_take(id); !st.ok()) {
+    if (id.empty()) id = default_take_id();
+    if (auto st = host->start_take(id, start_ns); !st.ok()) {
       return send_error(res, http_status(st.error().code), st.error().message);
     }
     send_json(res, 201, {{"session", id}, {"state", "recording"}});
@@ -262,6 +279,7 @@ void ApiServer::routes() {
     const std::string id = req.matches[1];
     if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
     const fs::path folder = host->config().recording_root / id;
+    const bool want_crc = req.get_param_value("crc32c") == "1";
     auto s = Session::open(folder);
     if (!s.ok()) return send_error(res, http_status(s.error().code), s.error().message);
     nlohmann::ordered_json files = nlohmann::ordered_json::array();
@@ -271,7 +289,12 @@ void ApiServer::routes() {
       if (!it->is_regular_file()) continue;
       const std::string rel = fs::relative(it->path(), folder).string();
       if (!session_relative_path(rel).ok()) continue;  // the reserve file and other hidden files
-      files.push_back({{"path", rel}, {"bytes", it->file_size()}});
+      nlohmann::ordered_json f = {{"path", rel}, {"bytes", it->file_size()}};
+      if (want_crc) {
+        auto crc = file_crc32c(it->path());
+        if (crc.ok()) f["crc32c"] = *crc;
+      }
+      files.push_back(std::move(f));
     }
     auto json = read_file(s->session_json_path());
     send_json(res, 200, {{"session", nlohmann::ordered_json::parse(json.ok() ? *json : "{}")}, {"files", files}});

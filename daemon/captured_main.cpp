@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "core/daemon_config.h"
+#include "core/identifier.h"
 #include "core/log.h"
 #include "daemon/api.h"
 #include "daemon/host.h"
@@ -33,15 +34,6 @@ int fail(const Error& e) {
   std::fprintf(stderr, "fvv-captured: error: %s\n", e.message.c_str());
   sd_notifyf(0, "STATUS=error: %s", e.message.c_str());
   return 1;
-}
-
-std::string default_session_id() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[64];
-  std::strftime(buf, sizeof buf, "take-%Y%m%d-%H%M%S", &tm);
-  return buf;
 }
 
 std::string list_indices(const nlohmann::ordered_json& v) {
@@ -90,7 +82,7 @@ bool print_preflight(const Status& st, const nlohmann::ordered_json& report) {
 }
 
 int record(CaptureHost& host, double seconds, std::string session_id, bool json, bool preflight) {
-  if (session_id.empty()) session_id = default_session_id();
+  if (session_id.empty()) session_id = default_take_id();
   if (preflight) {
     nlohmann::ordered_json report;
     const Status st = host.preflight(seconds, &report);

@@ -20,7 +20,13 @@
 namespace fvv::daemon {
 namespace {
 
-std::uint64_t free_bytes(const std::filesystem::path& path) {
+// Free bytes on the file system that holds `path` (or would: the nearest folder that exists).
+std::uint64_t free_bytes(std::filesystem::path path) {
+  std::error_code ec;
+  while (!path.empty() && !std::filesystem::exists(path, ec) && path.has_parent_path() &&
+         path.parent_path() != path) {
+    path = path.parent_path();
+  }
   struct statvfs s{};
   if (statvfs(path.c_str(), &s) != 0) return 0;
   return static_cast<std::uint64_t>(s.f_bavail) * s.f_frsize;
@@ -238,7 +244,7 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
   return first_failure;
 }
 
-Status CaptureHost::start_take(const std::string& session_id) {
+Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigger_start_realtime_ns) {
   std::lock_guard lock(mutex_);
   if (take_) {
     return make_error(ErrorCode::kBusy, "a take is running (session '{}'): stop it first",
@@ -304,7 +310,7 @@ Status CaptureHost::start_take(const std::string& session_id) {
       return abandon(st.error());
     }
   }
-  if (auto st = trigger_->start(); !st.ok()) {
+  if (auto st = trigger_->start(trigger_start_realtime_ns); !st.ok()) {
     for (auto& cam : cameras_) cam->stop();
     (void)t->recorder->finish();
     return abandon(st.error().with_context("[trigger]"));
@@ -428,6 +434,7 @@ nlohmann::ordered_json CaptureHost::status() const {
   s["state"] = take_ ? "recording" : "idle";
   s["session"] = last_session_;
   s["uptime_s"] = (monotonic_ns() - started_ns_) / 1e9;
+  s["realtime_ns"] = realtime_ns();  // for the coordinator's clock-offset estimate
   s["disk_free_bytes"] = free_bytes(config_.recording_root);
   s["recording_root"] = config_.recording_root.string();
   const trigger::TriggerStats ts = trigger_->stats();

@@ -55,7 +55,9 @@ class CaptureHost {
 
   // kInvalidArgument for a bad session id, kBusy while a take runs (naming it); kNoSpace
   // when the disk cannot hold a take; camera and trigger errors as they come.
-  Status start_take(const std::string& session_id);
+  // `trigger_start_realtime_ns`: when the take's first pulse is due (CLOCK_REALTIME; 0 = now):
+  // the rig coordinator arms every host first, then all triggers start at this time.
+  Status start_take(const std::string& session_id, std::int64_t trigger_start_realtime_ns = 0);
   // Ends the running take on a recorder error or a full disk; returns that error once (OK
   // otherwise, also when no take runs).
   Status poll();

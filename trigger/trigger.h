@@ -61,7 +61,9 @@ class Trigger {
   // Starts pulsing (generator) or listening (listener); stats() start again from zero. May be
   // called again after stop(). kUnsupported for a role the backend does not offer; device
   // errors name the device.
-  virtual Status start() = 0;
+  // `start_realtime_ns` (CLOCK_REALTIME): when the first pulse is due, so that daemons armed by
+  // one coordinator start together (0: the options' start, else the next whole 100 ms).
+  virtual Status start(std::int64_t start_realtime_ns = 0) = 0;
   virtual void stop() = 0;
   virtual TriggerStats stats() const = 0;
 };

@@ -25,13 +25,13 @@ class SimTrigger final : public Trigger {
   std::string device() const override { return ""; }
   void subscribe(PulseCallback callback) override { callbacks_.push_back(std::move(callback)); }
 
-  Status start() override {
+  Status start(std::int64_t start_realtime_ns) override {
     if (thread_.joinable()) return make_error(ErrorCode::kInvalidArgument, "sim trigger: already started");
     {
       std::lock_guard lock(mutex_);
       stats_ = {};  // every start is a new take
     }
-    start_ns_ = o_.start_realtime_ns;
+    start_ns_ = start_realtime_ns != 0 ? start_realtime_ns : o_.start_realtime_ns;
     if (start_ns_ == 0) {
       const std::int64_t step = 100'000'000;
       start_ns_ = (realtime_ns() / step + 1) * step;

@@ -1,0 +1,140 @@
+// fvv rig status|record|stop|collect --rig RIG.toml: the coordinator of a rig of recording PCs
+// (daemon/rig/coordinator.h, docs/rig.md). Human output on stderr, --json documents on stdout; exit 1
+// when any host failed.
+#include <cstdio>
+#include <ctime>
+#include <memory>
+#include <string>
+
+#include "core/rig_config.h"
+#include "core/identifier.h"
+#include "processor/cli_util.h"
+#include "processor/commands.h"
+#include "daemon/rig/coordinator.h"
+
+namespace fvv::cli {
+namespace {
+
+struct RigArgs {
+  std::string rig;
+  std::string session;
+  std::string out = ".";
+  double seconds = 0;
+  bool json = false;
+};
+
+void say(const std::string& s) { std::fprintf(stderr, "  %s\n", s.c_str()); }
+
+int finish(const nlohmann::ordered_json& doc, bool json, bool ok) {
+  if (json) print_json(doc);
+  return ok ? 0 : 1;
+}
+
+int run_status(const RigConfig& rig, const RigArgs& a) {
+  const auto s = rig::status(rig);
+  std::fprintf(stderr, "rig %s: %zu hosts\n", rig.name.c_str(), rig.hosts.size());
+  std::fprintf(stderr, "  %-12s %-10s %-10s %-22s %10s %12s  %s\n", "host", "reachable", "state",
+               "session", "disk free", "clock ms", "cameras (frames/dropped/rate)");
+  for (const auto& [name, h] : s["hosts"].items()) {
+    if (!h["reachable"].get<bool>()) {
+      std::fprintf(stderr, "  %-12s %-10s %s\n", name.c_str(), "NO", h["error"].get<std::string>().c_str());
+      continue;
+    }
+    std::string cams;
+    for (const auto& c : h["cameras"]) {
+      cams += fmt::format("{} {}/{}/{:.1f}  ", c["id"].get<std::string>(), c["frames"].get<std::uint64_t>(),
+                          c["dropped"].get<std::uint64_t>(), c["rate_fps"].get<double>());
+    }
+    const double off = h.value("clock_offset_ms", 0.0);
+    std::fprintf(stderr, "  %-12s %-10s %-10s %-22s %7.1f GB %9.2f%s  %s\n", name.c_str(), "yes",
+                 h["state"].get<std::string>().c_str(), h["session"].get<std::string>().c_str(),
+                 h["disk_free_bytes"].get<double>() / 1e9, off,
+                 h.value("clock_warning", false) ? " !" : "  ", cams.c_str());
+  }
+  return finish(s, a.json, s["all_reachable"].get<bool>());
+}
+
+int run_record(const RigConfig& rig, RigArgs a) {
+  if (a.session.empty()) a.session = default_take_id();
+  std::fprintf(stderr, "rig %s: take %s on %zu hosts%s\n", rig.name.c_str(), a.session.c_str(),
+               rig.hosts.size(), a.seconds > 0 ? fmt::format(" for {:.0f} s", a.seconds).c_str() : "");
+  const auto r = rig::record(rig, a.session, a.seconds, {}, say);
+  if (!r["ok"].get<bool>()) {
+    std::fprintf(stderr, "fvv rig record: %s\n",
+                 r.contains("error") ? r["error"].get<std::string>().c_str() : "hosts failed");
+    for (const char* stage : {"preflight", "armed", "hosts"}) {
+      if (!r.contains(stage)) continue;
+      for (const auto& [name, h] : r[stage].items()) {
+        if (!h["ok"].get<bool>()) std::fprintf(stderr, "  %s: %s\n", name.c_str(), h.value("error", std::string("failed")).c_str());
+      }
+    }
+  } else {
+    std::fprintf(stderr, "fvv rig record: %s %s\n", a.session.c_str(),
+                 a.seconds > 0 ? "complete on every host" : "recording on every host (fvv rig stop ends it)");
+  }
+  return finish(r, a.json, r["ok"].get<bool>());
+}
+
+int run_stop(const RigConfig& rig, const RigArgs& a) {
+  const auto r = rig::stop(rig);
+  for (const auto& [name, h] : r["hosts"].items()) {
+    std::fprintf(stderr, "  %-12s %s\n", name.c_str(),
+                 h["ok"].get<bool>() ? "stopped, complete" : h.value("error", std::string("failed")).c_str());
+  }
+  return finish(r, a.json, r["ok"].get<bool>());
+}
+
+int run_collect(const RigConfig& rig, const RigArgs& a) {
+  if (a.session.empty()) {
+    return report_error(make_error(ErrorCode::kInvalidArgument, "collect needs --session ID"));
+  }
+  const auto r = rig::collect(rig, a.session, a.out, {}, say);
+  for (const auto& [name, h] : r["hosts"].items()) {
+    std::fprintf(stderr, "  %-12s %s\n", name.c_str(),
+                 h["ok"].get<bool>() ? fmt::format("{} files, {:.1f} MB, host state {}", h["files"].get<int>(),
+                                                   h["bytes"].get<double>() / 1e6, h["state"].get<std::string>()).c_str()
+                                     : h.value("error", std::string("failed")).c_str());
+  }
+  for (const auto& [cam, m] : r["missing"].items()) {
+    std::fprintf(stderr, "  camera %s: missing pulses %s\n", cam.c_str(), m.dump().c_str());
+  }
+  std::fprintf(stderr, "fvv rig collect: %s (%s)%s\n", r["folder"].get<std::string>().c_str(),
+               r["state"].get<std::string>().c_str(),
+               r["failed_hosts"].empty() ? "" : fmt::format(", failed hosts: {}", r["failed_hosts"].dump()).c_str());
+  return finish(r, a.json, r["ok"].get<bool>());
+}
+
+void add_rig_command(CLI::App& app, int* exit_code) {
+  auto a = std::make_shared<RigArgs>();
+  auto* rig = app.add_subcommand("rig", "Coordinate the recording PCs of a rig (fvv-captured on each)");
+  rig->require_subcommand(1);
+  auto add = [&](const char* name, const char* help, auto run) {
+    auto* c = rig->add_subcommand(name, help);
+    c->add_option("--rig", a->rig, "Rig file (TOML, docs/config.md)")->required();
+    c->add_flag("--json", a->json, "One JSON document on stdout");
+    c->callback([a, exit_code, run] {
+      auto config = load_rig_config(a->rig);
+      if (!config.ok()) {
+        *exit_code = report_error(config.error());
+        return;
+      }
+      *exit_code = run(*config, *a);
+    });
+    return c;
+  };
+  add("status", "Every host and camera at a glance: reachable, state, rates, drops, disk, clock offset",
+      run_status);
+  auto* rec = add("record", "Preflight every host, arm them all, start the trigger together", run_record);
+  rec->add_option("--session", a->session, "Session id (default take-YYYYMMDD-HHMMSS)");
+  rec->add_option("--seconds", a->seconds, "Record this long, then stop everywhere (default: until fvv rig stop)")
+      ->check(CLI::Range(0.0, 86400.0));
+  add("stop", "End the take on every host", run_stop);
+  auto* col = add("collect", "Pull every host's part of a session into one folder, checksummed and resumable",
+                  run_collect);
+  col->add_option("--session", a->session, "Session id")->required();
+  col->add_option("--out", a->out, "Folder to put SESSION/ in (default .)");
+}
+
+}  // namespace
+FVV_REGISTER_COMMAND(60, add_rig_command);
+}  // namespace fvv::cli
