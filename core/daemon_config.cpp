@@ -203,8 +203,8 @@ Result<DaemonConfig::Recording> read_recording(const ConfigTable& root) {
 Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
   DaemonConfig::Camera camera;
   FVV_TRY(t.check_keys({"id", "backend", "serial", "address", "device", "trigger_source",
-                        "packet_size", "stream_buffers", "pixel_format", "width", "height", "fps",
-                        "exposure_us", "gain_db"}));
+                        "packet_size", "stream_buffers", "session", "pixel_format", "width", "height",
+                        "fps", "exposure_us", "gain_db"}));
   FVV_ASSIGN_OR_RETURN(camera.id, t.get_identifier("id", "camera id"));
   FVV_ASSIGN_OR_RETURN(const std::string backend,
                        t.get_choice("backend", {"aravis", "v4l2", "sim"}));
@@ -245,6 +245,7 @@ Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
     FVV_ASSIGN_OR_RETURN(const std::int64_t buffers, t.get_int_or("stream_buffers", 16, 2, 1024));
     camera.stream_buffers = static_cast<int>(buffers);
     FVV_TRY(t.reject_key("device", "only valid with backend \"v4l2\""));
+    FVV_TRY(t.reject_key("session", "only valid with backend \"sim\""));
   } else if (backend == "v4l2") {
     camera.backend = CameraBackend::kV4l2;
     FVV_ASSIGN_OR_RETURN(camera.device, t.get_string("device"));
@@ -253,6 +254,7 @@ Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
                                            "\"/dev/video0\"), got \"{}\"",
                                            camera.device));
     }
+    FVV_TRY(t.reject_key("session", "only valid with backend \"sim\""));
     for (const char* key : {"serial", "address", "trigger_source", "packet_size", "stream_buffers"}) {
       FVV_TRY(t.reject_key(key, "only valid with backend \"aravis\""));
     }
@@ -262,6 +264,8 @@ Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
                             "device"}) {
       FVV_TRY(t.reject_key(key, "not used by backend \"sim\" (a simulated camera)"));
     }
+    FVV_ASSIGN_OR_RETURN(const auto session, t.get_optional_path("session"));
+    if (session) camera.sim_session = *session;
   }
   FVV_ASSIGN_OR_RETURN(const std::string format, t.get_string("pixel_format"));
   auto pixel_format = parse_pixel_format(format);

@@ -8,7 +8,7 @@
 //               chip + line (gpiod), device [+ line] (usb)
 //   [recording] buffer_pool_mb, o_direct                     (optional table)
 //   [[cameras]] id, backend = aravis|v4l2|sim, serial | address (aravis), device (v4l2),
-//               trigger_source, packet_size, stream_buffers (aravis), pixel_format, width, height, fps, exposure_us, gain_db
+//               trigger_source, packet_size, stream_buffers (aravis), session (sim), pixel_format, width, height, fps, exposure_us, gain_db
 //
 // Loading validates everything and rejects unknown keys, and keys that belong to another backend,
 // naming file, line and key (see core/config.h). It reads only the config file itself: a token
@@ -66,6 +66,9 @@ struct DaemonConfig {
                                  // or "Off" (free-running at fps)
     int packet_size = 0;         // aravis GigE: stream packet bytes; 0 = negotiate the largest
     int stream_buffers = 16;     // aravis: frame buffers queued to the stream
+    // sim: a session written by `fvv sim render` whose take frames of this camera id the camera
+    // plays back (looping) on the trigger; empty: the moving test pattern.
+    std::filesystem::path sim_session;
     PixelFormat pixel_format = PixelFormat::kMono8;
     int width = 0;             // pixels
     int height = 0;            // pixels

@@ -8,7 +8,9 @@
 #include <mutex>
 #include <thread>
 
+#include "core/frame_log.h"
 #include "core/pixel_format.h"
+#include "core/session.h"
 #include "daemon/camera.h"
 
 namespace fvv::daemon {
@@ -90,6 +92,17 @@ class SimCamera final : public Camera {
         p = pending_.front();
         pending_.pop_front();
       }
+      if (playback_) {
+        // The simulated studio: this camera's take frames of the session, looping.
+        Status st = playback_->read_bytes(p.index % playback_->frame_count(), &frame);
+        if (!st.ok() || frame.size() != base_.size()) {
+          std::lock_guard lock(mutex_);
+          ++stats_.lost;
+          continue;
+        }
+        deliver(p, frame);
+        continue;
+      }
       std::copy(base_.begin(), base_.end(), frame.begin());
       // A bright bar moving one column per pulse.
       const int bar = static_cast<int>(p.index % static_cast<std::uint64_t>(w));
@@ -103,18 +116,45 @@ class SimCamera final : public Camera {
           for (int c = 0; c < bpp_; ++c) frame[static_cast<size_t>(x) * bpp_ + c] = v;
         }
       }
-      FrameRecordMeta meta;
-      meta.trigger_index = p.index;
-      meta.device_timestamp_ns = static_cast<std::uint64_t>(p.monotonic_ns + device_offset_ns_);
-      meta.host_monotonic_ns = monotonic_ns();
-      meta.host_realtime_ns = realtime_ns();
-      meta.exposure_us = config_.exposure_us;
-      meta.gain_db = config_.gain_db;
-      sink_(meta, frame);
-      std::lock_guard lock(mutex_);
-      ++stats_.frames;
+      deliver(p, frame);
     }
   }
+
+  void deliver(const trigger::Pulse& p, std::span<const std::uint8_t> frame) {
+    FrameRecordMeta meta;
+    meta.trigger_index = p.index;
+    meta.device_timestamp_ns = static_cast<std::uint64_t>(p.monotonic_ns + device_offset_ns_);
+    meta.host_monotonic_ns = monotonic_ns();
+    meta.host_realtime_ns = realtime_ns();
+    meta.exposure_us = config_.exposure_us;
+    meta.gain_db = config_.gain_db;
+    sink_(meta, frame);
+    std::lock_guard lock(mutex_);
+    ++stats_.frames;
+  }
+
+ public:
+  // Plays back `session`'s take log of this camera instead of the pattern.
+  Status open_playback(const std::filesystem::path& session) {
+    FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
+    FVV_ASSIGN_OR_RETURN(playback_, s.open_log(config_.id, LogKind::kTake));
+    const FrameLogHeader& h = playback_->header();
+    if (h.format != to_frame_format(config_.pixel_format) || h.width != config_.width ||
+        h.height != config_.height) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "camera '{}': session {} has {} {}x{} frames for it, the config says {} {}x{}",
+                        config_.id, session.string(), to_string(h.format), h.width, h.height,
+                        to_string(config_.pixel_format), config_.width, config_.height);
+    }
+    if (playback_->frame_count() == 0) {
+      return make_error(ErrorCode::kNotFound, "camera '{}': {} has no take frames for it", config_.id,
+                        session.string());
+    }
+    return {};
+  }
+
+ private:
+  std::unique_ptr<FrameLogReader> playback_;
 
   const DaemonConfig::Camera config_;
   trigger::Trigger* trigger_;
@@ -144,7 +184,9 @@ Result<std::unique_ptr<Camera>> make_sim_camera(const DaemonConfig::Camera& conf
                       "camera '{}': the sim camera needs at least {}x2 pixels, not {}x{}",
                       config.id, kCodeBits, config.width, config.height);
   }
-  return std::unique_ptr<Camera>(new SimCamera(config, trigger));
+  auto cam = std::make_unique<SimCamera>(config, trigger);
+  if (!config.sim_session.empty()) FVV_TRY(cam->open_playback(config.sim_session));
+  return std::unique_ptr<Camera>(std::move(cam));
 }
 }  // namespace detail
 

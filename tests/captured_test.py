@@ -82,6 +82,48 @@ def test_preflight_refuses(captured, tmp):
         run(["umount", mnt])
 
 
+# Catches: a sim camera that does not record the simulated studio it is given (wrong camera's
+# frames, frames out of step with the pulses, altered pixels): two cameras playing back a session
+# of `fvv sim render` must record, for every pulse k, exactly take frame k mod N of that camera.
+def test_studio_playback(fvv, captured, tmp):
+    studio = os.path.join(tmp, "studio")
+    r = run([fvv, "sim", "render", "--out", studio, "--cameras", "2", "--size", "160x120", "--frames", "4"])
+    if not check(r.returncode == 0, f"a small simulated session: {r.stderr[-500:]}"):
+        return
+    root = os.path.join(tmp, "rec")
+    os.makedirs(root)
+    cfg = write_config(tmp, root, [("cam0", "rgb8", 160, 120), ("cam1", "rgb8", 160, 120)], 15)
+    with open(cfg) as f:
+        text = f.read()
+    text = text.replace('backend = "sim"\npixel_format', f'backend = "sim"\nsession = "{studio}"\npixel_format')
+    with open(cfg, "w") as f:
+        f.write(text)
+    r = run([captured, "--config", cfg, "--record", "2", "--session", "play", "--no-preflight"])
+    if not check(r.returncode == 0, f"recording the simulated studio: {r.stderr[-500:]}"):
+        return
+    for cam in ("cam0", "cam1"):
+        src, rec = os.path.join(tmp, "src-" + cam), os.path.join(tmp, "rec-" + cam)
+        run([fvv, "export", studio, "--camera", cam, "--format", "ppm", "--out", src])
+        run([fvv, "export", os.path.join(root, "play"), "--camera", cam, "--format", "ppm", "--out", rec])
+        n = len(os.listdir(src))
+        r = run([fvv, "inspect", os.path.join(root, "play"), "--json"])
+        logs = {c["id"]: c for c in json.loads(r.stdout)["logs"]["take"]["cameras"]}
+        first = logs[cam]["first_trigger"]
+        recorded = sorted(os.listdir(rec))
+        check(len(recorded) >= 25, f"{cam}: {len(recorded)} frames recorded")
+        same = 0
+        for k, name in enumerate(recorded):
+            with open(os.path.join(rec, name), "rb") as a, \
+                 open(os.path.join(src, f"{(first + k) % n:06d}.ppm"), "rb") as b:
+                same += a.read() == b.read()
+        check(same == len(recorded), f"{cam}: every recorded frame is the studio's frame of its pulse ({same} of {len(recorded)})")
+    bad = cfg.replace(".toml", "-bad.toml")
+    with open(bad, "w") as f:
+        f.write(text.replace("width = 160", "width = 320", 1))
+    r = run([captured, "--config", bad, "--record", "1", "--no-preflight"])
+    check(r.returncode == 1 and "the config says" in r.stderr, f"a session of another size is refused: {r.stderr[-300:]}")
+
+
 # Catches: a config checker that accepts a bad file, or one whose error does not name the key;
 # a daemon that silently does nothing when asked for a mode it does not have.
 def test_check(captured, tmp, source_dir):
@@ -242,6 +284,7 @@ def main():
                          ("crash", lambda d: test_kill_and_recover(args.fvv, args.captured, d)),
                          ("full", lambda d: test_full_disk(args.fvv, args.captured, d)),
                          ("preflight", lambda d: test_preflight_refuses(args.captured, d)),
+                         ("studio", lambda d: test_studio_playback(args.fvv, args.captured, d)),
                          ("long", lambda d: test_long_take(args.fvv, args.captured, d, args.seconds))]:
             d = os.path.join(tmp, name)
             os.makedirs(d)
