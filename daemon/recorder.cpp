@@ -13,7 +13,8 @@ namespace fvv::daemon {
 
 struct Recorder::Impl {
   struct Buffer {
-    std::vector<std::uint8_t> data;
+    // Not zero-filled: a pool of hundreds of MiB would otherwise cost a second at start-up.
+    std::unique_ptr<std::uint8_t[]> data;
     int camera = 0;
     FrameRecordMeta meta;
   };
@@ -44,7 +45,7 @@ struct Recorder::Impl {
       }
       Buffer& buf = buffers[b];
       const std::size_t bytes = headers[buf.camera].frame_bytes();
-      Status s = status.ok() ? logs[buf.camera]->append(buf.meta, std::span(buf.data.data(), bytes))
+      Status s = status.ok() ? logs[buf.camera]->append(buf.meta, std::span<const std::uint8_t>(buf.data.get(), bytes))
                              : status;
       std::lock_guard lock(mutex);
       RecorderCameraStats& cs = stats.cameras[buf.camera];
@@ -96,7 +97,7 @@ Result<std::unique_ptr<Recorder>> Recorder::create(const Session& session,
   }
   m.buffers.resize(count);
   for (std::size_t i = 0; i < count; ++i) {
-    m.buffers[i].data.resize(largest);
+    m.buffers[i].data = std::make_unique_for_overwrite<std::uint8_t[]>(largest);
     m.free_list.push_back(count - 1 - i);
   }
   m.stats.buffers = count;
@@ -131,7 +132,7 @@ void Recorder::submit(int camera, const FrameRecordMeta& meta, std::span<const s
   lock.unlock();
   // The copy happens outside the lock: the buffer belongs to this thread until it is queued.
   Impl::Buffer& buf = m.buffers[b];
-  std::memcpy(buf.data.data(), pixels.data(), pixels.size());
+  std::memcpy(buf.data.get(), pixels.data(), pixels.size());
   buf.camera = camera;
   buf.meta = meta;
   lock.lock();
