@@ -19,6 +19,14 @@ foreach(py ${FVV_PY_TESTS})
            --captured $<TARGET_FILE:fvv-captured> --data ${FVV_SHARED_DATA})
   set_tests_properties(py.${name} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 endforeach()
+# GigE Vision streams over UDP on loopback: with another heavy test beside them on a 2-core
+# machine the kernel drops datagrams and whole frames go missing (the recorder counts them, and
+# these tests demand zero). They run alone.
+foreach(serial aravis_test rig_test)
+  if(TEST py.${serial})
+    set_tests_properties(py.${serial} PROPERTIES RUN_SERIAL TRUE)
+  endif()
+endforeach()
 
 # The BVH fuzz target's regression corpus, replayed through the same target body with gcc (no
 # libFuzzer needed), so that every input the fuzzer ever found stays fixed. See tests/fuzz/.
