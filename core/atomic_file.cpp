@@ -6,7 +6,10 @@
 
 #include <cerrno>
 #include <cstring>
+#include <fstream>
 #include <vector>
+
+#include "core/crc32c.h"
 
 namespace fvv {
 namespace {
@@ -123,6 +126,19 @@ Result<std::string> read_file(const std::filesystem::path& path, std::size_t max
   }
   ::close(fd);
   return out;
+}
+
+Result<std::uint32_t> file_crc32c(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return make_error(ErrorCode::kIo, "{}: cannot open: {}", path.string(), std::strerror(errno));
+  std::vector<std::uint8_t> buf(1 << 20);
+  std::uint32_t crc = 0;
+  while (in) {
+    in.read(reinterpret_cast<char*>(buf.data()), static_cast<std::streamsize>(buf.size()));
+    crc = crc32c_extend(crc, std::span(buf.data(), static_cast<std::size_t>(in.gcount())));
+  }
+  if (in.bad()) return make_error(ErrorCode::kIo, "{}: read error", path.string());
+  return crc;
 }
 
 }  // namespace fvv

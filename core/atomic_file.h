@@ -24,4 +24,8 @@ Status write_file_atomically(const std::filesystem::path& path, std::string_view
 Result<std::string> read_file(const std::filesystem::path& path,
                               std::size_t max_bytes = std::size_t{64} << 20);
 
+// CRC-32C (core/crc32c.h) of a whole file, read in 1 MiB pieces (any size, little memory).
+// kIo naming the path when it cannot be read.
+Result<std::uint32_t> file_crc32c(const std::filesystem::path& path);
+
 }  // namespace fvv

@@ -11,7 +11,6 @@
 
 #include "core/atomic_file.h"
 #include "core/clock.h"
-#include "core/crc32c.h"
 #include "core/daemon_config.h"
 #include "core/identifier.h"
 #include "core/image.h"
@@ -70,18 +69,6 @@ std::optional<nlohmann::json> json_body(const httplib::Request& req, httplib::Re
     return std::nullopt;
   }
   return body;
-}
-
-Result<std::uint32_t> file_crc32c(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return make_error(ErrorCode::kIo, "{}: cannot open", path.string());
-  std::vector<std::uint8_t> buf(1 << 20);
-  std::uint32_t crc = 0;
-  while (in) {
-    in.read(reinterpret_cast<char*>(buf.data()), static_cast<std::streamsize>(buf.size()));
-    crc = crc32c_extend(crc, std::span(buf.data(), static_cast<std::size_t>(in.gcount())));
-  }
-  return crc;
 }
 
 bool constant_time_equal(const std::string& a, const std::string& b) {

@@ -12,7 +12,6 @@
 
 #include "core/atomic_file.h"
 #include "core/clock.h"
-#include "core/crc32c.h"
 #include "core/identifier.h"
 #include "core/session.h"
 #include "core/session_inspect.h"
@@ -86,9 +85,8 @@ class HostClient {
           continue;
         }
       }
-      FVV_ASSIGN_OR_RETURN(const std::string bytes, read_file(local));
-      const std::uint32_t mine = crc32c(std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
-      if (bytes.size() == size && mine == crc) return {};
+      FVV_ASSIGN_OR_RETURN(const std::uint32_t mine, file_crc32c(local));
+      if (fs::file_size(local, ec) == size && mine == crc) return {};
       fs::remove(local, ec);  // damaged: once more from the start
     }
     return make_error(ErrorCode::kCorrupt, "host '{}': {}: the copy does not match the host's CRC-32C",
@@ -367,8 +365,7 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
   json failed_hosts = json::array();
   for (const auto& h : rig.hosts) {
     const json& r = hosts[h.name];
-    auto text = read_file(folder / "hosts" / h.name / "session.json");
-    auto host_session = text.ok() ? Session::open(folder / "hosts" / h.name) : Result<Session>(text.error());
+    auto host_session = Session::open(folder / "hosts" / h.name);
     if (!r["ok"].get<bool>() || !host_session.ok() || r["state"] != "complete") {
       failed_hosts.push_back(h.name);
       merged.state = SessionState::kAborted;
