@@ -8,7 +8,15 @@ namespace {
 // The built-in backends are listed here (a static library's self-registering objects would be
 // dropped by the linker when nothing else refers to them).
 Registry<TriggerFactory>& registry() {
-  static Registry<TriggerFactory> r({{"sim", detail::make_sim_trigger}});
+  static Registry<TriggerFactory> r({
+      {"sim", detail::make_sim_trigger},
+#ifdef FVV_HAVE_GPIOD
+      {"gpiod", detail::make_gpiod_trigger},
+#endif
+#ifdef FVV_HAVE_LIBUSB
+      {"usb", detail::make_usb_trigger},
+#endif
+  });
   return r;
 }
 

@@ -1,7 +1,7 @@
 // Trigger lines: the pulse that exposes every camera of a rig at once (section 3 of the paper:
 // an external trigger for all cameras). One interface for every backend, chosen by name from a
-// registry ("sim" here; "gpiod" and "usb" for hardware), so that tests pick "sim" exactly the
-// way a technician picks "gpiod".
+// registry ("sim"; "gpiod" and "usb" for hardware, built when libgpiod / libusb are found), so
+// that tests pick "sim" exactly the way a technician picks "gpiod".
 //
 // A trigger delivers pulses to its subscribers: the pulse index (0 for the first pulse of the
 // schedule, counting every pulse the line carried, so a lost pulse leaves a gap), and when it
@@ -33,9 +33,11 @@ using PulseCallback = std::function<void(const Pulse&)>;
 struct TriggerOptions {
   TriggerRole role = TriggerRole::kGenerator;
   double rate_hz = 0;      // pulses per second, > 0
-  std::string chip;        // gpiod
-  int line = 0;            // gpiod line / usb channel
-  std::string device;      // usb
+  std::string chip;        // gpiod: chip name, path, number or label ("gpiochip0")
+  int line = 0;            // gpiod: line offset; usb: the FTDI pin (bit 0..7 of the bit-bang port)
+  // usb: "VVVV:PPPP", "VVVV:PPPP:SERIAL", "SERIAL" (any FTDI bridge with it) or "BBB:DDD" (bus
+  // and device number as lsusb prints them).
+  std::string device;
   // sim: pulse k happens at start_realtime_ns + k / rate_hz on CLOCK_REALTIME, so daemons on one
   // machine given the same start see the same indices. 0: the next whole 100 ms after start().
   std::int64_t start_realtime_ns = 0;
@@ -47,8 +49,12 @@ struct TriggerStats {
   std::uint64_t pulses = 0;            // pulses delivered
   std::uint64_t last_index = 0;        // index of the last pulse delivered
   std::vector<std::uint64_t> missing;  // indices of the schedule the line did not carry
-  double jitter_mean_us = 0;           // |delivery - schedule| (generators), microseconds
+  // Generators: |edge written - schedule|; listeners: |interval - whole periods|; microseconds.
+  double jitter_mean_us = 0;
   double jitter_max_us = 0;
+  std::uint64_t disconnects = 0;  // times the device disappeared mid-take (usb hot-plug)
+  bool realtime = false;          // hardware generators: the pulse thread got SCHED_FIFO
+  std::string warning;            // why not (or another condition a technician should know)
 };
 
 class Trigger {
@@ -79,6 +85,14 @@ std::vector<std::string> trigger_backends();
 
 namespace detail {
 Result<std::unique_ptr<Trigger>> make_sim_trigger(const TriggerOptions& options);
+#ifdef FVV_HAVE_GPIOD
+// trigger_gpiod.cpp: a GPIO line through libgpiod (v1 API).
+Result<std::unique_ptr<Trigger>> make_gpiod_trigger(const TriggerOptions& options);
+#endif
+#ifdef FVV_HAVE_LIBUSB
+// trigger_usb.cpp: an FTDI FT232R/FT232H pin in bit-bang mode through libusb.
+Result<std::unique_ptr<Trigger>> make_usb_trigger(const TriggerOptions& options);
+#endif
 }  // namespace detail
 
 }  // namespace fvv::trigger

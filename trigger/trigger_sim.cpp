@@ -5,62 +5,41 @@
 
 #include "core/clock.h"
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <mutex>
 #include <set>
-#include <thread>
 
+#include "trigger/pulse_generator.h"
 #include "trigger/trigger.h"
 
 namespace fvv::trigger {
 namespace {
 
-class SimTrigger final : public Trigger {
+class SimTrigger final : public detail::TriggerThread {
  public:
   explicit SimTrigger(TriggerOptions o) : o_(std::move(o)), missing_(o_.missing.begin(), o_.missing.end()) {}
   ~SimTrigger() override { stop(); }
 
   std::string_view backend() const override { return "sim"; }
   std::string device() const override { return ""; }
-  void subscribe(PulseCallback callback) override { callbacks_.push_back(std::move(callback)); }
 
   Status start(std::int64_t start_realtime_ns) override {
-    if (thread_.joinable()) return make_error(ErrorCode::kInvalidArgument, "sim trigger: already started");
-    {
-      std::lock_guard lock(mutex_);
-      stats_ = {};  // every start is a new take
-    }
-    start_ns_ = start_realtime_ns != 0 ? start_realtime_ns : o_.start_realtime_ns;
-    if (start_ns_ == 0) {
+    std::int64_t start = start_realtime_ns != 0 ? start_realtime_ns : o_.start_realtime_ns;
+    if (start == 0) {
       const std::int64_t step = 100'000'000;
-      start_ns_ = (realtime_ns() / step + 1) * step;
+      start = (realtime_ns() / step + 1) * step;
     }
-    stop_ = false;
-    thread_ = std::thread([this] { run(); });
-    return {};
-  }
-
-  void stop() override {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-  }
-
-  TriggerStats stats() const override {
-    std::lock_guard lock(mutex_);
-    return stats_;
+    return launch([this, start] { run(start); });
   }
 
  private:
-  void run() {
+  void run(std::int64_t start_ns) {
     const double period_ns = 1e9 / o_.rate_hz;
     // A schedule that started before now (a daemon joining late) continues at the next pulse.
     std::uint64_t k = 0;
     const std::int64_t now = realtime_ns();
-    if (now > start_ns_) k = static_cast<std::uint64_t>(std::ceil((now - start_ns_) / period_ns));
-    double jitter_sum = 0;
-    while (!stop_) {
-      const std::int64_t due = start_ns_ + static_cast<std::int64_t>(std::llround(k * period_ns));
+    if (now > start_ns) k = static_cast<std::uint64_t>(std::ceil((now - start_ns) / period_ns));
+    while (!stopping()) {
+      const std::int64_t due = start_ns + static_cast<std::int64_t>(std::llround(k * period_ns));
       timespec ts{static_cast<time_t>(due / 1'000'000'000), static_cast<long>(due % 1'000'000'000)};
       // Short sleeps so stop() is prompt even at low rates.
       const std::int64_t left = due - realtime_ns();
@@ -71,27 +50,15 @@ class SimTrigger final : public Trigger {
       }
       while (clock_nanosleep(CLOCK_REALTIME, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
       }
-      if (stop_) break;
+      if (stopping()) break;
       Pulse p;
       p.index = k;
       p.realtime_ns = realtime_ns();
       p.monotonic_ns = monotonic_ns();
-      const bool carried = missing_.count(k) == 0;
-      if (carried) {
-        for (const auto& cb : callbacks_) cb(p);
-      }
-      {
-        std::lock_guard lock(mutex_);
-        if (carried) {
-          const double jitter_us = std::abs(static_cast<double>(p.realtime_ns - due)) / 1e3;
-          ++stats_.pulses;
-          stats_.last_index = k;
-          jitter_sum += jitter_us;
-          stats_.jitter_mean_us = jitter_sum / static_cast<double>(stats_.pulses);
-          stats_.jitter_max_us = std::max(stats_.jitter_max_us, jitter_us);
-        } else {
-          stats_.missing.push_back(k);
-        }
+      if (missing_.count(k) == 0) {
+        deliver(p, std::abs(static_cast<double>(p.realtime_ns - due)) / 1e3);
+      } else {
+        record_missing(k);
       }
       ++k;
     }
@@ -99,12 +66,6 @@ class SimTrigger final : public Trigger {
 
   const TriggerOptions o_;
   const std::set<std::uint64_t> missing_;
-  std::vector<PulseCallback> callbacks_;
-  std::int64_t start_ns_ = 0;
-  std::atomic<bool> stop_{false};
-  mutable std::mutex mutex_;
-  TriggerStats stats_;
-  std::thread thread_;
 };
 
 }  // namespace

@@ -1,0 +1,312 @@
+// The gpiod trigger against an emulated GPIO chip: real libgpiod opens /dev/gpiochip0 of an
+// umockdev testbed, whose ioctls this test answers as the kernel's GPIO character device (uAPI
+// v1) would: chip and line info, a line handle whose value writes are recorded with their time,
+// and an edge-event request whose events the test writes itself, with kernel timestamps it
+// chooses. Runs under umockdev-wrapper (main() re-executes itself), skips (77) without umockdev.
+#include <fcntl.h>
+#include <linux/gpio.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <deque>
+#include <filesystem>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "core/clock.h"
+#include "tests/umockdev_bed.h"
+#include "trigger/trigger.h"
+
+namespace fvv::trigger {
+namespace {
+
+using fvv::testing::Ioctl;
+
+// The kernel side of one 8-line GPIO chip.
+struct FakeChip {
+  std::mutex mutex;
+  std::deque<int> handle_fds;  // descriptors handed out as line handles (opens of the chip)
+  int event_read_fd = -1, event_write_fd = -1;
+  std::vector<gpiohandle_request> handle_requests;
+  std::vector<gpioevent_request> event_requests;
+  struct Write {
+    int value;
+    std::int64_t t_ns;
+  };
+  std::vector<Write> writes;
+  std::set<unsigned> requested;
+
+  long ioctl(Ioctl& io, int* err) {
+    std::lock_guard lock(mutex);
+    switch (io.request) {
+      case GPIO_GET_CHIPINFO_IOCTL: {
+        auto* info = io.data<gpiochip_info>();
+        if (!info) return *err = EFAULT, -1;
+        std::memset(info, 0, sizeof(*info));
+        std::strcpy(info->name, "gpiochip0");
+        std::strcpy(info->label, "fvv-test-gpio");
+        info->lines = 8;
+        return 0;
+      }
+      case GPIO_GET_LINEINFO_IOCTL: {
+        auto* info = io.data<gpioline_info>();
+        if (!info) return *err = EFAULT, -1;
+        if (info->line_offset >= 8) return *err = EINVAL, -1;
+        const unsigned off = info->line_offset;
+        std::memset(info, 0, sizeof(*info));
+        info->line_offset = off;
+        std::snprintf(info->name, sizeof(info->name), "TRIG%u", off);
+        if (requested.count(off)) {
+          info->flags = GPIOLINE_FLAG_KERNEL;
+          std::strcpy(info->consumer, "fvv-captured");
+        }
+        return 0;
+      }
+      case GPIO_GET_LINEHANDLE_IOCTL: {
+        auto* req = io.data<gpiohandle_request>();
+        if (!req) return *err = EFAULT, -1;
+        if (handle_fds.empty() || req->lines != 1) return *err = EBUSY, -1;
+        handle_requests.push_back(*req);
+        requested.insert(req->lineoffsets[0]);
+        req->fd = handle_fds.front();
+        handle_fds.pop_front();
+        return 0;
+      }
+      case GPIO_GET_LINEEVENT_IOCTL: {
+        auto* req = io.data<gpioevent_request>();
+        if (!req) return *err = EFAULT, -1;
+        event_requests.push_back(*req);
+        requested.insert(req->lineoffset);
+        req->fd = event_read_fd;
+        return 0;
+      }
+      case GPIOHANDLE_SET_LINE_VALUES_IOCTL: {
+        auto* d = io.data<gpiohandle_data>();
+        if (!d) return *err = EFAULT, -1;
+        writes.push_back({d->values[0], monotonic_ns()});
+        return 0;
+      }
+      case GPIOHANDLE_GET_LINE_VALUES_IOCTL: {
+        auto* d = io.data<gpiohandle_data>();
+        if (!d) return *err = EFAULT, -1;
+        std::memset(d, 0, sizeof(*d));
+        d->values[0] = writes.empty() ? 0 : static_cast<std::uint8_t>(writes.back().value);
+        return 0;
+      }
+      default:
+        return *err = ENOTTY, -1;
+    }
+  }
+};
+
+class GpiodTrigger : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(bed_.add_from_string(
+        "P: /devices/platform/fvv-gpio/gpiochip0\n"
+        "N: gpiochip0\n"
+        "E: DEVNAME=/dev/gpiochip0\n"
+        "E: SUBSYSTEM=gpio\n"
+        "A: dev=254:0\n"));
+    // libgpiod checks that /sys/bus/gpio/devices/<chip>/subsystem resolves to /sys/bus/gpio
+    // and that its dev attribute has the node's numbers; umockdev links a device's subsystem
+    // to /sys/class/<subsystem>, so point it at the bus as the kernel does.
+    // The kernel's dev attribute ends with a newline, and libgpiod insists on it.
+    umockdev_testbed_set_attribute(bed_.get(), "/sys/devices/platform/fvv-gpio/gpiochip0", "dev",
+                                   "254:0\n");
+    const std::filesystem::path sys = bed_.sys();
+    const std::filesystem::path dev = sys / "devices/platform/fvv-gpio/gpiochip0";
+    std::filesystem::create_directories(sys / "bus/gpio/devices");
+    std::filesystem::remove(dev / "subsystem");
+    std::filesystem::create_directory_symlink("../../../../bus/gpio", dev / "subsystem");
+    if (!std::filesystem::exists(sys / "bus/gpio/devices/gpiochip0")) {
+      std::filesystem::create_directory_symlink("../../../devices/platform/fvv-gpio/gpiochip0",
+                                                sys / "bus/gpio/devices/gpiochip0");
+    }
+    bed_.attach("/dev/gpiochip0", [this](Ioctl& io, int* err) { return chip_.ioctl(io, err); });
+    int p[2];
+    ASSERT_EQ(pipe2(p, O_CLOEXEC), 0);
+    chip_.event_read_fd = p[0];  // closed by libgpiod when the line is released
+    chip_.event_write_fd = p[1];
+    // Line handles are further opens of the emulated chip, so that their ioctls reach us too.
+    for (int i = 0; i < 3; ++i) {
+      const int fd = ::open("/dev/gpiochip0", O_RDWR | O_CLOEXEC);
+      ASSERT_GE(fd, 0) << std::strerror(errno);
+      chip_.handle_fds.push_back(fd);
+    }
+  }
+  void TearDown() override {
+    if (chip_.event_write_fd >= 0) ::close(chip_.event_write_fd);
+    for (int fd : chip_.handle_fds) ::close(fd);
+  }
+
+  fvv::testing::UmockdevBed bed_;
+  FakeChip chip_;
+};
+
+// Catches: a generator on the wrong line or with the wrong direction / initial level, edges
+// that do not alternate high-low (a stuck line, or pulses of zero width), a schedule that
+// drifts (relative sleeps), a pulse count that disagrees with what reached the line, pulse
+// indices that skip or repeat, and jitter that is not measured.
+TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
+  TriggerOptions o;
+  o.role = TriggerRole::kGenerator;
+  o.rate_hz = 100;
+  o.chip = "gpiochip0";
+  o.line = 3;
+  auto trig = create_trigger("gpiod", o);
+  ASSERT_TRUE(trig.ok()) << trig.error().message;
+  EXPECT_EQ((*trig)->device(), "gpiochip0 line 3");
+  std::mutex m;
+  std::vector<Pulse> got;
+  (*trig)->subscribe([&](const Pulse& p) {
+    std::lock_guard l(m);
+    got.push_back(p);
+  });
+  ASSERT_TRUE((*trig)->start(realtime_ns() + 30'000'000).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(630));
+  (*trig)->stop();
+  const TriggerStats s = (*trig)->stats();
+
+  std::lock_guard lock(chip_.mutex);
+  ASSERT_EQ(chip_.handle_requests.size(), 1u);
+  const gpiohandle_request& req = chip_.handle_requests[0];
+  EXPECT_EQ(req.lineoffsets[0], 3u);
+  EXPECT_TRUE(req.flags & GPIOHANDLE_REQUEST_OUTPUT);
+  EXPECT_EQ(req.default_values[0], 0);
+  EXPECT_STREQ(req.consumer_label, "fvv-captured");
+
+  ASSERT_GE(got.size(), 45u);
+  EXPECT_EQ(s.pulses, got.size());
+  for (std::size_t i = 1; i < got.size(); ++i) EXPECT_GT(got[i].index, got[i - 1].index);
+  EXPECT_EQ(got.back().index - got.front().index + 1, got.size() + s.missing.size());
+  // The line: high, low, high, low, ... one high per delivered pulse, low at the end.
+  std::vector<std::int64_t> rises;
+  std::int64_t high_ns = 0;
+  for (std::size_t i = 0; i < chip_.writes.size(); ++i) {
+    EXPECT_EQ(chip_.writes[i].value, i % 2 == 0 ? 1 : 0) << "write " << i;
+    if (chip_.writes[i].value == 1) rises.push_back(chip_.writes[i].t_ns);
+    if (chip_.writes[i].value == 0 && i > 0) high_ns += chip_.writes[i].t_ns - chip_.writes[i - 1].t_ns;
+  }
+  ASSERT_EQ(rises.size(), got.size());
+  EXPECT_EQ(chip_.writes.back().value, 0);
+  // On schedule: rise k at start + index_k * 10 ms with no accumulated drift. A late wake-up
+  // (a loaded machine) only adds to single offsets; drift (relative sleeps) raises them all, so
+  // compare the earliest offsets of the first and the last ten pulses.
+  auto earliest_offset_ms = [&](std::size_t from, std::size_t to) {
+    double best = 1e9;
+    for (std::size_t i = from; i < to; ++i) {
+      best = std::min(best, (rises[i] - rises[0]) / 1e6 - (got[i].index - got[0].index) * 10.0);
+    }
+    return best;
+  };
+  EXPECT_LT(std::abs(earliest_offset_ms(rises.size() - 10, rises.size()) - earliest_offset_ms(0, 10)), 1.5);
+  const double mean_high_ms = high_ns / 1e6 / static_cast<double>(rises.size());
+  EXPECT_NEAR(mean_high_ms, 5.0, 2.0) << "50 % duty at 100 Hz";
+  EXPECT_GT(s.jitter_mean_us, 0.0);
+  EXPECT_GE(s.jitter_max_us, s.jitter_mean_us);
+  EXPECT_EQ(s.realtime, s.warning.empty()) << s.warning;
+}
+
+// Catches: counting falling edges as pulses (or asking for both edges), a bounce counted as a
+// pulse, timing pulses by read time instead of the kernel's timestamp, missing pulses that are
+// not reported by index (or that shift every later index), and a listener on the wrong line.
+TEST_F(GpiodTrigger, ListenerCountsRisingEdgesByKernelTimestamp) {
+  TriggerOptions o;
+  o.role = TriggerRole::kListener;
+  o.rate_hz = 100;
+  o.chip = "/dev/gpiochip0";
+  o.line = 5;
+  auto trig = create_trigger("gpiod", o);
+  ASSERT_TRUE(trig.ok()) << trig.error().message;
+  std::mutex m;
+  std::vector<Pulse> got;
+  (*trig)->subscribe([&](const Pulse& p) {
+    std::lock_guard l(m);
+    got.push_back(p);
+  });
+  ASSERT_TRUE((*trig)->start().ok());
+  std::uint32_t flags = 0;
+  {
+    std::lock_guard lock(chip_.mutex);
+    ASSERT_EQ(chip_.event_requests.size(), 1u);
+    EXPECT_EQ(chip_.event_requests[0].lineoffset, 5u);
+    EXPECT_TRUE(chip_.event_requests[0].handleflags & GPIOHANDLE_REQUEST_INPUT);
+    flags = chip_.event_requests[0].eventflags;
+  }
+  // The wire: 40 pulses at 100 Hz, 3 ms wide; 5, 17 and 18 never arrive; pulse 30 bounces.
+  const std::set<std::uint64_t> lost = {5, 17, 18};
+  const std::int64_t t0 = monotonic_ns() - 2'000'000'000;  // in the past: read time differs
+  std::vector<std::int64_t> truth;
+  auto edge = [&](std::int64_t t, std::uint32_t id) {
+    if (!(flags & (id == GPIOEVENT_EVENT_RISING_EDGE ? GPIOEVENT_REQUEST_RISING_EDGE
+                                                     : GPIOEVENT_REQUEST_FALLING_EDGE))) {
+      return;
+    }
+    gpioevent_data ev{};
+    ev.timestamp = static_cast<std::uint64_t>(t);
+    ev.id = id;
+    ASSERT_EQ(::write(chip_.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
+  };
+  for (std::uint64_t k = 0; k < 40; ++k) {
+    if (lost.count(k)) continue;
+    const std::int64_t rise = t0 + static_cast<std::int64_t>(k) * 10'000'000 + (k % 3) * 40'000;
+    truth.push_back(rise);
+    edge(rise, GPIOEVENT_EVENT_RISING_EDGE);
+    if (k == 30) {
+      edge(rise + 500'000, GPIOEVENT_EVENT_FALLING_EDGE);
+      edge(rise + 900'000, GPIOEVENT_EVENT_RISING_EDGE);
+    }
+    edge(rise + 3'000'000, GPIOEVENT_EVENT_FALLING_EDGE);
+  }
+  for (int i = 0; i < 100; ++i) {
+    if ((*trig)->stats().pulses >= truth.size()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  (*trig)->stop();
+  const TriggerStats s = (*trig)->stats();
+  std::lock_guard l(m);
+  ASSERT_EQ(got.size(), truth.size());
+  std::size_t j = 0;
+  for (std::uint64_t k = 0; k < 40; ++k) {
+    if (lost.count(k)) continue;
+    EXPECT_EQ(got[j].index, k);
+    EXPECT_EQ(got[j].monotonic_ns, truth[j]) << "pulse " << k << ": not the kernel's timestamp";
+    ++j;
+  }
+  EXPECT_EQ(s.missing, (std::vector<std::uint64_t>{5, 17, 18}));
+  EXPECT_EQ(s.pulses, truth.size());
+  EXPECT_EQ(s.last_index, 39u);
+  EXPECT_NEAR(s.jitter_max_us, 80.0, 1.0);  // the 0/40/80 us offsets written above
+}
+
+// Catches: a chip that does not exist or a line beyond the chip accepted until the take, and
+// errors that do not say what to check.
+TEST_F(GpiodTrigger, WrongChipOrLineIsAClearError) {
+  TriggerOptions o;
+  o.role = TriggerRole::kGenerator;
+  o.rate_hz = 30;
+  o.chip = "gpiochip7";
+  auto missing = create_trigger("gpiod", o);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(missing.error().message.find("gpiochip7"), std::string::npos) << missing.error().message;
+  o.chip = "gpiochip0";
+  o.line = 8;
+  auto beyond = create_trigger("gpiod", o);
+  ASSERT_FALSE(beyond.ok());
+  EXPECT_EQ(beyond.error().code, ErrorCode::kOutOfRange);
+  EXPECT_NE(beyond.error().message.find("0..7"), std::string::npos) << beyond.error().message;
+}
+
+}  // namespace
+}  // namespace fvv::trigger
+
+int main(int argc, char** argv) {
+  fvv::testing::ensure_umockdev_preload(argc, argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
