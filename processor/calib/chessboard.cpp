@@ -1,0 +1,95 @@
+#include "processor/calib/chessboard.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <string>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace fvv::calib {
+
+Result<ChessboardPattern> parse_pattern(std::string_view spec) {
+  auto bad = [&](std::string_view why) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "--pattern '{}': {} (expected chessboard:COLSxROWS:SQUARE_MM with inner-corner "
+                      "counts, e.g. chessboard:9x6:25)",
+                      spec, why);
+  };
+  const auto c1 = spec.find(':');
+  if (c1 == std::string_view::npos) return bad("missing ':'");
+  const std::string_view kind = spec.substr(0, c1);
+  if (kind == "charuco") return bad("ChArUco boards are not supported yet; use a chessboard");
+  if (kind != "chessboard") return bad("unknown target type '" + std::string(kind) + "'");
+  const auto c2 = spec.find(':', c1 + 1);
+  if (c2 == std::string_view::npos) return bad("missing ':SQUARE_MM'");
+  const std::string_view size = spec.substr(c1 + 1, c2 - c1 - 1);
+  const auto x = size.find('x');
+  if (x == std::string_view::npos) return bad("COLSxROWS needs an 'x'");
+  ChessboardPattern p;
+  auto parse_int = [](std::string_view s, int* v) {
+    auto r = std::from_chars(s.data(), s.data() + s.size(), *v);
+    return r.ec == std::errc() && r.ptr == s.data() + s.size();
+  };
+  if (!parse_int(size.substr(0, x), &p.cols) || !parse_int(size.substr(x + 1), &p.rows)) {
+    return bad("COLS and ROWS must be integers");
+  }
+  if (p.cols < 3 || p.rows < 3 || p.cols > 100 || p.rows > 100) {
+    return bad("COLS and ROWS must be 3..100 inner corners");
+  }
+  const std::string sq(spec.substr(c2 + 1));
+  char* end = nullptr;
+  const double mm = std::strtod(sq.c_str(), &end);
+  if (sq.empty() || *end != '\0' || !(mm > 0) || !std::isfinite(mm)) {
+    return bad("SQUARE_MM must be a positive number");
+  }
+  p.square_m = mm / 1000.0;
+  return p;
+}
+
+std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
+                                                            const ChessboardPattern& pattern,
+                                                            const DetectOptions& o) {
+  const cv::Size size(pattern.cols, pattern.rows);
+  std::vector<cv::Point2f> corners;
+  bool found = false;
+  try {
+    found = cv::findChessboardCorners(grey, size, corners,
+                                      cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+    if (found) {
+      int half = o.subpix_half_window;
+      if (half <= 0) {
+        double spacing = 1e9;
+        for (int j = 0; j < pattern.rows; ++j) {
+          for (int i = 0; i + 1 < pattern.cols; ++i) {
+            const auto d = corners[j * pattern.cols + i + 1] - corners[j * pattern.cols + i];
+            spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
+          }
+        }
+        half = std::clamp(static_cast<int>(0.35 * spacing), 2, 11);
+      }
+      cv::cornerSubPix(grey, corners, cv::Size(half, half), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 30, 0.001));
+    } else if (o.sector_fallback) {
+      found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+    }
+  } catch (const cv::Exception&) {
+    return std::nullopt;  // OpenCV rejects the image (e.g. too small): not found
+  }
+  if (!found || corners.size() != static_cast<size_t>(pattern.cols * pattern.rows)) return std::nullopt;
+  std::vector<Eigen::Vector2d> out;
+  out.reserve(corners.size());
+  for (const auto& c : corners) out.emplace_back(c.x, c.y);
+  return out;
+}
+
+std::vector<Eigen::Vector3d> chessboard_object_points(const ChessboardPattern& p) {
+  std::vector<Eigen::Vector3d> out;
+  for (int j = 0; j < p.rows; ++j) {
+    for (int i = 0; i < p.cols; ++i) out.emplace_back(i * p.square_m, j * p.square_m, 0.0);
+  }
+  return out;
+}
+
+}  // namespace fvv::calib

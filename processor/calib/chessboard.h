@@ -1,0 +1,46 @@
+// Chessboard targets: the pattern spec of the command line, detection (OpenCV's
+// findChessboardCorners + cornerSubPix), and the board's object points.
+//
+// COLSxROWS counts INNER corners (OpenCV's patternSize): a board of 8 x 6 squares is 7x5.
+// Corner (i, j), i < cols along a row, j < rows, sits at (i s, j s, 0) in the board frame and is
+// element j * cols + i of every corner list here.
+#pragma once
+
+#include <optional>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core/mat.hpp>
+
+#include "core/result.h"
+
+namespace fvv::calib {
+
+struct ChessboardPattern {
+  int cols = 0, rows = 0;   // inner corners
+  double square_m = 0;      // edge of one square, metres
+};
+
+// "chessboard:COLSxROWS:SQUARE_MM", e.g. "chessboard:9x6:25". kInvalidArgument naming the part
+// that is wrong (ChArUco is not supported: the message says so).
+Result<ChessboardPattern> parse_pattern(std::string_view spec);
+
+struct DetectOptions {
+  // cornerSubPix half window (pixels); 0 picks one from the board's size in the image (0.35 of
+  // the smallest corner spacing, 2..11).
+  int subpix_half_window = 11;
+  // Try OpenCV's sector-based detector (findChessboardCornersSB) when the classic one fails.
+  bool sector_fallback = true;
+};
+
+// The inner corners of the board in an 8-bit grey image, in pixels ((0, 0) the centre of the
+// top-left pixel, as OpenCV's), in OpenCV's order; nullopt when the board is not found.
+std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
+                                                            const ChessboardPattern& pattern,
+                                                            const DetectOptions& options = {});
+
+// (i s, j s, 0) for corner j * cols + i, metres.
+std::vector<Eigen::Vector3d> chessboard_object_points(const ChessboardPattern& pattern);
+
+}  // namespace fvv::calib
