@@ -17,3 +17,8 @@ endforeach()
 # Programs that print a table (no Google Benchmark): *_table.cpp.
 add_executable(recorder_table recorder_table.cpp)
 target_link_libraries(recorder_table PRIVATE fvv_daemon fvv_core fvv_warnings)
+
+# The tracker's silhouette XOR energy (processor/track) on the simulated ring rig.
+if(TARGET energy_bench)
+  target_link_libraries(energy_bench PRIVATE fvv_track fvv_sim)
+endif()

@@ -1,0 +1,235 @@
+#include "processor/track/raster.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+namespace fvv::track {
+namespace {
+
+std::int64_t floor_div(std::int64_t n, std::int64_t d) {  // d > 0
+  const std::int64_t q = n / d;
+  return (n % d != 0 && n < 0) ? q - 1 : q;
+}
+int ceil_div16(std::int32_t n) { return static_cast<int>(floor_div(std::int64_t{n} + 15, 16)); }
+
+// Calls f(y, x) for every pixel row y in [0, height) whose centre row Y = 16 y lies in the
+// half-open span [p.y, q.y) of the edge p -> q (p.y < q.y), with x = ceil(X / 16), X the edge's
+// crossing of that row: the first pixel whose centre is at or right of the edge. Exact integer
+// arithmetic (quotient and remainder stepped per row), so no rounding can move a crossing.
+template <typename F>
+void walk_edge(const Fixed2& p, const Fixed2& q, int height, F&& f) {
+  int y_begin = std::max(ceil_div16(p.y), 0);
+  const int y_end = std::min(ceil_div16(q.y), height);
+  if (y_begin >= y_end) return;
+  const std::int64_t dy = std::int64_t{q.y} - p.y;
+  const std::int64_t dx = std::int64_t{q.x} - p.x;
+  const std::int64_t d = kSubpixel * dy;
+  // x >= X / 16  <=>  x * 16 * dy >= p.x * dy + dx * (Y - p.y) = n.
+  const std::int64_t n = std::int64_t{p.x} * dy + dx * (std::int64_t{kSubpixel} * y_begin - p.y);
+  std::int64_t quotient = floor_div(n, d);
+  std::int64_t remainder = n - quotient * d;
+  if (y_end - y_begin == 1) {
+    f(y_begin, static_cast<std::int32_t>(quotient + (remainder != 0)));
+    return;
+  }
+  const std::int64_t step = kSubpixel * dx;
+  const std::int64_t step_q = floor_div(step, d);
+  const std::int64_t step_r = step - step_q * d;
+  for (int y = y_begin; y < y_end; ++y) {
+    f(y, static_cast<std::int32_t>(quotient + (remainder != 0)));
+    quotient += step_q;
+    remainder += step_r;
+    if (remainder >= d) {
+      remainder -= d;
+      ++quotient;
+    }
+  }
+}
+
+void grow(PixelBox* box, int y, int x0, int x1) {
+  if (box->x0 >= box->x1) {
+    *box = {x0, y, x1, y + 1};
+    return;
+  }
+  box->x0 = std::min(box->x0, x0);
+  box->x1 = std::max(box->x1, x1);
+  box->y0 = std::min(box->y0, y);
+  box->y1 = std::max(box->y1, y + 1);
+}
+
+// Fills [min(xa, xb), max(xa, xb)) of row y, clamped to the mask.
+void fill_between(BitMask* mask, PixelBox* box, int y, int xa, int xb) {
+  int x0 = std::max(std::min(xa, xb), 0);
+  int x1 = std::min(std::max(xa, xb), mask->width());
+  if (x0 >= x1) return;
+  mask->set_span(y, x0, x1);
+  grow(box, y, x0, x1);
+}
+
+}  // namespace
+
+int level_size(int size, int level) { return (size + (1 << level) - 1) >> level; }
+
+void project_fixed(const Camera& camera, int level, std::span<const Eigen::Vector3f> points,
+                   std::vector<Eigen::Vector2f>* scratch_px, std::vector<float>* scratch_depth,
+                   std::span<Fixed2> out) {
+  scratch_px->resize(points.size());
+  scratch_depth->resize(points.size());
+  camera.project_batch(points, *scratch_px, *scratch_depth);
+  const float scale = 1.0f / static_cast<float>(1 << level);
+  const float x_max = static_cast<float>(kSubpixel * (level_size(camera.width(), level) + kGuardPx));
+  const float y_max = static_cast<float>(kSubpixel * (level_size(camera.height(), level) + kGuardPx));
+  const float lo = static_cast<float>(-kSubpixel * kGuardPx);
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector2f& p = (*scratch_px)[i];
+    const float depth = (*scratch_depth)[i];
+    // NaN pixels (behind the camera) fail every comparison and land here too.
+    if (!(depth >= static_cast<float>(kNearM)) || !std::isfinite(p.x()) || !std::isfinite(p.y())) {
+      out[i] = Fixed2{};
+      continue;
+    }
+    const float u = ((p.x() + 0.5f) * scale - 0.5f) * kSubpixel;
+    const float v = ((p.y() + 0.5f) * scale - 0.5f) * kSubpixel;
+    out[i].x = static_cast<std::int32_t>(std::nearbyint(std::clamp(u, lo, x_max)));
+    out[i].y = static_cast<std::int32_t>(std::nearbyint(std::clamp(v, lo, y_max)));
+  }
+}
+
+void rasterize_triangle(const Fixed2& a, const Fixed2& b, const Fixed2& c, BitMask* mask,
+                        PixelBox* box) {
+  std::array<Fixed2, 3> v{a, b, c};
+  std::sort(v.begin(), v.end(), [](const Fixed2& p, const Fixed2& q) { return p.y < q.y; });
+  if (v[0].y == v[2].y) return;  // no area, no rows
+  // The long edge's crossings, one per row it spans, then the two short edges against them.
+  thread_local std::vector<std::int32_t> long_x;
+  const int y_first = std::max(ceil_div16(v[0].y), 0);
+  long_x.clear();
+  walk_edge(v[0], v[2], mask->height(), [](int, std::int32_t x) { long_x.push_back(x); });
+  auto short_edge = [&](const Fixed2& p, const Fixed2& q) {
+    if (p.y == q.y) return;
+    walk_edge(p, q, mask->height(), [&](int y, std::int32_t x) {
+      fill_between(mask, box, y, long_x[static_cast<std::size_t>(y - y_first)], x);
+    });
+  };
+  short_edge(v[0], v[1]);
+  short_edge(v[1], v[2]);
+}
+
+SilhouetteRasterizer::SilhouetteRasterizer(std::span<const Triangle> triangles, int vertex_count)
+    : triangles_(triangles.begin(), triangles.end()), front_(triangles.size() + 1, 0) {
+  // Undirected edges keyed by (a, b), a < b: sort the 3 n directed edges and group them.
+  std::vector<std::array<std::uint32_t, 4>> directed;  // a, b, triangle, runs a -> b
+  directed.reserve(triangles.size() * 3);
+  for (std::size_t t = 0; t < triangles.size(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      std::uint32_t p = triangles[t][k], q = triangles[t][(k + 1) % 3];
+      FVV_CHECK(p < static_cast<std::uint32_t>(vertex_count) &&
+                q < static_cast<std::uint32_t>(vertex_count));
+      const bool forward = p < q;
+      if (!forward) std::swap(p, q);
+      directed.push_back({p, q, static_cast<std::uint32_t>(t), forward ? 1u : 0u});
+    }
+  }
+  std::sort(directed.begin(), directed.end());
+  const auto sentinel = static_cast<std::int32_t>(triangles.size());
+  for (std::size_t i = 0; i < directed.size();) {
+    std::size_t j = i;
+    const std::uint32_t a = directed[i][0], b = directed[i][1];
+    const auto edge = static_cast<std::int32_t>(edge_a_.size());
+    edge_a_.push_back(a);
+    edge_b_.push_back(b);
+    edge_t0_.push_back(sentinel);
+    edge_t1_.push_back(sentinel);
+    edge_s0_.push_back(0);
+    edge_s1_.push_back(0);
+    for (; j < directed.size() && directed[j][0] == a && directed[j][1] == b; ++j) {
+      const auto t = static_cast<std::int32_t>(directed[j][2]);
+      const std::int8_t s = directed[j][3] ? 1 : -1;
+      if (j == i) {
+        edge_t0_.back() = t, edge_s0_.back() = s;
+      } else if (j == i + 1) {
+        edge_t1_.back() = t, edge_s1_.back() = s;
+      } else {
+        extra_.push_back({edge, t, s});
+      }
+    }
+    i = j;
+  }
+  weight_.resize(edge_a_.size());
+}
+
+void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, PixelBox* box) {
+  const std::size_t nt = triangles_.size();
+  for (std::size_t t = 0; t < nt; ++t) {
+    const Triangle& tri = triangles_[t];
+    const Fixed2 a = v[tri[0]], b = v[tri[1]], c = v[tri[2]];
+    const std::int64_t area = std::int64_t{b.x - a.x} * (c.y - a.y) -
+                              std::int64_t{b.y - a.y} * (c.x - a.x);
+    // Branch-free front_facing(): invalid vertices have x == kInvalid.
+    front_[t] = static_cast<std::int8_t>((area < 0) & (a.x != kInvalid) & (b.x != kInvalid) &
+                                         (c.x != kInvalid));
+  }
+  const std::size_t ne = edge_a_.size();
+  const std::int8_t* front = front_.data();
+  for (std::size_t e = 0; e < ne; ++e) {
+    weight_[e] = static_cast<std::int8_t>(edge_s0_[e] * front[edge_t0_[e]] +
+                                          edge_s1_[e] * front[edge_t1_[e]]);
+  }
+  pending_.clear();
+  int row_lo = mask->height(), row_hi = -1;
+  auto walk = [&](std::uint32_t ia, std::uint32_t ib, int w) {
+    Fixed2 p = v[ia], q = v[ib];
+    if (p.y == q.y) return;  // horizontal: crosses no row
+    if (p.y > q.y) std::swap(p, q), w = -w;
+    walk_edge(p, q, mask->height(), [&](int y, std::int32_t x) {
+      pending_.push_back({y, x, w});
+      row_lo = std::min(row_lo, y);
+      row_hi = std::max(row_hi, y);
+    });
+  };
+  for (std::size_t e = 0; e < ne; ++e) {
+    if (weight_[e] != 0) walk(edge_a_[e], edge_b_[e], weight_[e]);
+  }
+  for (const auto& [edge, t, s] : extra_) {
+    if (front_[static_cast<std::size_t>(t)]) {
+      walk(edge_a_[static_cast<std::size_t>(edge)], edge_b_[static_cast<std::size_t>(edge)], s);
+    }
+  }
+  if (row_hi < row_lo) return;
+  // Bucket the crossings by row (counting sort), then sort each row's few crossings by x.
+  const int rows = row_hi - row_lo + 1;
+  row_count_.assign(static_cast<std::size_t>(rows) + 1, 0);
+  for (const auto& p : pending_) ++row_count_[static_cast<std::size_t>(p[0] - row_lo) + 1];
+  for (int r = 0; r < rows; ++r) row_count_[r + 1] += row_count_[r];
+  row_start_.assign(row_count_.begin(), row_count_.end());
+  crossings_.resize(pending_.size());
+  for (const auto& p : pending_) {
+    crossings_[static_cast<std::size_t>(row_start_[static_cast<std::size_t>(p[0] - row_lo)]++)] =
+        {p[1], p[2]};
+  }
+  for (int r = 0; r < rows; ++r) {
+    Crossing* first = crossings_.data() + row_count_[r];
+    Crossing* last = crossings_.data() + row_count_[r + 1];
+    for (Crossing* i = first + 1; i < last; ++i) {  // insertion sort: usually 2 to 6 entries
+      const Crossing c = *i;
+      Crossing* j = i;
+      for (; j > first && (j - 1)->x > c.x; --j) *j = *(j - 1);
+      *j = c;
+    }
+    int winding = 0;
+    int start = 0;
+    const int y = row_lo + r;
+    for (Crossing* i = first; i < last; ++i) {
+      const int before = winding;
+      winding += i->w;
+      if (before == 0 && winding != 0) {
+        start = i->x;
+      } else if (before != 0 && winding == 0) {
+        fill_between(mask, box, y, start, i->x);
+      }
+    }
+  }
+}
+
+}  // namespace fvv::track
