@@ -322,6 +322,9 @@ TEST(RigConfig, RejectsInvalidRigs) {
       {"clock_offset_warn_ms = 2.0",
        "clock_offset_warn_ms = -1",
        {"key 'rig.clock_offset_warn_ms'"}},
+      {"clock_offset_warn_ms = 2.0",
+       "process = \"later\"",
+       {"key 'rig.process'", "none, exec, systemd"}},
       {"name = \"sim-studio\"", "name = \"\"", {"key 'rig.name'", "empty"}},
   };
   for (const BadDaemon& c : cases) {

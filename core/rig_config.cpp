@@ -57,12 +57,15 @@ Result<RigConfig> read_rig_config(const ConfigFile& file, std::filesystem::path 
   RigConfig config;
   config.source = std::move(source);
   FVV_ASSIGN_OR_RETURN(const ConfigTable rig, root.get_table("rig"));
-  FVV_TRY(rig.check_keys({"name", "trigger_host", "clock_offset_warn_ms"}));
+  FVV_TRY(rig.check_keys({"name", "trigger_host", "clock_offset_warn_ms", "process"}));
   FVV_ASSIGN_OR_RETURN(config.name, rig.get_identifier("name", "rig name"));
   FVV_ASSIGN_OR_RETURN(config.trigger_host, rig.get_identifier("trigger_host", "host name"));
   if (rig.has("clock_offset_warn_ms")) {
     FVV_ASSIGN_OR_RETURN(config.clock_offset_warn_ms,
                          rig.get_positive_double("clock_offset_warn_ms", 10000.0));
+  }
+  if (rig.has("process")) {
+    FVV_ASSIGN_OR_RETURN(config.process, rig.get_choice("process", {"none", "exec", "systemd"}));
   }
 
   FVV_ASSIGN_OR_RETURN(const std::vector<ConfigTable> hosts, root.get_table_array("hosts", true));

@@ -1,7 +1,7 @@
 // RigConfig: a rig of recording PCs as the coordinator sees it (fvv rig ... --rig RIG.toml),
 // read from TOML. Every key is in docs/config.md; examples/rig-sim.toml is a commented example.
 //
-//   [rig]      name, trigger_host, clock_offset_warn_ms
+//   [rig]      name, trigger_host, clock_offset_warn_ms, process
 //   [[hosts]]  name, address, port, token_file, cameras = [ids]
 //
 // Validation: host names and camera ids are identifiers, host names are unique, camera ids are
@@ -33,6 +33,11 @@ struct RigConfig {
   std::string name;                   // rig name (an identifier)
   std::string trigger_host;           // the host whose trigger role is generator
   double clock_offset_warn_ms = 1.0;  // warn when a host's clock is further off than this, ms
+  // What `fvv rig collect` does with a complete session: "none" (print the command to run),
+  // "exec" (start `fvv process SESSION` in the background, log in SESSION/process.log), or
+  // "systemd" (systemctl start fvv-process@SESSION.service; the session must be collected into
+  // /var/lib/fvv/sessions, where that unit looks).
+  std::string process = "none";
   std::vector<Host> hosts;            // at least one
 
   const Host* find_host(std::string_view name) const;

@@ -1,5 +1,7 @@
 #include "processor/cli_util.h"
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <iostream>
 
@@ -15,6 +17,31 @@ int report_error(const Error& error) {
 }
 
 void print_json(const nlohmann::json& doc) { std::cout << doc.dump(2) << std::endl; }
+
+ProgressBar::ProgressBar(std::string label, std::string unit)
+    : label_(std::move(label)), unit_(std::move(unit)), tty_(::isatty(STDERR_FILENO) == 1),
+      start_(std::chrono::steady_clock::now()) {}
+
+void ProgressBar::update(std::size_t done, std::size_t total) {
+  const bool last = done >= total;
+  if (!tty_ && !last) return;
+  const auto now = std::chrono::steady_clock::now();
+  if (!last && now - last_draw_ < std::chrono::milliseconds(100)) return;
+  last_draw_ = now;
+  const double elapsed = std::chrono::duration<double>(now - start_).count();
+  const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0.0;
+  const int width = 30;
+  const int filled = total ? static_cast<int>(width * std::min(done, total) / total) : width;
+  std::string bar(static_cast<std::size_t>(filled), '#');
+  bar.resize(width, ' ');
+  std::string eta;
+  if (!last && rate > 0) {
+    eta = ", " + std::to_string(static_cast<long long>((total - done) / rate + 0.5)) + " s left";
+  }
+  std::fprintf(stderr, "%s  %s %zu/%zu [%s] %.1f %s/s%s%s", tty_ ? "\r" : "", label_.c_str(), done,
+               total, bar.c_str(), rate, unit_.c_str(), eta.c_str(), last ? "\n" : "\033[K");
+  std::fflush(stderr);
+}
 
 }  // namespace fvv::cli
 

@@ -2,6 +2,8 @@
 // (ARCHITECTURE.md: --json is one document on stdout; human output goes to stderr).
 #pragma once
 
+#include <chrono>
+#include <cstddef>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -16,5 +18,21 @@ int report_error(const Error& error);
 
 // Writes one JSON document to stdout (pretty, newline-terminated).
 void print_json(const nlohmann::json& doc);
+
+// A progress bar on stderr for long work: "  LABEL 12/80 [#####     ] 34.1 UNIT/s, 2 s left".
+// On a terminal it redraws one line; elsewhere (a log, a pipe) it prints only the final line.
+class ProgressBar {
+ public:
+  ProgressBar(std::string label, std::string unit);
+  // Redraws (at most every 100 ms, and always for the last item).
+  void update(std::size_t done, std::size_t total);
+
+ private:
+  std::string label_;
+  std::string unit_;
+  bool tty_;
+  std::chrono::steady_clock::time_point start_;
+  std::chrono::steady_clock::time_point last_draw_{};
+};
 
 }  // namespace fvv::cli

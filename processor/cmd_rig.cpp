@@ -1,10 +1,18 @@
 // fvv rig status|record|stop|collect --rig RIG.toml: the coordinator of a rig of recording PCs
 // (daemon/rig/coordinator.h, docs/rig.md). Human output on stderr, --json documents on stdout; exit 1
 // when any host failed.
+#include <spawn.h>
+#include <sys/wait.h>
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
+#include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "core/rig_config.h"
 #include "core/identifier.h"
@@ -21,7 +29,87 @@ struct RigArgs {
   std::string out = ".";
   double seconds = 0;
   bool json = false;
+  std::string process;  // collect: none | exec | systemd ("" = the rig file's `process`)
 };
+
+extern "C" char** environ;
+
+// Spawns argv (argv[0] searched on PATH); stdout and stderr go to `log` when it is not empty.
+// With `wait`, returns the exit status (-1 when it could not start); without, 0 once started.
+int spawn(std::vector<std::string> args, const std::string& log, bool wait) {
+  std::vector<char*> argv;
+  for (auto& s : args) argv.push_back(s.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  if (!log.empty()) {
+    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(),
+                                     O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  }
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  if (!wait) posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSID);  // outlives the coordinator
+  pid_t pid = 0;
+  const int rc = posix_spawnp(&pid, argv[0], &actions, &attr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attr);
+  if (rc != 0) return -1;
+  if (!wait) return 0;
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return -1;
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Hands a collected, complete session to the processor (rig.toml `process`, docs/rig.md).
+// Returns what was done, for the report; a failure to start is reported, never fatal: the take
+// is safe on disk and `fvv process` can be run by hand.
+nlohmann::ordered_json hand_off(const std::string& mode, const std::filesystem::path& folder) {
+  namespace fs = std::filesystem;
+  const fs::path abs = fs::absolute(folder).lexically_normal();
+  nlohmann::ordered_json out = {{"mode", mode}};
+  const std::string manual = "fvv process " + abs.string();
+  if (mode == "none") {
+    std::fprintf(stderr, "  next: %s\n", manual.c_str());
+    out["command"] = manual;
+    return out;
+  }
+  if (mode == "exec") {
+    std::error_code ec;
+    fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+    const std::string log = (abs / "process.log").string();
+    const int rc = spawn({ec ? std::string("fvv") : exe.string(), "process", abs.string()}, log, false);
+    out["started"] = rc == 0;
+    out["log"] = log;
+    std::fprintf(stderr, rc == 0 ? "  processing started in the background: %s (log %s)\n"
+                                 : "  could not start %s (log %s): run it by hand\n",
+                 manual.c_str(), log.c_str());
+    return out;
+  }
+  // systemd: the unit template processes /var/lib/fvv/sessions/<instance> (FVV_SESSIONS_ROOT
+  // names another folder, for an installation whose unit has a drop-in that moves it).
+  const char* env_root = std::getenv("FVV_SESSIONS_ROOT");
+  const fs::path root = fs::path(env_root && *env_root ? env_root : "/var/lib/fvv/sessions").lexically_normal();
+  const std::string unit = "fvv-process@" + abs.filename().string() + ".service";
+  out["unit"] = unit;
+  if (abs.parent_path() != root) {
+    out["started"] = false;
+    out["error"] = "the session is not in " + root.string() + ", where " + unit + " looks";
+    std::fprintf(stderr, "  cannot start %s: the session was collected into %s, not %s; collect "
+                 "with --out %s, or run: %s\n", unit.c_str(), abs.parent_path().c_str(),
+                 root.c_str(), root.c_str(), manual.c_str());
+    return out;
+  }
+  const int rc = spawn({"systemctl", "start", "--no-block", unit}, "", true);
+  out["started"] = rc == 0;
+  if (rc != 0) out["error"] = fmt::format("systemctl exited with {}", rc);
+  std::fprintf(stderr, rc == 0 ? "  processing queued: %s (journalctl -u %s)\n"
+                               : "  systemctl start %s failed: run it by hand\n",
+               unit.c_str(), unit.c_str());
+  return out;
+}
 
 void say(const std::string& s) { std::fprintf(stderr, "  %s\n", s.c_str()); }
 
@@ -101,7 +189,13 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
   std::fprintf(stderr, "fvv rig collect: %s (%s)%s\n", r["folder"].get<std::string>().c_str(),
                r["state"].get<std::string>().c_str(),
                r["failed_hosts"].empty() ? "" : fmt::format(", failed hosts: {}", r["failed_hosts"].dump()).c_str());
-  return finish(r, a.json, r["ok"].get<bool>());
+  // Only a complete take goes on to processing: an aborted one (a host failed) waits for a person.
+  nlohmann::ordered_json doc = r;
+  if (r["ok"].get<bool>() && r["state"] == "complete") {
+    doc["process"] = hand_off(a.process.empty() ? rig.process : a.process,
+                              r["folder"].get<std::string>());
+  }
+  return finish(doc, a.json, r["ok"].get<bool>());
 }
 
 void add_rig_command(CLI::App& app, int* exit_code) {
@@ -133,6 +227,10 @@ void add_rig_command(CLI::App& app, int* exit_code) {
                   run_collect);
   col->add_option("--session", a->session, "Session id")->required();
   col->add_option("--out", a->out, "Folder to put SESSION/ in (default .)");
+  col->add_option("--process", a->process,
+                  "Then: none (print the command), exec (fvv process in the background), systemd "
+                  "(fvv-process@SESSION.service); default: the rig file's process")
+      ->check(CLI::IsMember({"none", "exec", "systemd"}));
 }
 
 }  // namespace

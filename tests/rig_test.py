@@ -70,9 +70,9 @@ class Rig:
             f.write("".join(rig))
         time.sleep(1.5)
 
-    def fvv(self, fvv, *args, timeout=120):
+    def fvv(self, fvv, *args, timeout=120, env=None):
         r = subprocess.run(["ip", "netns", "exec", self.coord, fvv, "rig", *args, "--rig", self.rig_file, "--json"],
-                           capture_output=True, text=True, timeout=timeout)
+                           capture_output=True, text=True, timeout=timeout, env=env)
         try:
             doc = json.loads(r.stdout)
         except ValueError:
@@ -140,6 +140,47 @@ def test_full_take(rig, fvv, tmp, seconds):
     r = subprocess.run([fvv, "inspect", os.path.join(out, "full"), "--json"], capture_output=True, text=True)
     check(r.returncode == 0 and all(l["bad_record_count"] == 0 for l in json.loads(r.stdout)["logs"]["take"]["cameras"]),
           "a corrupted copy is fetched again (no bad records)")
+    test_hand_off(rig, fvv, tmp, out)
+
+
+# Catches: a complete take that is not handed to the processor, a systemd hand-off that starts
+# the wrong unit (the instance must be the session id), and a background `fvv process` that does
+# not run or leaves no trace (process.json, process.log).
+def test_hand_off(rig, fvv, tmp, out):
+    fake_bin = os.path.join(tmp, "fake-bin")
+    os.makedirs(fake_bin, exist_ok=True)
+    calls = os.path.join(tmp, "systemctl-calls")
+    with open(os.path.join(fake_bin, "systemctl"), "w") as f:
+        f.write(f"#!/bin/sh\necho \"$@\" >> {calls}\n")
+    os.chmod(os.path.join(fake_bin, "systemctl"), 0o755)
+    env = dict(os.environ, PATH=fake_bin + os.pathsep + os.environ["PATH"], FVV_SESSIONS_ROOT=out)
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--process", "systemd", env=env)
+    started = open(calls).read().split() if os.path.exists(calls) else []
+    check(rc == 0 and col and col["process"]["started"] and started == ["start", "--no-block", "fvv-process@full.service"],
+          f"systemd hand-off starts fvv-process@full.service: {started} {err[-500:]}")
+    env["FVV_SESSIONS_ROOT"] = os.path.join(tmp, "elsewhere")
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--process", "systemd", env=env)
+    check(rc == 0 and col and not col["process"]["started"] and "not in" in col["process"]["error"],
+          f"a session outside the unit's folder is not handed to systemd: {col and col.get('process')}")
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--process", "exec")
+    state_file = os.path.join(out, "full", "process.json")
+    deadline = time.time() + 60
+    state = {}
+    while time.time() < deadline:
+        try:
+            with open(state_file) as f:
+                state = json.load(f)
+            if "complete" in state:
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.5)
+    # The test pattern session has no calibration views: `fvv process` must stop at its first
+    # stage with the reason in its log, not claim the session processed.
+    check(rc == 0 and col["process"]["started"] and state.get("complete") is False and
+          state.get("stages", {}).get("calibrate", {}).get("state") in ("failed", "unavailable") and
+          os.path.getsize(os.path.join(out, "full", "process.log")) > 0,
+          f"exec hand-off runs fvv process in the background: {state}")
 
 
 # Catches: a coordinator that hangs on a host whose network goes away, merges its partial take

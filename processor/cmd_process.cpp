@@ -1,0 +1,192 @@
+// fvv process SESSION: the offline stages of a collected session in one go, in order:
+//   calibrate rig -> silhouettes -> track -> texture
+// each one run as its own `fvv` subcommand (the same executable), so that a stage that fails
+// leaves the earlier stages' results in place and a second `fvv process` resumes after the last
+// stage that finished. What ran, when and how it ended is kept in SESSION/process.json
+// (rewritten atomically after every stage); the systemd unit systemd/fvv-process@.service and
+// `fvv rig collect` (rig.toml `process`) start this command.
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "core/atomic_file.h"
+#include "core/clock.h"
+#include "core/session.h"
+#include "processor/cli_util.h"
+#include "processor/commands.h"
+
+extern char** environ;
+
+namespace fvv::cli {
+namespace {
+
+struct Stage {
+  const char* name;                // in process.json and --stages
+  std::vector<std::string> words;  // the subcommand, before SESSION
+  const char* what;
+};
+
+const std::vector<Stage>& stages() {
+  static const std::vector<Stage> s = {
+      {"calibrate", {"calibrate", "rig"}, "every camera into one world frame -> calibration.json"},
+      {"silhouettes", {"silhouettes"}, "the actor's silhouettes -> silhouettes/"},
+      {"track", {"track"}, "the body model fitted to every frame -> poses.jsonl, motion.bvh"},
+      {"texture", {"texture"}, "per-vertex camera weights and textures -> texture/"},
+  };
+  return s;
+}
+
+struct ProcessArgs {
+  std::string session;
+  std::string only;  // comma-separated stage names
+  bool force = false;
+  bool json = false;
+};
+
+// The subcommand exists in this build (CLI11 throws for an unknown name).
+bool available(CLI::App* root, const Stage& stage) {
+  CLI::App* app = root;
+  for (const std::string& w : stage.words) {
+    try {
+      app = app->get_subcommand(w);
+    } catch (const CLI::OptionNotFound&) {
+      return false;
+    }
+  }
+  return true;
+}
+
+std::filesystem::path self_executable() {
+  std::error_code ec;
+  auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::filesystem::path("fvv") : p;
+}
+
+// Runs `fvv WORDS... SESSION`, its output going where ours goes; returns its exit status
+// (128 + signal when killed, -1 when it could not start).
+int run_child(const std::vector<std::string>& words, const std::string& session) {
+  std::vector<std::string> args = {self_executable().string()};
+  args.insert(args.end(), words.begin(), words.end());
+  args.push_back(session);
+  std::vector<char*> argv;
+  for (auto& s : args) argv.push_back(s.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  if (posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return -1;
+  }
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : -1;
+}
+
+nlohmann::ordered_json read_state(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) return nlohmann::ordered_json::object();
+  auto j = nlohmann::ordered_json::parse(in, nullptr, false);
+  return j.is_object() ? j : nlohmann::ordered_json::object();
+}
+
+int run_process(CLI::App* root, const ProcessArgs& a) {
+  namespace fs = std::filesystem;
+  auto session = Session::open(a.session);
+  if (!session.ok()) return report_error(session.error().with_context("fvv process"));
+  std::vector<const Stage*> chosen;
+  if (a.only.empty()) {
+    for (const Stage& s : stages()) chosen.push_back(&s);
+  } else {
+    std::stringstream ss(a.only);
+    for (std::string name; std::getline(ss, name, ',');) {
+      const Stage* found = nullptr;
+      for (const Stage& s : stages()) {
+        if (name == s.name) found = &s;
+      }
+      if (!found) {
+        return report_error(make_error(ErrorCode::kInvalidArgument,
+                                       "--stages: unknown stage '{}' (stages: calibrate, "
+                                       "silhouettes, track, texture)", name));
+      }
+      chosen.push_back(found);
+    }
+  }
+  const fs::path state_path = session->folder() / "process.json";
+  nlohmann::ordered_json state = read_state(state_path);
+  state["session"] = session->info().id;
+  auto save = [&] {
+    if (auto st = write_file_atomically(state_path, state.dump(2) + "\n"); !st.ok()) {
+      std::fprintf(stderr, "fvv process: warning: %s\n", st.error().message.c_str());
+    }
+  };
+  std::fprintf(stderr, "fvv process: %s\n", a.session.c_str());
+  int failed = 0, missing = 0;
+  for (const Stage* s : chosen) {
+    auto& entry = state["stages"][s->name];
+    if (!a.force && entry.is_object() && entry.value("state", "") == "done") {
+      std::fprintf(stderr, "  %-12s done before (--force runs it again)\n", s->name);
+      continue;
+    }
+    if (!available(root, *s)) {
+      std::fprintf(stderr, "  %-12s not in this build of fvv: skipped\n", s->name);
+      entry = {{"state", "unavailable"}};
+      ++missing;
+      save();
+      continue;
+    }
+    std::fprintf(stderr, "  %-12s %s\n", s->name, s->what);
+    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}};
+    save();
+    const auto t0 = std::chrono::steady_clock::now();
+    const int rc = run_child(s->words, a.session);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    entry["seconds"] = seconds;
+    entry["exit_code"] = rc;
+    entry["state"] = rc == 0 ? "done" : "failed";
+    save();
+    if (rc != 0) {
+      std::fprintf(stderr, "fvv process: stage %s failed (exit %d after %.1f s); the stages after "
+                   "it need its output. Fix the cause above and run `fvv process %s` again: it "
+                   "resumes here.\n", s->name, rc, seconds, a.session.c_str());
+      ++failed;
+      break;
+    }
+    std::fprintf(stderr, "  %-12s done in %.1f s\n", s->name, seconds);
+  }
+  state["complete"] = failed == 0 && missing == 0;
+  save();
+  if (a.json) print_json(state);
+  if (failed == 0) {
+    std::fprintf(stderr, "fvv process: %s%s\n", a.session.c_str(),
+                 missing ? ": finished what this build can do" : ": every stage done");
+  }
+  return failed ? 1 : 0;
+}
+
+void add_process_command(CLI::App& app, int* exit_code) {
+  auto a = std::make_shared<ProcessArgs>();
+  auto* cmd = app.add_subcommand(
+      "process", "Run calibrate rig, silhouettes, track and texture on a session, resuming after "
+                 "the last stage that finished (state in SESSION/process.json)");
+  cmd->add_option("SESSION", a->session, "Session folder")->required();
+  cmd->add_option("--stages", a->only, "Only these stages, comma-separated "
+                                       "(calibrate,silhouettes,track,texture)");
+  cmd->add_flag("--force", a->force, "Run stages again even if they finished before");
+  cmd->add_flag("--json", a->json, "Print process.json on stdout at the end");
+  CLI::App* root = &app;
+  cmd->callback([a, exit_code, root] { *exit_code = run_process(root, *a); });
+}
+
+}  // namespace
+
+FVV_REGISTER_COMMAND(79, add_process_command);
+
+}  // namespace fvv::cli

@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""fvv silhouettes and fvv process on a simulated session, against the simulator's true masks.
+Each case states the fault it catches."""
+import argparse
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from testlib import check, finish  # noqa: E402
+
+
+def run(*args):
+    return subprocess.run(list(args), capture_output=True, text=True, timeout=300)
+
+
+def silhouettes(fvv, session, *extra):
+    r = run(fvv, "silhouettes", session, "--json", *extra)
+    try:
+        return r, json.loads(r.stdout)
+    except ValueError:
+        return r, None
+
+
+# Catches: a background model, threshold or shadow test that loses the actor or keeps the floor
+# shadow (IoU against the exact true masks), a shadow test that does nothing (it must beat the
+# same pipeline without it), and a result worse than OpenCV's MOG2 baseline by a wide margin.
+def test_quality(fvv, session):
+    r, doc = silhouettes(fvv, session, "--mog2")
+    if not check(r.returncode == 0 and doc, f"fvv silhouettes runs: {r.stderr[-800:]}"):
+        return
+    for cam in doc["cameras"]:
+        t = cam["truth"]
+        check(t["mean_iou"] >= 0.88 and t["min_iou"] >= 0.8,
+              f"{cam['id']}: IoU against the true masks {t['mean_iou']:.3f} (min {t['min_iou']:.3f})")
+    check(doc["mean_iou"] >= doc["mean_iou_mog2"] - 0.01,
+          f"at least as good as MOG2: {doc['mean_iou']:.3f} vs {doc['mean_iou_mog2']:.3f}")
+    r2, no_shadow = silhouettes(fvv, session, "--no-shadows", "--no-contact-sheet")
+    check(r2.returncode == 0 and no_shadow and doc["mean_iou"] > no_shadow["mean_iou"] + 0.04,
+          f"the shadow test removes the floor shadow: {doc['mean_iou']:.3f} with, "
+          f"{no_shadow and no_shadow['mean_iou']:.3f} without")
+    # Leave the default result in place for the log checks.
+    silhouettes(fvv, session)
+
+
+# Catches: mask logs that do not line up with the take (a frame missing, trigger indices not
+# carried over), a wrong size, and a missing picture for the technician.
+def test_outputs(fvv, session):
+    r = run(fvv, "inspect", session, "--json")
+    if not check(r.returncode == 0, f"inspect: {r.stderr[-500:]}"):
+        return
+    doc = json.loads(r.stdout)
+    take = {c["id"]: c for c in doc["logs"]["take"]["cameras"]}
+    sil = {c["id"]: c for c in doc["logs"].get("silhouettes", {}).get("cameras", [])}
+    check(set(sil) == set(take), f"one silhouette log per camera: {sorted(sil)}")
+    for cid, c in sil.items():
+        t = take[cid]
+        check(c["frames"] == t["frames"] and c["first_trigger"] == t["first_trigger"] and
+              c["last_trigger"] == t["last_trigger"], f"{cid}: the silhouettes follow the take's frames")
+    png = os.path.join(session, "silhouettes", "contact_sheet.png")
+    if check(os.path.exists(png), "contact sheet written"):
+        with open(png, "rb") as f:
+            head = f.read(24)
+        w, h = struct.unpack(">II", head[16:24])
+        check(head[:8] == b"\x89PNG\r\n\x1a\n" and w == 3 * 320 and h == 8 * 240,
+              f"contact sheet: 3 instants x 8 cameras at 320x240 ({w}x{h})")
+
+
+# Catches: a crash or a vague message on bad input, and a failed run that leaves half a log.
+def test_bad_input(fvv, session, tmp):
+    r = run(fvv, "silhouettes", os.path.join(tmp, "nowhere"))
+    check(r.returncode == 1 and "no such session" in r.stderr, f"missing session: {r.stderr.strip()}")
+    r = run(fvv, "silhouettes", session, "--lower", "10", "--upper", "5")
+    check(r.returncode == 2 and "lower" in r.stderr, f"inconsistent thresholds: {r.stderr.strip()}")
+    broken = os.path.join(tmp, "no-background")
+    shutil.copytree(session, broken)
+    shutil.rmtree(os.path.join(broken, "silhouettes"))
+    os.remove(os.path.join(broken, "background", "cam3.frames"))
+    r = run(fvv, "silhouettes", broken)
+    check(r.returncode == 1 and "cam3" in r.stderr and "background" in r.stderr,
+          f"a camera without background frames is named: {r.stderr.strip()}")
+    check(not os.path.exists(os.path.join(broken, "silhouettes", "cam3.frames")),
+          "no silhouette log for the camera that failed")
+
+
+# Catches: `fvv process` that does not record its stages, runs a finished stage again (it must
+# resume), or accepts a misspelt stage.
+def test_process(fvv, session):
+    r = run(fvv, "process", session, "--stages", "silhouettes", "--json")
+    state = json.loads(r.stdout) if r.returncode == 0 else {}
+    check(r.returncode == 0 and state["stages"]["silhouettes"]["state"] == "done",
+          f"fvv process runs the silhouettes stage: {r.stderr[-500:]}")
+    path = os.path.join(session, "process.json")
+    if check(os.path.exists(path), "process.json kept on disk"):
+        with open(path) as f:
+            check(json.load(f)["stages"]["silhouettes"]["state"] == "done", "process.json says done")
+    r = run(fvv, "process", session, "--stages", "silhouettes")
+    check(r.returncode == 0 and "done before" in r.stderr, f"a finished stage is not run again: {r.stderr}")
+    r = run(fvv, "process", session, "--stages", "silhouette")
+    check(r.returncode == 2 and "unknown stage" in r.stderr, f"a misspelt stage: {r.stderr.strip()}")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured")
+    ap.add_argument("--data")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        session = os.path.join(tmp, "walk")
+        r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "10")
+        if not check(r.returncode == 0, f"sim render: {r.stderr[-800:]}"):
+            return finish("silhouettes")
+        test_quality(a.fvv, session)
+        test_outputs(a.fvv, session)
+        test_bad_input(a.fvv, session, tmp)
+        test_process(a.fvv, session)
+    return finish("silhouettes")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
