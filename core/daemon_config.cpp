@@ -99,8 +99,27 @@ bool is_hex(std::string_view s) {
   return !s.empty();
 }
 
-// "VVVV:PPPP" or "VVVV:PPPP:SERIAL" with 4 hex digits each and a non-empty serial.
+bool is_decimal(std::string_view s) {
+  for (char c : s) {
+    if (!std::isdigit(static_cast<unsigned char>(c))) return false;
+  }
+  return !s.empty();
+}
+
+// "VVVV:PPPP" or "VVVV:PPPP:SERIAL" with 4 hex digits each and a non-empty serial; "BBB:DDD"
+// (decimal bus and device number, 1..3 digits each); or a bare serial (printable, no ':').
 bool is_usb_device(std::string_view s) {
+  if (const auto colon = s.find(':'); colon != std::string_view::npos && colon <= 3 &&
+                                      s.size() - colon - 1 <= 3 && is_decimal(s.substr(0, colon)) &&
+                                      is_decimal(s.substr(colon + 1))) {
+    return true;
+  }
+  if (!s.empty() && s.find(':') == std::string_view::npos) {
+    for (char c : s) {
+      if (!std::isgraph(static_cast<unsigned char>(c))) return false;
+    }
+    return true;
+  }
   if (s.size() < 9 || s[4] != ':' || !is_hex(s.substr(0, 4)) || !is_hex(s.substr(5, 4))) {
     return false;
   }
@@ -173,10 +192,12 @@ Result<DaemonConfig::Trigger> read_trigger(const ConfigTable& root) {
     if (!is_usb_device(trigger.device)) {
       return table.error("device",
                          fmt::format("expected \"VVVV:PPPP\" or \"VVVV:PPPP:SERIAL\" (hex USB "
-                                     "vendor and product ids), got \"{}\"",
+                                     "vendor and product ids), \"SERIAL\" (the FTDI bridge's "
+                                     "serial number) or \"BBB:DDD\" (bus and device number from "
+                                     "lsusb), got \"{}\"",
                                      trigger.device));
     }
-    FVV_ASSIGN_OR_RETURN(const std::int64_t line, table.get_int_or("line", 0, 0, 255));
+    FVV_ASSIGN_OR_RETURN(const std::int64_t line, table.get_int_or("line", 0, 0, 7));
     trigger.line = static_cast<int>(line);
     FVV_TRY(table.reject_key("chip", "only valid with backend \"gpiod\""));
   } else {
@@ -203,8 +224,8 @@ Result<DaemonConfig::Recording> read_recording(const ConfigTable& root) {
 Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
   DaemonConfig::Camera camera;
   FVV_TRY(t.check_keys({"id", "backend", "serial", "address", "device", "trigger_source",
-                        "packet_size", "stream_buffers", "session", "pixel_format", "width", "height",
-                        "fps", "exposure_us", "gain_db"}));
+                        "packet_size", "stream_buffers", "io", "capture_format", "session",
+                        "pixel_format", "width", "height", "fps", "exposure_us", "gain_db"}));
   FVV_ASSIGN_OR_RETURN(camera.id, t.get_identifier("id", "camera id"));
   FVV_ASSIGN_OR_RETURN(const std::string backend,
                        t.get_choice("backend", {"aravis", "v4l2", "sim"}));
@@ -246,22 +267,41 @@ Result<DaemonConfig::Camera> read_camera(const ConfigTable& t) {
     camera.stream_buffers = static_cast<int>(buffers);
     FVV_TRY(t.reject_key("device", "only valid with backend \"v4l2\""));
     FVV_TRY(t.reject_key("session", "only valid with backend \"sim\""));
+    for (const char* key : {"io", "capture_format"}) {
+      FVV_TRY(t.reject_key(key, "only valid with backend \"v4l2\""));
+    }
   } else if (backend == "v4l2") {
     camera.backend = CameraBackend::kV4l2;
     FVV_ASSIGN_OR_RETURN(camera.device, t.get_string("device"));
-    if (camera.device.rfind("/dev/", 0) != 0 || camera.device.size() <= 5) {
+    const bool by_name = (camera.device.rfind("card:", 0) == 0 && camera.device.size() > 5) ||
+                         (camera.device.rfind("bus:", 0) == 0 && camera.device.size() > 4);
+    if (!by_name && (camera.device.rfind("/dev/", 0) != 0 || camera.device.size() <= 5)) {
       return t.error("device", fmt::format("expected a device node under /dev (e.g. "
-                                           "\"/dev/video0\"), got \"{}\"",
+                                           "\"/dev/video0\"), \"card:NAME\" or \"bus:INFO\" "
+                                           "(v4l2-ctl --list-devices), got \"{}\"",
                                            camera.device));
     }
+    FVV_ASSIGN_OR_RETURN(camera.io, t.get_string_or("io", "auto"));
+    if (camera.io != "auto" && camera.io != "mmap" && camera.io != "userptr") {
+      return t.error("io", fmt::format("expected one of auto, mmap, userptr, got \"{}\"", camera.io));
+    }
+    FVV_ASSIGN_OR_RETURN(camera.capture_format, t.get_string_or("capture_format", "auto"));
+    if (camera.capture_format != "auto" && camera.capture_format != "grey" &&
+        camera.capture_format != "yuyv" && camera.capture_format != "mjpeg") {
+      return t.error("capture_format", fmt::format("expected one of auto, grey, yuyv, mjpeg, got "
+                                                   "\"{}\"",
+                                                   camera.capture_format));
+    }
+    FVV_ASSIGN_OR_RETURN(const std::int64_t buffers, t.get_int_or("stream_buffers", 4, 2, 32));
+    camera.stream_buffers = static_cast<int>(buffers);
     FVV_TRY(t.reject_key("session", "only valid with backend \"sim\""));
-    for (const char* key : {"serial", "address", "trigger_source", "packet_size", "stream_buffers"}) {
+    for (const char* key : {"serial", "address", "trigger_source", "packet_size"}) {
       FVV_TRY(t.reject_key(key, "only valid with backend \"aravis\""));
     }
   } else {
     camera.backend = CameraBackend::kSim;
     for (const char* key : {"serial", "address", "trigger_source", "packet_size", "stream_buffers",
-                            "device"}) {
+                            "device", "io", "capture_format"}) {
       FVV_TRY(t.reject_key(key, "not used by backend \"sim\" (a simulated camera)"));
     }
     FVV_ASSIGN_OR_RETURN(const auto session, t.get_optional_path("session"));

@@ -8,7 +8,9 @@
 //               chip + line (gpiod), device [+ line] (usb)
 //   [recording] buffer_pool_mb, o_direct                     (optional table)
 //   [[cameras]] id, backend = aravis|v4l2|sim, serial | address (aravis), device (v4l2),
-//               trigger_source, packet_size, stream_buffers (aravis), session (sim), pixel_format, width, height, fps, exposure_us, gain_db
+//               trigger_source, packet_size (aravis), stream_buffers (aravis, v4l2),
+//               io, capture_format (v4l2), session (sim), pixel_format, width, height, fps,
+//               exposure_us, gain_db
 //
 // Loading validates everything and rejects unknown keys, and keys that belong to another backend,
 // naming file, line and key (see core/config.h). It reads only the config file itself: a token
@@ -50,7 +52,9 @@ struct DaemonConfig {
     double rate_hz = 0.0;  // pulses per second (generated, or expected when listening)
     std::string chip;      // gpiod: chip name, path or number ("gpiochip0")
     int line = 0;          // gpiod: line offset on the chip; usb: the box's channel
-    std::string device;    // usb: "VVVV:PPPP" or "VVVV:PPPP:SERIAL" (hex vendor:product)
+    // usb: "VVVV:PPPP", "VVVV:PPPP:SERIAL" (hex vendor:product), "SERIAL" (an FTDI bridge's
+    // serial number) or "BBB:DDD" (decimal bus and device number, as lsusb prints them)
+    std::string device;
   };
   struct Recording {
     int buffer_pool_mb = 256;  // frame buffer pool shared by all cameras, MiB
@@ -61,11 +65,20 @@ struct DaemonConfig {
     CameraBackend backend = CameraBackend::kSim;
     std::string serial;          // aravis: device serial number (or empty, then address)
     std::string address;         // aravis: IPv4 address of a GigE camera (or empty)
-    std::string device;          // v4l2: device node, e.g. /dev/video0 or /dev/v4l/by-id/...
+    // v4l2: a device node (/dev/video0, /dev/v4l/by-id/...), "card:NAME" (VIDIOC_QUERYCAP's
+    // card name) or "bus:INFO" (its bus_info, e.g. "usb-0000:00:14.0-3"): the first
+    // /dev/videoN that matches
+    std::string device;
     std::string trigger_source;  // aravis: GenICam TriggerSource ("Line0".."Line99", "Software"),
                                  // or "Off" (free-running at fps)
     int packet_size = 0;         // aravis GigE: stream packet bytes; 0 = negotiate the largest
-    int stream_buffers = 16;     // aravis: frame buffers queued to the stream
+    int stream_buffers = 16;     // aravis: frame buffers queued to the stream; v4l2: 2..32
+                                 // driver buffers (default 4)
+    // v4l2: "auto" (MMAP, else USERPTR), "mmap" or "userptr": how frames come from the driver.
+    std::string io = "auto";
+    // v4l2: the format asked of the camera: "auto" (GREY for mono8, else YUYV, else MJPEG),
+    // "grey", "yuyv" or "mjpeg"; converted (or decoded) to pixel_format.
+    std::string capture_format = "auto";
     // sim: a session written by `fvv sim render` whose take frames of this camera id the camera
     // plays back (looping) on the trigger; empty: the moving test pattern.
     std::filesystem::path sim_session;

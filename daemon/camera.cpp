@@ -12,6 +12,9 @@ Registry<CameraFactory>& registry() {
 #ifdef FVV_HAVE_ARAVIS
       {"aravis", detail::make_aravis_camera},
 #endif
+#ifdef FVV_HAVE_V4L2
+      {"v4l2", detail::make_v4l2_camera},
+#endif
   });
   return r;
 }

@@ -68,6 +68,11 @@ Result<std::unique_ptr<Camera>> make_aravis_camera(const DaemonConfig::Camera& c
 // Aravis' in-process fake camera.
 void* aravis_native_camera(Camera& camera);
 #endif
+#ifdef FVV_HAVE_V4L2
+// The built-in "v4l2" camera (camera_v4l2.cpp): opened and its format negotiated here.
+Result<std::unique_ptr<Camera>> make_v4l2_camera(const DaemonConfig::Camera& config,
+                                                 trigger::Trigger* trigger);
+#endif
 }  // namespace detail
 
 // The pulse index that make_sim_camera burnt into row 0 of a frame of `width` pixels and

@@ -1,6 +1,8 @@
 // The camera backend conformance suite: the same cases against every backend that can run here
 // without hardware (the sim camera, and the aravis backend on Aravis' in-process Fake camera,
-// with the GigE and USB3 interfaces disabled so nothing goes on a network).
+// with the GigE and USB3 interfaces disabled so nothing goes on a network). Built a second time
+// with FVV_CONFORMANCE_V4L2 into camera_v4l2_umockdev_test, where it runs against the v4l2
+// backend on a fake UVC camera emulated by umockdev (tests/fake_v4l2.h) instead.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -10,6 +12,9 @@
 
 #ifdef FVV_HAVE_ARAVIS
 #include <arv.h>
+#endif
+#ifdef FVV_CONFORMANCE_V4L2
+#include "tests/fake_v4l2.h"
 #endif
 
 #include "daemon/camera.h"
@@ -24,10 +29,43 @@ struct Backend {
   std::function<DaemonConfig::Camera(std::string* skip)> config;
   // Makes the camera produce frames on the trigger (the Fake camera's own trigger clock).
   std::function<void(Camera&, double rate)> arm = [](Camera&, double) {};
+  // Connects an emulated device to the take's trigger (a fake camera that frames every pulse).
+  std::function<void(trigger::Trigger&)> feed = [](trigger::Trigger&) {};
 };
 
 std::vector<Backend> backends() {
   std::vector<Backend> b;
+#ifdef FVV_CONFORMANCE_V4L2
+  // One testbed and fake camera for the program, made when a test first needs it (cameras are
+  // opened and closed per test).
+  static auto fake = [] {
+    static fvv::hwtest::UmockdevBed bed;
+    static fvv::hwtest::FakeV4l2 camera(bed, {});
+    return &camera;
+  };
+  b.push_back({"v4l2-umockdev",
+               [](std::string*) {
+                 fake();
+                 DaemonConfig::Camera c;
+                 c.id = "uvc0";
+                 c.backend = CameraBackend::kV4l2;
+                 c.device = "/dev/video0";
+                 c.stream_buffers = 4;
+                 c.pixel_format = PixelFormat::kMono8;
+                 c.width = 320;
+                 c.height = 240;
+                 c.fps = 50;
+                 c.exposure_us = 10000;
+                 return c;
+               },
+               [](Camera&, double) {},
+               [](trigger::Trigger& t) {
+                 fake()->feed(t, [](const trigger::Pulse& p) {
+                   return std::vector<std::uint8_t>(320 * 240, static_cast<std::uint8_t>(p.index));
+                 });
+               }});
+  return b;
+#endif
   b.push_back({"sim", [](std::string*) {
                  DaemonConfig::Camera c;
                  c.id = "sim0";
@@ -112,6 +150,7 @@ TEST_P(CameraConformance, TwoTakesOfOrderedCompleteFrames) {
   auto cam = create_camera(config, trig->get());
   ASSERT_TRUE(cam.ok()) << cam.error().message;
   b.arm(**cam, 50);
+  b.feed(**trig);
   for (int t = 0; t < 2; ++t) {
     SCOPED_TRACE(testing::Message() << b.name << " take " << t);
     Collected got;

@@ -22,7 +22,7 @@
 #include <thread>
 #include <vector>
 
-namespace fvv::testing {
+namespace fvv::hwtest {
 
 // For a test's main(): re-executes this program under umockdev-wrapper unless its preload
 // library is already loaded. Returns only when it is (or exits 77, CTest's skip code, when
@@ -197,4 +197,4 @@ class UmockdevBed {
   std::map<std::string, Handler> handlers_;
 };
 
-}  // namespace fvv::testing
+}  // namespace fvv::hwtest

@@ -22,7 +22,7 @@
 namespace fvv::trigger {
 namespace {
 
-using fvv::testing::Ioctl;
+using fvv::hwtest::Ioctl;
 
 // The kernel side of one 8-line GPIO chip.
 struct FakeChip {
@@ -142,7 +142,7 @@ class GpiodTrigger : public ::testing::Test {
     for (int fd : chip_.handle_fds) ::close(fd);
   }
 
-  fvv::testing::UmockdevBed bed_;
+  fvv::hwtest::UmockdevBed bed_;
   FakeChip chip_;
 };
 
@@ -306,7 +306,7 @@ TEST_F(GpiodTrigger, WrongChipOrLineIsAClearError) {
 }  // namespace fvv::trigger
 
 int main(int argc, char** argv) {
-  fvv::testing::ensure_umockdev_preload(argc, argv);
+  fvv::hwtest::ensure_umockdev_preload(argc, argv);
   ::testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
 }
