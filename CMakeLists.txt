@@ -65,6 +65,7 @@ add_subdirectory(core)
 add_subdirectory(sim)
 add_subdirectory(trigger)
 add_subdirectory(daemon)
+add_subdirectory(viewer)
 
 add_subdirectory(processor)
 if(FVV_BUILD_TESTS)

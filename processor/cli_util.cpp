@@ -18,6 +18,15 @@ int report_error(const Error& error) {
 
 void print_json(const nlohmann::json& doc) { std::cout << doc.dump(2) << std::endl; }
 
+Result<std::pair<int, int>> parse_size(const std::string& s) {
+  int w = 0, h = 0;
+  char x = 0, extra = 0;
+  if (std::sscanf(s.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X')) {
+    return make_error(ErrorCode::kInvalidArgument, "--size '{}': expected WIDTHxHEIGHT, e.g. 320x240", s);
+  }
+  return std::pair{w, h};
+}
+
 ProgressBar::ProgressBar(std::string label, std::string unit)
     : label_(std::move(label)), unit_(std::move(unit)), tty_(::isatty(STDERR_FILENO) == 1),
       start_(std::chrono::steady_clock::now()) {}

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstddef>
 #include <string>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -18,6 +19,10 @@ int report_error(const Error& error);
 
 // Writes one JSON document to stdout (pretty, newline-terminated).
 void print_json(const nlohmann::json& doc);
+
+// "WIDTHxHEIGHT" (e.g. 320x240); kInvalidArgument naming --size otherwise. The range is the
+// caller's to check.
+Result<std::pair<int, int>> parse_size(const std::string& s);
 
 // A progress bar on stderr for long work: "  LABEL 12/80 [#####     ] 34.1 UNIT/s, 2 s left".
 // On a terminal it redraws one line; elsewhere (a log, a pipe) it prints only the final line.

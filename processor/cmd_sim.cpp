@@ -36,15 +36,6 @@ struct SimArgs {
   std::string contact_sheet;
 };
 
-Result<std::pair<int, int>> parse_size(const std::string& s) {
-  int w = 0, h = 0;
-  char x = 0, extra = 0;
-  if (std::sscanf(s.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X')) {
-    return make_error(ErrorCode::kInvalidArgument, "--size '{}': expected WIDTHxHEIGHT, e.g. 320x240", s);
-  }
-  return std::pair{w, h};
-}
-
 int run_sim_render(const SimArgs& a) {
   namespace fs = std::filesystem;
   auto size = parse_size(a.size);

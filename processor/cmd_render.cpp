@@ -1,0 +1,181 @@
+// fvv render SESSION --path orbit|freeze|FILE --out OUT.mp4|DIR: a fly-through of the
+// free-viewpoint package (viewer/fv_renderer.h) rendered headless, written as an H.264 MP4
+// through ffmpeg or as numbered PNGs.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/image.h"
+#include "core/session.h"
+#include "processor/cli_util.h"
+#include "processor/commands.h"
+#include "viewer/camera_path.h"
+#include "viewer/fv_renderer.h"
+
+namespace fvv::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RenderArgs {
+  std::string session;
+  std::string path = "orbit";
+  std::string out;
+  std::string size = "1280x720";
+  double fps = 0;  // 0: the capture rate
+  int samples = 4;
+  bool no_floor = false;
+  bool skeleton = false;
+  bool json = false;
+};
+
+// An ffmpeg process reading raw RGB frames on stdin and writing an H.264 MP4.
+class VideoPipe {
+ public:
+  static Result<std::unique_ptr<VideoPipe>> open(const fs::path& out, int w, int h, double fps) {
+    const std::string cmd = fmt::format(
+        "ffmpeg -loglevel error -y -f rawvideo -pix_fmt rgb24 -s {}x{} -r {} -i - -c:v libx264 "
+        "-preset veryfast -crf 18 -pix_fmt yuv420p -movflags +faststart '{}'", w, h, fps, out.string());
+    FILE* p = ::popen(cmd.c_str(), "w");
+    if (!p) return make_error(ErrorCode::kIo, "cannot start ffmpeg (is it installed?)");
+    auto v = std::make_unique<VideoPipe>();
+    v->pipe_ = p;
+    return v;
+  }
+  Status write(const Image& image) {
+    for (int y = 0; y < image.height; ++y) {
+      if (std::fwrite(image.row(y), 1, static_cast<std::size_t>(image.width) * 3, pipe_) !=
+          static_cast<std::size_t>(image.width) * 3) {
+        return make_error(ErrorCode::kIo, "ffmpeg stopped reading frames");
+      }
+    }
+    return {};
+  }
+  Status close() {
+    const int rc = ::pclose(pipe_);
+    pipe_ = nullptr;
+    if (rc != 0) return make_error(ErrorCode::kIo, "ffmpeg failed (exit status {})", rc);
+    return {};
+  }
+  ~VideoPipe() {
+    if (pipe_) ::pclose(pipe_);
+  }
+
+ private:
+  FILE* pipe_ = nullptr;
+};
+
+int run_render(const RenderArgs& a) {
+  auto size = parse_size(a.size);
+  if (!size.ok()) return report_error(size.error());
+  if (size->first < 16 || size->second < 16 || size->first > 7680 || size->second > 4320 ||
+      size->first % 2 || size->second % 2) {
+    return report_error(make_error(ErrorCode::kInvalidArgument,
+                                   "--size {}: width and height must be even, 16..7680 x 16..4320", a.size));
+  }
+  fs::path package = a.session;
+  if (!fs::exists(package / "package.json")) package = package / "texture";
+  auto r = viewer::FreeViewpointRenderer::open(package);
+  if (!r.ok()) return report_error(r.error().with_context("fvv render"));
+  auto& renderer = **r;
+  const double fps = a.fps > 0 ? a.fps : renderer.package().fps;
+  const int frames = renderer.frame_count();
+  // The orbit centre: the actor's mean root position over the take.
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  for (int i = 0; i < frames; ++i) {
+    const auto& p = renderer.package().frames[static_cast<std::size_t>(i)].params;
+    center += Eigen::Vector3d(p[0], p[1], 0);
+  }
+  center /= frames;
+  std::vector<viewer::Keyframe> keys;
+  if (a.path == "orbit") {
+    keys = viewer::orbit_path(frames, renderer.package().fps, center);
+  } else if (a.path == "freeze") {
+    keys = viewer::freeze_rotate_path(frames, renderer.package().fps, center);
+  } else {
+    auto k = viewer::read_path_file(a.path);
+    if (!k.ok()) return report_error(k.error());
+    keys = *k;
+  }
+  const auto samples = viewer::sample_path(keys, fps, frames);
+  const bool mp4 = fs::path(a.out).extension() == ".mp4";
+  std::unique_ptr<VideoPipe> video;
+  if (mp4) {
+    auto v = VideoPipe::open(a.out, size->first, size->second, fps);
+    if (!v.ok()) return report_error(v.error());
+    video = std::move(*v);
+  } else {
+    std::error_code ec;
+    fs::create_directories(a.out, ec);
+    if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", a.out, ec.message()));
+  }
+  viewer::RenderSettings settings;
+  settings.floor = !a.no_floor;
+  settings.samples = a.samples;
+  settings.skeleton = a.skeleton;
+  std::fprintf(stderr, "fvv render: %s, %zu frames at %dx%d, %.0f fps, path %s\n", package.c_str(),
+               samples.size(), size->first, size->second, fps, a.path.c_str());
+  ProgressBar bar("render", "frames");
+  const auto t0 = std::chrono::steady_clock::now();
+  double render_s = 0;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const auto& s = samples[i];
+    auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target);
+    if (!view.ok()) return report_error(view.error());
+    const auto r0 = std::chrono::steady_clock::now();
+    if (auto st = renderer.set_frame(s.frame); !st.ok()) return report_error(st.error());
+    auto image = renderer.render(*view, settings);
+    render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
+    if (!image.ok()) return report_error(image.error());
+    if (video) {
+      if (auto st = video->write(*image); !st.ok()) return report_error(st.error());
+    } else {
+      cv::Mat bgr;
+      cv::cvtColor(as_mat(*image), bgr, cv::COLOR_RGB2BGR);
+      const fs::path p = fs::path(a.out) / fmt::format("{:06d}.png", i);
+      if (!cv::imwrite(p.string(), bgr)) {
+        return report_error(make_error(ErrorCode::kIo, "{}: cannot write", p.string()));
+      }
+    }
+    bar.update(i + 1, samples.size());
+  }
+  if (video) {
+    if (auto st = video->close(); !st.ok()) return report_error(st.error());
+  }
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::fprintf(stderr, "  wrote %s: %zu frames in %.1f s (rendering %.1f frames/s)\n", a.out.c_str(),
+               samples.size(), total, samples.size() / std::max(render_s, 1e-9));
+  if (a.json) {
+    print_json({{"out", a.out}, {"frames", samples.size()}, {"width", size->first},
+                {"height", size->second}, {"fps", fps}, {"seconds", total},
+                {"render_frames_per_second", samples.size() / std::max(render_s, 1e-9)}});
+  }
+  return 0;
+}
+
+void add_render_command(CLI::App& app, int* exit_code) {
+  auto a = std::make_shared<RenderArgs>();
+  auto* cmd = app.add_subcommand(
+      "render", "Render a fly-through of the free-viewpoint video (headless) to an MP4 or PNG frames");
+  cmd->add_option("SESSION", a->session, "Session folder (or its texture/ package)")->required();
+  cmd->add_option("--path", a->path, "orbit, freeze (freeze-and-rotate) or a camera path file "
+                                     "(docs/rendering.md)")->capture_default_str();
+  cmd->add_option("--out", a->out, "OUT.mp4 (H.264 through ffmpeg) or a folder for PNG frames")->required();
+  cmd->add_option("--size", a->size, "Output size WIDTHxHEIGHT")->capture_default_str();
+  cmd->add_option("--fps", a->fps, "Output frame rate (default: the capture rate)")->check(CLI::Range(1.0, 240.0));
+  cmd->add_option("--samples", a->samples, "Multisampling (1: none)")->check(CLI::Range(1, 16))->capture_default_str();
+  cmd->add_flag("--no-floor", a->no_floor, "The actor alone on the background");
+  cmd->add_flag("--skeleton", a->skeleton, "Draw the tracked joints over the actor");
+  cmd->add_flag("--json", a->json, "Print a summary as JSON on stdout");
+  cmd->callback([a, exit_code] { *exit_code = run_render(*a); });
+}
+
+}  // namespace
+
+FVV_REGISTER_COMMAND(90, add_render_command);
+
+}  // namespace fvv::cli

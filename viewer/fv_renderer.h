@@ -1,0 +1,70 @@
+// The free-viewpoint renderer (section 6 of the paper): the tracked body model, posed per frame,
+// textured from every camera at once by projective texturing (one texture array, each camera's
+// texture coordinates computed per vertex through its calibrated lens model, kCameraGlsl),
+// blended with the package's per-vertex weights, and placed on a floor with a contact shadow.
+// It reads only the free-viewpoint package (core/fv_package.h): `fvv render`, `fvv view` and
+// `fvv eval render` use it.
+//
+// Threads: one thread; it owns a GL context (headless EGL) and makes it current in open().
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/camera.h"
+#include "core/calibration_io.h"
+#include "core/fv_package.h"
+#include "core/image.h"
+#include "core/result.h"
+
+namespace fvv::viewer {
+
+struct RenderSettings {
+  bool floor = true;                 // the studio floor with the actor's contact shadow
+  bool shadow = true;
+  bool actor = true;
+  int samples = 4;                   // MSAA samples (1: none)
+  Eigen::Vector3f background{0.16f, 0.18f, 0.22f};  // linear-ish RGB in [0, 1]
+  // Overlays: the weight of one camera as a heat map (-1: none), the skeleton's joints.
+  int weight_overlay_camera = -1;
+  bool skeleton = false;
+};
+
+class FreeViewpointRenderer {
+ public:
+  // Reads the package in `folder` (SESSION/texture), its calibration.json and weight and
+  // texture logs, builds the model, creates a GL context and the GPU objects. kNotFound with a
+  // hint when there is no package; kUnsupported for more than 8 cameras.
+  static Result<std::unique_ptr<FreeViewpointRenderer>> open(const std::filesystem::path& folder);
+  ~FreeViewpointRenderer();
+
+  const FvPackage& package() const;
+  const CameraRig& cameras() const;
+  int frame_count() const;
+  // Poses the model and loads the weights and camera textures of frame `index`
+  // (0 <= index < frame_count(); kOutOfRange otherwise). Cached: the same index is free.
+  Status set_frame(int index);
+  int frame() const;
+  // The actor's root (pelvis) position in the current frame, world metres.
+  Eigen::Vector3d root() const;
+
+  // Renders the current frame through `view` (any fvv::Camera; its distortion is applied per
+  // vertex) at the view's size. rgb8, top row first.
+  Result<Image> render(const Camera& view, const RenderSettings& settings);
+
+ private:
+  FreeViewpointRenderer();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// A pinhole camera (no distortion) at `eye` looking at `target`, +Z up, with a vertical field
+// of view in degrees. kInvalidArgument when eye and target coincide or the view is vertical.
+Result<Camera> look_at(const std::string& id, int width, int height, double vertical_fov_deg,
+                       const Eigen::Vector3d& eye, const Eigen::Vector3d& target);
+
+}  // namespace fvv::viewer
