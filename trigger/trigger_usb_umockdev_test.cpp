@@ -1,0 +1,254 @@
+// The usb trigger against an emulated FTDI FT232R: real libusb finds the bridge in an umockdev
+// testbed's sysfs (descriptors included) and talks usbdevfs to /dev/bus/usb/001/004, whose ioctls
+// this test answers as the kernel would: URBs are completed at once, control requests and bulk
+// OUT bytes are recorded with their time, string descriptors answered, and the device can be
+// "unplugged" (every ioctl fails with ENODEV, as after a real unplug) and plugged back. Runs
+// under umockdev-wrapper (main() re-executes itself); skips (77) without umockdev.
+#include <linux/usbdevice_fs.h>
+#include <sys/ioctl.h>
+
+#include <chrono>
+#include <cstring>
+#include <deque>
+#include <mutex>
+#include <thread>
+
+#include "core/clock.h"
+#include "tests/umockdev_bed.h"
+#include "trigger/trigger.h"
+
+namespace fvv::trigger {
+namespace {
+
+using fvv::hwtest::Ioctl;
+
+struct FakeFtdi {
+  struct Control {
+    std::uint8_t type, request;
+    std::uint16_t value, index;
+  };
+  struct Byte {
+    std::uint8_t value;
+    std::int64_t t_ns;
+  };
+  std::mutex mutex;
+  bool unplugged = false;
+  std::vector<Control> controls;
+  std::vector<Byte> bulk_out;
+  std::deque<unsigned long> done;  // client addresses of completed URBs
+
+  static std::vector<std::uint8_t> string_descriptor(std::uint16_t value) {
+    const std::uint8_t index = value & 0xff;
+    if (index == 0) return {4, 3, 0x09, 0x04};  // language: en-US
+    const char* s = index == 1 ? "FTDI" : index == 2 ? "FT232R USB UART" : "FVVTRIG1";
+    std::vector<std::uint8_t> d{static_cast<std::uint8_t>(2 + 2 * std::strlen(s)), 3};
+    for (const char* c = s; *c; ++c) d.insert(d.end(), {static_cast<std::uint8_t>(*c), 0});
+    return d;
+  }
+
+  long ioctl(Ioctl& io, int* err) {
+    std::lock_guard lock(mutex);
+    if (unplugged) return *err = ENODEV, -1;
+    switch (io.request) {
+      case USBDEVFS_GET_CAPABILITIES: {
+        auto* caps = io.data<std::uint32_t>();
+        if (!caps) return *err = EFAULT, -1;
+        *caps = 0;
+        return 0;
+      }
+      case USBDEVFS_SUBMITURB: {
+        auto* urb = io.data<usbdevfs_urb>();
+        if (!urb) return *err = EFAULT, -1;
+        const auto len = static_cast<std::size_t>(urb->buffer_length);
+        std::uint8_t* buf = len ? io.pointee(io.resolved(), offsetof(usbdevfs_urb, buffer), len) : nullptr;
+        urb->status = 0;
+        urb->actual_length = 0;
+        if (urb->type == USBDEVFS_URB_TYPE_CONTROL && buf && len >= 8) {
+          const std::uint16_t value = static_cast<std::uint16_t>(buf[2] | buf[3] << 8);
+          const std::uint16_t index = static_cast<std::uint16_t>(buf[4] | buf[5] << 8);
+          const std::uint16_t length = static_cast<std::uint16_t>(buf[6] | buf[7] << 8);
+          if (buf[0] == 0x80 && buf[1] == 6 && (value >> 8) == 3) {  // GET_DESCRIPTOR (string)
+            const std::vector<std::uint8_t> d = string_descriptor(value);
+            const std::size_t n = std::min<std::size_t>({d.size(), length, len - 8});
+            std::memcpy(buf + 8, d.data(), n);
+            urb->actual_length = static_cast<int>(n);
+          } else {
+            controls.push_back({buf[0], buf[1], value, index});
+          }
+        } else if (urb->type == USBDEVFS_URB_TYPE_BULK && urb->endpoint == 0x02 && buf) {
+          for (std::size_t i = 0; i < len; ++i) bulk_out.push_back({buf[i], monotonic_ns()});
+          urb->actual_length = static_cast<int>(len);
+        } else {
+          return *err = EINVAL, -1;
+        }
+        done.push_back(io.resolved()->client_addr);
+        return 0;
+      }
+      case USBDEVFS_REAPURB:
+      case USBDEVFS_REAPURBNDELAY: {
+        if (done.empty()) return *err = EAGAIN, -1;
+        auto* slot = io.data<unsigned long>();
+        if (!slot) return *err = EFAULT, -1;
+        *slot = done.front();
+        done.pop_front();
+        return 0;
+      }
+      case USBDEVFS_DISCARDURB:
+        return *err = EINVAL, -1;  // everything completed at once
+      case USBDEVFS_CLAIMINTERFACE:
+      case USBDEVFS_RELEASEINTERFACE:
+      case USBDEVFS_DISCONNECT_CLAIM:
+      case USBDEVFS_IOCTL:
+        return 0;
+      default:
+        return *err = ENOTTY, -1;
+    }
+  }
+};
+
+class UsbTrigger : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(bed_.add_from_string(
+        "P: /devices/pci0000:00/0000:00:14.0/usb1/1-4\n"
+        "N: bus/usb/001/004\n"
+        "E: DEVNAME=/dev/bus/usb/001/004\n"
+        "E: DEVTYPE=usb_device\n"
+        "E: DRIVER=usb\n"
+        "E: PRODUCT=403/6001/600\n"
+        "E: BUSNUM=001\n"
+        "E: DEVNUM=004\n"
+        "E: SUBSYSTEM=usb\n"
+        "A: busnum=1\n"
+        "A: devnum=4\n"
+        "A: speed=12\n"
+        "A: idVendor=0403\n"
+        "A: idProduct=6001\n"
+        "A: bConfigurationValue=1\n"
+        "A: bNumConfigurations=1\n"
+        "A: serial=FVVTRIG1\n"
+        "A: dev=189:3\n"
+        // Device, configuration, interface (vendor class) and bulk endpoints 0x81 / 0x02.
+        "H: descriptors=120100020000000803040160000601020301"
+        "09022000010100A02D0904000002FFFFFF020705810240000007050202400000\n"));
+    bed_.attach("/dev/bus/usb/001/004", [this](Ioctl& io, int* err) { return ftdi_.ioctl(io, err); });
+  }
+
+  // Runs a 50 Hz generator on pin 2 for `ms`, calling `during(elapsed_ms)` every 10 ms.
+  TriggerStats run(const std::string& device, int ms, const std::function<void(int)>& during = {}) {
+    TriggerOptions o;
+    o.role = TriggerRole::kGenerator;
+    o.rate_hz = 50;
+    o.device = device;
+    o.line = 2;
+    auto trig = create_trigger("usb", o);
+    EXPECT_TRUE(trig.ok()) << trig.error().message;
+    if (!trig.ok()) return {};
+    (*trig)->subscribe([this](const Pulse& p) {
+      std::lock_guard l(pulses_mutex_);
+      pulses_.push_back(p);
+    });
+    EXPECT_TRUE((*trig)->start().ok());
+    for (int t = 0; t < ms; t += 10) {
+      if (during) during(t);
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    (*trig)->stop();
+    return (*trig)->stats();
+  }
+
+  fvv::hwtest::UmockdevBed bed_;
+  FakeFtdi ftdi_;
+  std::mutex pulses_mutex_;
+  std::vector<Pulse> pulses_;
+};
+
+// Catches: a wrong bit-bang mode or pin mask (the pulse on another pin, or every pin driven), a
+// missing reset, a wrong baud divisor, pulses that are not one high and one low byte each, a
+// pulse count that disagrees with what went over the wire, and a serial number not matched.
+TEST_F(UsbTrigger, WritesTheBitbangSetupAndOneHighLowPairPerPulse) {
+  const TriggerStats s = run("0403:6001:FVVTRIG1", 500);
+  std::lock_guard lock(ftdi_.mutex);
+  ASSERT_EQ(ftdi_.controls.size(), 3u);
+  EXPECT_EQ(ftdi_.controls[0].type, 0x40);
+  EXPECT_EQ(ftdi_.controls[0].request, 0x00) << "reset first";
+  EXPECT_EQ(ftdi_.controls[0].value, 0);
+  EXPECT_EQ(ftdi_.controls[1].request, 0x03);
+  EXPECT_EQ(ftdi_.controls[1].value, 0x4138) << "9600 baud on a 3 MHz base: 312.5";
+  EXPECT_EQ(ftdi_.controls[1].index, 0);
+  EXPECT_EQ(ftdi_.controls[2].request, 0x0B);
+  EXPECT_EQ(ftdi_.controls[2].value, 0x0104) << "asynchronous bit-bang (1), pin 2 only (mask 0x04)";
+  ASSERT_GE(ftdi_.bulk_out.size(), 31u);
+  EXPECT_EQ(ftdi_.bulk_out[0].value, 0x00) << "the pin starts low";
+  std::size_t highs = 0;
+  for (std::size_t i = 1; i < ftdi_.bulk_out.size(); ++i) {
+    EXPECT_EQ(ftdi_.bulk_out[i].value, i % 2 == 1 ? 0x04 : 0x00) << "byte " << i;
+    highs += ftdi_.bulk_out[i].value == 0x04;
+  }
+  EXPECT_EQ(ftdi_.bulk_out.back().value, 0x00) << "the pin ends low";
+  EXPECT_EQ(highs, s.pulses);
+  std::lock_guard l(pulses_mutex_);
+  EXPECT_EQ(pulses_.size(), s.pulses);
+  EXPECT_TRUE(s.missing.empty());
+  EXPECT_EQ(s.disconnects, 0u);
+}
+
+// Catches: an unplugged bridge that stops the generator (or crashes it), pulses of the outage
+// not reported missing by index (or indices that restart after it), a bridge that is not
+// re-opened and set up again when it returns, and an outage not counted as a disconnect.
+TEST_F(UsbTrigger, UnpluggedMidTakeCountsMissingPulsesAndReopens) {
+  std::int64_t replug_ns = 0;
+  const TriggerStats s = run("001:004", 1600, [&](int t) {
+    std::lock_guard lock(ftdi_.mutex);
+    if (t == 400) ftdi_.unplugged = true;
+    if (t == 900) {
+      ftdi_.unplugged = false;
+      replug_ns = monotonic_ns();
+    }
+  });
+  EXPECT_EQ(s.disconnects, 1u);
+  // About 0.5 s at 50 Hz lost, then re-opened within the 500 ms polling period.
+  EXPECT_GE(s.missing.size(), 20u);
+  EXPECT_LE(s.missing.size(), 55u);
+  for (std::size_t i = 1; i < s.missing.size(); ++i) EXPECT_EQ(s.missing[i], s.missing[i - 1] + 1);
+  std::lock_guard l(pulses_mutex_);
+  ASSERT_GE(pulses_.size(), 30u);
+  EXPECT_EQ(pulses_.size() + s.missing.size(), pulses_.back().index - pulses_.front().index + 1);
+  for (const Pulse& p : pulses_) {
+    EXPECT_TRUE(p.index < s.missing.front() || p.index > s.missing.back()) << p.index;
+  }
+  std::lock_guard lock(ftdi_.mutex);
+  EXPECT_EQ(ftdi_.controls.size(), 6u) << "set up again after the re-plug";
+  std::size_t highs_after = 0;
+  for (const FakeFtdi::Byte& b : ftdi_.bulk_out) highs_after += b.value == 0x04 && b.t_ns > replug_ns;
+  EXPECT_GE(highs_after, 10u) << "pulsing again after the re-plug";
+}
+
+// Catches: a serial number that does not match treated as a match (the wrong box pulses), and
+// errors that do not list what is there.
+TEST_F(UsbTrigger, SelectsByBusAddressAndSerialWithClearErrors) {
+  TriggerOptions o;
+  o.role = TriggerRole::kGenerator;
+  o.rate_hz = 30;
+  o.device = "0403:6001:OTHER";
+  auto other = create_trigger("usb", o);
+  ASSERT_FALSE(other.ok());
+  EXPECT_EQ(other.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(other.error().message.find("serial \"FVVTRIG1\""), std::string::npos) << other.error().message;
+  o.device = "001:009";
+  EXPECT_EQ(create_trigger("usb", o).error().code, ErrorCode::kNotFound);
+  o.device = "FVVTRIG1";
+  auto by_serial = create_trigger("usb", o);
+  EXPECT_TRUE(by_serial.ok()) << by_serial.error().message;
+  o.role = TriggerRole::kListener;
+  EXPECT_EQ(create_trigger("usb", o).error().code, ErrorCode::kUnsupported);
+}
+
+}  // namespace
+}  // namespace fvv::trigger
+
+int main(int argc, char** argv) {
+  fvv::hwtest::ensure_umockdev_preload(argc, argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
