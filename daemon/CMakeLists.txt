@@ -49,12 +49,13 @@ if(FVV_BUILD_TESTS AND FVV_DAEMON_TESTS)
 endif()
 
 # The v4l2 backend against a fake UVC camera emulated by umockdev (tests/fake_v4l2.h), with the
-# conformance suite compiled in again for that backend. Re-executes itself under
+# conformance suite compiled in again for that backend, and takes recorded by the capture host
+# from TOML with the gpiod / usb triggers wired to that camera (tests/fake_gpio.h, fake_ftdi.h). Re-executes itself under
 # umockdev-wrapper (not a `unit` test: the preload cannot sit beside ASan); 77 without umockdev.
 pkg_check_modules(UMOCKDEV IMPORTED_TARGET umockdev-1.0)
 if(FVV_BUILD_TESTS AND UMOCKDEV_FOUND AND FVV_HAVE_VIDEODEV2)
   add_executable(camera_v4l2_umockdev_test camera_v4l2_umockdev_test.cpp
-                 camera_conformance_test.cpp)
+                 camera_conformance_test.cpp capture_host_umockdev_test.cpp)
   target_link_libraries(camera_v4l2_umockdev_test PRIVATE fvv_daemon fvv_warnings GTest::gtest
                         PkgConfig::UMOCKDEV opencv_imgcodecs opencv_imgproc)
   target_compile_definitions(camera_v4l2_umockdev_test PRIVATE FVV_CONFORMANCE_V4L2=1)

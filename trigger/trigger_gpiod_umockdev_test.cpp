@@ -16,134 +16,16 @@
 #include <thread>
 
 #include "core/clock.h"
-#include "tests/umockdev_bed.h"
+#include "tests/fake_gpio.h"
 #include "trigger/trigger.h"
 
 namespace fvv::trigger {
 namespace {
 
-using fvv::hwtest::Ioctl;
-
-// The kernel side of one 8-line GPIO chip.
-struct FakeChip {
-  std::mutex mutex;
-  std::deque<int> handle_fds;  // descriptors handed out as line handles (opens of the chip)
-  int event_read_fd = -1, event_write_fd = -1;
-  std::vector<gpiohandle_request> handle_requests;
-  std::vector<gpioevent_request> event_requests;
-  struct Write {
-    int value;
-    std::int64_t t_ns;
-  };
-  std::vector<Write> writes;
-  std::set<unsigned> requested;
-
-  long ioctl(Ioctl& io, int* err) {
-    std::lock_guard lock(mutex);
-    switch (io.request) {
-      case GPIO_GET_CHIPINFO_IOCTL: {
-        auto* info = io.data<gpiochip_info>();
-        if (!info) return *err = EFAULT, -1;
-        std::memset(info, 0, sizeof(*info));
-        std::strcpy(info->name, "gpiochip0");
-        std::strcpy(info->label, "fvv-test-gpio");
-        info->lines = 8;
-        return 0;
-      }
-      case GPIO_GET_LINEINFO_IOCTL: {
-        auto* info = io.data<gpioline_info>();
-        if (!info) return *err = EFAULT, -1;
-        if (info->line_offset >= 8) return *err = EINVAL, -1;
-        const unsigned off = info->line_offset;
-        std::memset(info, 0, sizeof(*info));
-        info->line_offset = off;
-        std::snprintf(info->name, sizeof(info->name), "TRIG%u", off);
-        if (requested.count(off)) {
-          info->flags = GPIOLINE_FLAG_KERNEL;
-          std::strcpy(info->consumer, "fvv-captured");
-        }
-        return 0;
-      }
-      case GPIO_GET_LINEHANDLE_IOCTL: {
-        auto* req = io.data<gpiohandle_request>();
-        if (!req) return *err = EFAULT, -1;
-        if (handle_fds.empty() || req->lines != 1) return *err = EBUSY, -1;
-        handle_requests.push_back(*req);
-        requested.insert(req->lineoffsets[0]);
-        req->fd = handle_fds.front();
-        handle_fds.pop_front();
-        return 0;
-      }
-      case GPIO_GET_LINEEVENT_IOCTL: {
-        auto* req = io.data<gpioevent_request>();
-        if (!req) return *err = EFAULT, -1;
-        event_requests.push_back(*req);
-        requested.insert(req->lineoffset);
-        req->fd = event_read_fd;
-        return 0;
-      }
-      case GPIOHANDLE_SET_LINE_VALUES_IOCTL: {
-        auto* d = io.data<gpiohandle_data>();
-        if (!d) return *err = EFAULT, -1;
-        writes.push_back({d->values[0], monotonic_ns()});
-        return 0;
-      }
-      case GPIOHANDLE_GET_LINE_VALUES_IOCTL: {
-        auto* d = io.data<gpiohandle_data>();
-        if (!d) return *err = EFAULT, -1;
-        std::memset(d, 0, sizeof(*d));
-        d->values[0] = writes.empty() ? 0 : static_cast<std::uint8_t>(writes.back().value);
-        return 0;
-      }
-      default:
-        return *err = ENOTTY, -1;
-    }
-  }
-};
-
 class GpiodTrigger : public ::testing::Test {
  protected:
-  void SetUp() override {
-    ASSERT_TRUE(bed_.add_from_string(
-        "P: /devices/platform/fvv-gpio/gpiochip0\n"
-        "N: gpiochip0\n"
-        "E: DEVNAME=/dev/gpiochip0\n"
-        "E: SUBSYSTEM=gpio\n"
-        "A: dev=254:0\n"));
-    // libgpiod checks that /sys/bus/gpio/devices/<chip>/subsystem resolves to /sys/bus/gpio
-    // and that its dev attribute has the node's numbers; umockdev links a device's subsystem
-    // to /sys/class/<subsystem>, so point it at the bus as the kernel does.
-    // The kernel's dev attribute ends with a newline, and libgpiod insists on it.
-    umockdev_testbed_set_attribute(bed_.get(), "/sys/devices/platform/fvv-gpio/gpiochip0", "dev",
-                                   "254:0\n");
-    const std::filesystem::path sys = bed_.sys();
-    const std::filesystem::path dev = sys / "devices/platform/fvv-gpio/gpiochip0";
-    std::filesystem::create_directories(sys / "bus/gpio/devices");
-    std::filesystem::remove(dev / "subsystem");
-    std::filesystem::create_directory_symlink("../../../../bus/gpio", dev / "subsystem");
-    if (!std::filesystem::exists(sys / "bus/gpio/devices/gpiochip0")) {
-      std::filesystem::create_directory_symlink("../../../devices/platform/fvv-gpio/gpiochip0",
-                                                sys / "bus/gpio/devices/gpiochip0");
-    }
-    bed_.attach("/dev/gpiochip0", [this](Ioctl& io, int* err) { return chip_.ioctl(io, err); });
-    int p[2];
-    ASSERT_EQ(pipe2(p, O_CLOEXEC), 0);
-    chip_.event_read_fd = p[0];  // closed by libgpiod when the line is released
-    chip_.event_write_fd = p[1];
-    // Line handles are further opens of the emulated chip, so that their ioctls reach us too.
-    for (int i = 0; i < 3; ++i) {
-      const int fd = ::open("/dev/gpiochip0", O_RDWR | O_CLOEXEC);
-      ASSERT_GE(fd, 0) << std::strerror(errno);
-      chip_.handle_fds.push_back(fd);
-    }
-  }
-  void TearDown() override {
-    if (chip_.event_write_fd >= 0) ::close(chip_.event_write_fd);
-    for (int fd : chip_.handle_fds) ::close(fd);
-  }
-
   fvv::hwtest::UmockdevBed bed_;
-  FakeChip chip_;
+  fvv::hwtest::FakeGpioChip chip_{bed_};
 };
 
 // Catches: a generator on the wrong line or with the wrong direction / initial level, edges

@@ -1,0 +1,129 @@
+// fvv-captured's capture host from a TOML config with hardware backends only, on emulated
+// hardware wired as in a studio: the trigger line's output (an emulated GPIO chip's line, or an
+// emulated FTDI bridge's pin) exposes the emulated UVC camera, which frames on every rising
+// edge it sees and writes the number of edges so far into every pixel. A take is recorded to
+// disk and read back from the session's frame log. Part of camera_v4l2_umockdev_test (runs under
+// umockdev-wrapper).
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include "core/daemon_config.h"
+#include "core/frame_log.h"
+#include "core/session.h"
+#include "core/test_temp_dir.h"
+#include "daemon/host.h"
+#include "tests/fake_ftdi.h"
+#include "tests/fake_gpio.h"
+#include "tests/fake_v4l2.h"
+
+namespace fvv::daemon {
+namespace {
+
+constexpr int kW = 64, kH = 48;
+
+std::string config_text(const std::filesystem::path& root, const std::string& trigger) {
+  return fmt::format(R"([daemon]
+name = "capture-hw"
+recording_root = "{}"
+
+[trigger]
+{}
+role = "generator"
+rate_hz = 30.0
+
+[recording]
+buffer_pool_mb = 16
+o_direct = false
+
+[[cameras]]
+id = "uvc0"
+backend = "v4l2"
+device = "card:FVV Fake UVC"
+io = "userptr"
+capture_format = "grey"
+stream_buffers = 4
+pixel_format = "mono8"
+width = {}
+height = {}
+fps = 30.0
+exposure_us = 10000
+)",
+                     root.string(), trigger, kW, kH);
+}
+
+// Records `seconds` with the config and checks the take end to end: every pulse recorded, the
+// frames on disk in pulse order with the camera's content (a frame of pulse k shows the k-th
+// edge since the first frame: nothing repeated, skipped or mismatched).
+void record_and_check(const std::string& toml, const std::filesystem::path& root, double seconds) {
+  auto config = parse_daemon_config(toml, "capture-hw.toml");
+  ASSERT_TRUE(config.ok()) << config.error().message;
+  auto host = CaptureHost::create(*config);
+  ASSERT_TRUE(host.ok()) << host.error().message;
+  ASSERT_TRUE((*host)->start_take("hw-take").ok());
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  auto report = (*host)->stop_take();
+  ASSERT_TRUE(report.ok()) << report.error().message;
+  SCOPED_TRACE(report->dump());
+  EXPECT_EQ((*report)["state"], "complete");
+  EXPECT_TRUE((*report)["trigger_missing"].empty());
+  const auto& cam = (*report)["cameras"]["uvc0"];
+  EXPECT_TRUE(cam["missing_pulses"].empty());
+  EXPECT_EQ(cam["lost_by_camera"], 0);
+  const std::uint64_t frames = cam["frames"];
+  EXPECT_GE(frames, static_cast<std::uint64_t>(seconds * 30 * 0.8));
+
+  auto session = Session::open(root / "hw-take");
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  auto log = session->open_log("uvc0", LogKind::kTake);
+  ASSERT_TRUE(log.ok()) << log.error().message;
+  ASSERT_EQ((*log)->frame_count(), frames);
+  std::vector<std::uint8_t> px;
+  ASSERT_TRUE((*log)->read_bytes(0, &px).ok());
+  const std::uint64_t first_index = (*log)->meta(0).trigger_index;
+  const int first_edge = px[0];
+  for (std::size_t i = 0; i < (*log)->frame_count(); ++i) {
+    ASSERT_TRUE((*log)->read_bytes(i, &px).ok());
+    ASSERT_EQ(px.size(), static_cast<std::size_t>(kW * kH));
+    const std::uint64_t k = (*log)->meta(i).trigger_index - first_index;
+    EXPECT_EQ(k, i) << "frame " << i;
+    EXPECT_EQ(px[kW * kH / 2], static_cast<std::uint8_t>(first_edge + k)) << "frame " << i << " is not pulse " << k;
+  }
+}
+
+class CaptureHostOnHardware : public ::testing::Test {
+ protected:
+  // The camera frames 1 ms after every rising edge of the trigger wire.
+  void wire(int edge_value, std::int64_t t_ns) {
+    if (edge_value == 0) return;
+    const std::uint8_t n = static_cast<std::uint8_t>(edges_++);
+    camera_.push_frame(t_ns + 1'000'000, std::vector<std::uint8_t>(kW * kH, n));
+  }
+
+  fvv::hwtest::UmockdevBed bed_;
+  fvv::hwtest::FakeV4l2 camera_{bed_, {{V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_GREY}, kW, kH}};
+  fvv::testing::TempDir root_{"fvv_hw_take"};
+  int edges_ = 0;
+};
+
+// Catches: a [trigger] backend = "gpiod" or a [[cameras]] backend = "v4l2" config that does not
+// reach the hardware, and a take whose frames on disk do not match the pulses that made them.
+TEST_F(CaptureHostOnHardware, GpiodGeneratorAndV4l2CameraRecordATake) {
+  fvv::hwtest::FakeGpioChip chip(bed_);
+  chip.on_write = [this](int value, std::int64_t t) { wire(value, t); };
+  record_and_check(config_text(root_.path(), "backend = \"gpiod\"\nchip = \"gpiochip0\"\nline = 4"),
+                   root_.path(), 1.5);
+}
+
+// The same through a USB trigger box: an FTDI bridge's pin 0.
+TEST_F(CaptureHostOnHardware, UsbGeneratorAndV4l2CameraRecordATake) {
+  fvv::hwtest::FakeFtdi ftdi(bed_);
+  ftdi.on_pins = [this](std::uint8_t pins, std::int64_t t) { wire(pins & 1, t); };
+  record_and_check(config_text(root_.path(), "backend = \"usb\"\ndevice = \"0403:6001:FVVTRIG1\"\nline = 0"),
+                   root_.path(), 1.5);
+}
+
+}  // namespace
+}  // namespace fvv::daemon
