@@ -14,11 +14,13 @@
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
+#include <unistd.h>
 
 #include "core/calibration_io.h"
+#include "core/session.h"
 #include "processor/calib/calibrate.h"
 #include "processor/calib/chessboard.h"
-// RIG_INCLUDE
+#include "processor/calib/rig.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 
@@ -210,6 +212,139 @@ void add_common(CLI::App* c, CalibArgs* a) {
   c->add_flag("--json", a->json, "Print the quality report as JSON on stdout");
 }
 
+struct RigArgs {
+  std::string session, out, board = "chessboard:7x5:130", floor_board = "chessboard:7x5:250";
+  double floor_thickness_mm = 1.0;
+  int floor_frame = -1, white_frame = -1, hold_out = 5;
+  bool k3 = false, json = false;
+};
+
+ordered_json rig_report_json(const calib::RigCalibrationReport& r, const std::string& out) {
+  ordered_json j;
+  j["calibration"] = out;
+  j["rms_px"] = r.rms_px;
+  j["floor_frame"] = r.floor_frame;
+  j["white_frame"] = r.white_frame;
+  j["boards_used"] = r.boards_used;
+  j["iterations"] = r.iterations;
+  j["detect_seconds"] = r.detect_seconds;
+  j["seconds"] = r.seconds;
+  for (size_t c = 0; c < r.cameras.size(); ++c) {
+    const auto& cr = r.cameras[c];
+    const Camera& cam = r.rig.cameras[c];
+    ordered_json e = {{"id", cr.id},
+                      {"views_found", cr.views_found},
+                      {"views_used", cr.views_used},
+                      {"corners", cr.corners},
+                      {"rms_px", cr.rms_px},
+                      {"worst_view_rms_px", cr.max_px},
+                      {"zhang_rms_px", cr.zhang_rms_px},
+                      {"center", {cam.center().x(), cam.center().y(), cam.center().z()}},
+                      {"sd", {{"fx", cr.sd_fx}, {"fy", cr.sd_fy}, {"cx", cr.sd_cx}, {"cy", cr.sd_cy},
+                              {"rotation_deg", cr.sd_rotation_deg}, {"translation_mm", cr.sd_translation_mm}}},
+                      {"white_linear_rgb", {cr.white_linear_rgb.x(), cr.white_linear_rgb.y(), cr.white_linear_rgb.z()}},
+                      {"white_samples", cr.white_samples},
+                      {"color_gains", {cam.color_gains().x(), cam.color_gains().y(), cam.color_gains().z()}}};
+    e["rejected"] = ordered_json::array();
+    for (const auto& x : cr.rejected) e["rejected"].push_back({{"frame", x.frame}, {"reason", x.reason}});
+    j["cameras"].push_back(e);
+  }
+  j["held_out"] = {{"corners", r.held_out.size()}, {"rms_mm", r.held_out_rms_mm}, {"max_mm", r.held_out_max_mm}};
+  j["held_out"]["points"] = ordered_json::array();
+  for (const auto& h : r.held_out) {
+    j["held_out"]["points"].push_back({{"frame", h.frame}, {"i", h.i}, {"j", h.j}, {"cameras", h.cameras},
+                                       {"xyz", {h.triangulated.x(), h.triangulated.y(), h.triangulated.z()}},
+                                       {"error_mm", h.error_mm}});
+  }
+  return j;
+}
+
+int run_rig(const RigArgs& a) {
+  calib::RigCalibrationOptions o;
+  auto board = calib::parse_pattern(a.board);
+  if (!board.ok()) return report_error(board.error().with_context("--board"));
+  auto floor = calib::parse_pattern(a.floor_board);
+  if (!floor.ok()) return report_error(floor.error().with_context("--floor-board"));
+  if (floor->cols != board->cols || floor->rows != board->rows) {
+    return report_error(make_error(ErrorCode::kInvalidArgument,
+                                   "--floor-board {}x{} and --board {}x{}: the floor board must have "
+                                   "the held board's pattern (one detector finds both)",
+                                   floor->cols, floor->rows, board->cols, board->rows));
+  }
+  o.board = *board;
+  o.floor_board = *floor;
+  o.floor_thickness_m = a.floor_thickness_mm / 1000.0;
+  o.floor_frame = a.floor_frame;
+  o.white_frame = a.white_frame;
+  o.hold_out_every = a.hold_out;
+  o.k3 = a.k3;
+  auto session = Session::open(a.session);
+  if (!session.ok()) return report_error(session.error().with_context("fvv calibrate rig"));
+  const bool tty = isatty(STDERR_FILENO);
+  auto r = calib::calibrate_rig(*session, o, [&](int done, int total) {
+    if (tty) std::fprintf(stderr, "\r  detecting the board %d/%d frames", done, total);
+  });
+  if (tty) std::fprintf(stderr, "\n");
+  if (!r.ok()) return report_error(r.error().with_context("fvv calibrate rig"));
+  const fs::path out = a.out.empty() ? session->calibration_json_path() : fs::path(a.out);
+  // A simulated session's calibration.json is the ground truth: keep a copy in truth/ before
+  // it is replaced (the simulator writes truth/calibration.json itself since this command exists).
+  const fs::path truth_copy = session->truth_folder() / "calibration.json";
+  std::error_code ec;
+  if (out == session->calibration_json_path() && fs::is_directory(session->truth_folder()) &&
+      !fs::exists(truth_copy) && fs::exists(out)) {
+    fs::copy_file(out, truth_copy, ec);
+    if (ec) {
+      return report_error(make_error(ErrorCode::kIo, "{}: cannot keep the simulator's truth: {}",
+                                     truth_copy.string(), ec.message()));
+    }
+    std::fprintf(stderr, "  kept the simulator's true calibration as %s\n", truth_copy.c_str());
+  }
+  if (auto st = write_calibration(r->rig, out); !st.ok()) return report_error(st.error());
+  std::fprintf(stderr, "  %d cameras, %d held-board frames + the floor board (frame %d), %d iterations: "
+               "RMS %.3f px (detection %.1f s, total %.1f s)\n",
+               static_cast<int>(r->cameras.size()), r->boards_used, r->floor_frame, r->iterations,
+               r->rms_px, r->detect_seconds, r->seconds);
+  std::fprintf(stderr, "  %-8s %5s %5s %8s %8s %9s %9s %8s  %-22s %s\n", "camera", "found", "used",
+               "RMS px", "worst", "sd fx px", "sd t mm", "sd R deg", "colour gains", "rejected");
+  for (size_t c = 0; c < r->cameras.size(); ++c) {
+    const auto& cr = r->cameras[c];
+    const auto& g = r->rig.cameras[c].color_gains();
+    std::string rej;
+    for (const auto& x : cr.rejected) rej += fmt::format("{}frame {}: {}", rej.empty() ? "" : "; ", x.frame, x.reason);
+    std::fprintf(stderr, "  %-8s %5d %5d %8.3f %8.3f %9.3f %9.2f %8.4f  %6.3f %6.3f %6.3f   %s\n", cr.id.c_str(),
+                 cr.views_found, cr.views_used, cr.rms_px, cr.max_px, cr.sd_fx, cr.sd_translation_mm,
+                 cr.sd_rotation_deg, g.x(), g.y(), g.z(), rej.c_str());
+  }
+  std::fprintf(stderr, "  held-out corners: %zu, triangulation error RMS %.2f mm, max %.2f mm\n",
+               r->held_out.size(), r->held_out_rms_mm, r->held_out_max_mm);
+  std::fprintf(stderr, "  wrote %s\n", out.c_str());
+  if (a.json) print_json(rig_report_json(*r, out.string()));
+  return 0;
+}
+
+void add_calibrate_rig_command(CLI::App* cal, int* exit_code) {
+  auto a = std::make_shared<RigArgs>();
+  auto* rig = cal->add_subcommand("rig", "Every camera of a session in one world frame -> calibration.json");
+  rig->add_option("session", a->session, "Session folder")->required();
+  rig->add_option("--out", a->out, "File to write (default SESSION/calibration.json)");
+  rig->add_option("--board", a->board, "The held board, chessboard:COLSxROWS:SQUARE_MM (inner corners)")
+      ->capture_default_str();
+  rig->add_option("--floor-board", a->floor_board, "The floor board (same pattern, larger squares)")
+      ->capture_default_str();
+  rig->add_option("--floor-thickness-mm", a->floor_thickness_mm, "The floor board's face above the floor")
+      ->capture_default_str();
+  rig->add_option("--floor-frame", a->floor_frame,
+                  "Calibration frame of the floor board (default: the last one with a board)");
+  rig->add_option("--white-frame", a->white_frame,
+                  "Calibration frame of the white column (default: the frame after the floor board)");
+  rig->add_option("--hold-out", a->hold_out, "Hold out every n-th corner for the triangulation check (0: none)")
+      ->capture_default_str();
+  rig->add_flag("--k3", a->k3, "Estimate k3 too (default: fixed at 0)");
+  rig->add_flag("--json", a->json, "Print the report as JSON on stdout");
+  rig->callback([a, exit_code] { *exit_code = run_rig(*a); });
+}
+
 void add_calibrate_command(CLI::App& app, int* exit_code) {
   auto a = std::make_shared<CalibArgs>();
   auto* cal = app.add_subcommand("calibrate", "Camera calibration (Tsai or OpenCV/Zhang), one world frame");
@@ -232,7 +367,7 @@ void add_calibrate_command(CLI::App& app, int* exit_code) {
   add_common(pts, a.get());
   pts->callback([a, exit_code] { *exit_code = run_points(*a); });
 
-  // RIG_CMD
+  add_calibrate_rig_command(cal, exit_code);
 }
 
 }  // namespace

@@ -149,6 +149,9 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
     return make_error(ErrorCode::kIo, "{}: cannot create: {}", (session.truth_folder() / "masks").string(),
                       ec.message());
   }
+  // The same truth under truth/, so that `fvv calibrate rig` can replace calibration.json with
+  // its estimate and still be compared with the truth.
+  FVV_TRY(write_calibration(plan.rig, session.truth_folder() / "calibration.json"));
 
   // The actor's model (shape) and mesh.
   int max_height = 0;

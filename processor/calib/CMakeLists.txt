@@ -24,3 +24,4 @@ if(FVV_BUILD_TESTS AND FVV_CALIB_TESTS)
   target_link_libraries(calib_tests PRIVATE fvv_calib fvv_core fvv_warnings GTest::gtest_main)
   gtest_discover_tests(calib_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77 LABELS unit)
 endif()
+

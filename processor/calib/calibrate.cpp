@@ -81,7 +81,7 @@ Result<ZhangOut> zhang(const std::vector<PointView>& views, const CalibrateOptio
                           static_cast<float>(views[i].image[k].y()));
     }
   }
-  int flags = o.zhang_k3 ? 0 : cv::CALIB_FIX_K3;
+  int flags = (o.zhang_k3 ? 0 : cv::CALIB_FIX_K3) | (o.zhang_tangential ? 0 : cv::CALIB_ZERO_TANGENT_DIST);
   cv::Mat K = cv::Mat::eye(3, 3, CV_64F);
   if (!coplanar) {
     FVV_ASSIGN_OR_RETURN(K, dlt_camera_matrix(views[0]));

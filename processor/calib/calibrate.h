@@ -43,6 +43,9 @@ struct CalibrateOptions {
   double reject_min_px = 0.5;
   // Zhang: estimate k3 too (OpenCV's default); off fixes k3 = 0.
   bool zhang_k3 = true;
+  // Zhang: estimate the tangential terms p1, p2 (OpenCV's default); off fixes them at 0, which
+  // decouples the principal point from them when the views are few.
+  bool zhang_tangential = true;
   // Tsai, coplanar targets seen in one view only: the horizontal scale factor sx, which one
   // planar view cannot determine (Tsai 1987, section IV); with several views or a non-coplanar
   // target it is estimated.

@@ -61,10 +61,18 @@ std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
       int half = o.subpix_half_window;
       if (half <= 0) {
         double spacing = 1e9;
+        // Along rows and columns both: a tilted board is foreshortened in one direction.
         for (int j = 0; j < pattern.rows; ++j) {
-          for (int i = 0; i + 1 < pattern.cols; ++i) {
-            const auto d = corners[j * pattern.cols + i + 1] - corners[j * pattern.cols + i];
-            spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
+          for (int i = 0; i < pattern.cols; ++i) {
+            const auto& c = corners[j * pattern.cols + i];
+            if (i + 1 < pattern.cols) {
+              const auto d = corners[j * pattern.cols + i + 1] - c;
+              spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
+            }
+            if (j + 1 < pattern.rows) {
+              const auto d = corners[(j + 1) * pattern.cols + i] - c;
+              spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
+            }
           }
         }
         half = std::clamp(static_cast<int>(0.35 * spacing), 2, 11);
@@ -72,7 +80,7 @@ std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
       cv::cornerSubPix(grey, corners, cv::Size(half, half), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 30, 0.001));
     } else if (o.sector_fallback) {
-      found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+      found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_ACCURACY);
     }
   } catch (const cv::Exception&) {
     return std::nullopt;  // OpenCV rejects the image (e.g. too small): not found

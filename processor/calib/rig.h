@@ -1,0 +1,113 @@
+// Rig calibration (`fvv calibrate rig SESSION`): every camera of a session in one world frame
+// from the calibration-target views in SESSION/calibration/<cam>.frames (docs/calibration.md).
+//
+// The take it expects (what sim/take.cpp records and what a technician does): a chessboard held
+// up and moved through the volume, several cameras seeing it at once; then the same pattern
+// printed large, laid flat on the floor centred on the studio's origin (it fixes the world
+// frame: +Z up out of its face, X along its rows of corners, origin at its centre, on the floor
+// under the board's thickness); then a white reference column (a matte white cylinder standing at
+// the origin) for colour. Steps:
+//  1. detect the board in every frame of every camera (frames matched by trigger index);
+//  2. per camera, Zhang's calibration from its own views (processor/calib/calibrate.h);
+//  3. the corner order of each view made consistent (the 8x6-square pattern looks the same
+//     turned by 180 degrees): printed face towards the camera, rows running up the image for the
+//     held board; for the floor board the turn that agrees across cameras, and world +Y towards
+//     the first camera of session.json (the convention that fixes the pattern's symmetry);
+//  4. relative poses chained over the view graph (cameras and boards, breadth first), then the
+//     floor board fixing the world frame;
+//  5. a joint bundle adjustment (lm.h, Huber loss) of every camera's intrinsics, distortion and
+//     pose and every held board's pose, the floor board fixed; views that stay far off are
+//     rejected with the reason and the adjustment repeated once;
+//  6. held-out corners (not used in step 5) triangulated from every camera that saw them and
+//     compared with the adjusted board: the triangulation error in millimetres;
+//  7. colour gains from the white column: the mean linear RGB of its lit front in each camera,
+//     gains that map it onto the rig's mean grey (R = G = B = mean green of all cameras).
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/calibration_io.h"
+#include "core/result.h"
+#include "core/session.h"
+#include "processor/calib/chessboard.h"
+
+namespace fvv::calib {
+
+struct RigCalibrationOptions {
+  ChessboardPattern board{7, 5, 0.13};        // the held board (inner corners, metres)
+  ChessboardPattern floor_board{7, 5, 0.25};  // the floor board
+  double floor_thickness_m = 0.001;  // the floor board's printed face above the floor
+  // Calibration-log frame positions (0-based) of the floor board and the white column; -1: the
+  // floor board is the last frame in which any camera finds the pattern, the white column the
+  // frame after it (absent if there is none).
+  int floor_frame = -1;
+  int white_frame = -1;
+  int hold_out_every = 5;   // every n-th corner (by (i + 2 j) mod n == 0) is held out; 0: none
+  double huber_px = 1.0;
+  // An observation (one camera's view of one board) is rejected when its RMS after the bundle
+  // adjustment exceeds reject_factor x the median observation RMS and reject_min_px.
+  double reject_factor = 5.0;
+  double reject_min_px = 1.0;
+  bool k3 = false;  // estimate k3 (off: fixed at 0)
+  // Estimate the tangential terms p1, p2 (off: fixed at 0). With a handful of views per camera
+  // they trade off against the principal point and so against the camera's rotation.
+  bool tangential = false;
+  Status check() const;
+};
+
+struct RigObservationIssue {
+  int frame = 0;       // calibration-log frame position
+  std::string reason;  // why the view was left out
+};
+
+struct RigCameraReport {
+  std::string id;
+  int views_found = 0;  // calibration frames in which the board was found
+  int views_used = 0;   // of those, used in the bundle adjustment
+  int corners = 0;      // corner observations in the adjustment
+  double rms_px = 0;    // reprojection RMS in the adjustment (held-out corners excluded)
+  double max_px = 0;
+  double zhang_rms_px = 0;  // of the single-camera calibration (step 2)
+  // Standard deviations from the adjustment: fx, fy, cx, cy (px), rotation (degrees, norm of the
+  // angle-axis sigma) and centre (mm, norm).
+  double sd_fx = 0, sd_fy = 0, sd_cx = 0, sd_cy = 0, sd_rotation_deg = 0, sd_translation_mm = 0;
+  Eigen::Vector3d white_linear_rgb = Eigen::Vector3d::Zero();  // mean of the white column
+  int white_samples = 0;
+  std::vector<RigObservationIssue> rejected;
+};
+
+struct HeldOutCorner {
+  int frame = 0;  // calibration-log frame position of the held board
+  int i = 0, j = 0;
+  int cameras = 0;  // that saw it
+  Eigen::Vector3d triangulated = Eigen::Vector3d::Zero();  // world, metres
+  Eigen::Vector3d on_board = Eigen::Vector3d::Zero();      // the adjusted board's corner, metres
+  double error_mm = 0;
+};
+
+struct RigCalibrationReport {
+  CameraRig rig;
+  std::vector<RigCameraReport> cameras;  // session order
+  int floor_frame = 0;
+  int white_frame = -1;  // -1: none (colour gains left at 1)
+  int boards_used = 0;   // held-board frames in the adjustment
+  double rms_px = 0;     // all cameras
+  int iterations = 0;
+  std::vector<HeldOutCorner> held_out;
+  double held_out_rms_mm = 0, held_out_max_mm = 0;
+  double detect_seconds = 0, seconds = 0;
+};
+
+// Calibrates the session's rig. `progress` (optional) is called with (done, total) frames while
+// detecting. Errors name the camera or frame and what to do: too few views of a camera (fewer
+// than 3 frames with the board), the board never found by any camera, the floor board not
+// found, cameras not connected to the others by any shared view (naming both groups), a log
+// that does not match session.json (kCorrupt), a log missing (kNotFound).
+Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCalibrationOptions& options,
+                                           const std::function<void(int, int)>& progress = {});
+
+}  // namespace fvv::calib
