@@ -107,15 +107,15 @@ bool is_decimal(std::string_view s) {
 }
 
 // "VVVV:PPPP" or "VVVV:PPPP:SERIAL" with 4 hex digits each and a non-empty serial; "BBB:DDD"
-// (decimal bus and device number, 1..3 digits each); or a bare serial (printable, no ':').
+// (decimal bus and device number, 1..3 digits each); or "serial:SERIAL" (printable).
 bool is_usb_device(std::string_view s) {
   if (const auto colon = s.find(':'); colon != std::string_view::npos && colon <= 3 &&
                                       s.size() - colon - 1 <= 3 && is_decimal(s.substr(0, colon)) &&
                                       is_decimal(s.substr(colon + 1))) {
     return true;
   }
-  if (!s.empty() && s.find(':') == std::string_view::npos) {
-    for (char c : s) {
+  if (s.rfind("serial:", 0) == 0 && s.size() > 7) {
+    for (char c : s.substr(7)) {
       if (!std::isgraph(static_cast<unsigned char>(c))) return false;
     }
     return true;
@@ -192,8 +192,8 @@ Result<DaemonConfig::Trigger> read_trigger(const ConfigTable& root) {
     if (!is_usb_device(trigger.device)) {
       return table.error("device",
                          fmt::format("expected \"VVVV:PPPP\" or \"VVVV:PPPP:SERIAL\" (hex USB "
-                                     "vendor and product ids), \"SERIAL\" (the FTDI bridge's "
-                                     "serial number) or \"BBB:DDD\" (bus and device number from "
+                                     "vendor and product ids), \"serial:SERIAL\" (the FTDI "
+                                     "bridge's serial number) or \"BBB:DDD\" (bus and device number from "
                                      "lsusb), got \"{}\"",
                                      trigger.device));
     }

@@ -52,8 +52,8 @@ struct DaemonConfig {
     double rate_hz = 0.0;  // pulses per second (generated, or expected when listening)
     std::string chip;      // gpiod: chip name, path or number ("gpiochip0")
     int line = 0;          // gpiod: line offset on the chip; usb: the box's channel
-    // usb: "VVVV:PPPP", "VVVV:PPPP:SERIAL" (hex vendor:product), "SERIAL" (an FTDI bridge's
-    // serial number) or "BBB:DDD" (decimal bus and device number, as lsusb prints them)
+    // usb: "VVVV:PPPP", "VVVV:PPPP:SERIAL" (hex vendor:product), "serial:SERIAL" (an FTDI
+    // bridge's serial number) or "BBB:DDD" (decimal bus and device number, as lsusb prints them)
     std::string device;
   };
   struct Recording {

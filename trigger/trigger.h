@@ -35,7 +35,7 @@ struct TriggerOptions {
   double rate_hz = 0;      // pulses per second, > 0
   std::string chip;        // gpiod: chip name, path, number or label ("gpiochip0")
   int line = 0;            // gpiod: line offset; usb: the FTDI pin (bit 0..7 of the bit-bang port)
-  // usb: "VVVV:PPPP", "VVVV:PPPP:SERIAL", "SERIAL" (any FTDI bridge with it) or "BBB:DDD" (bus
+  // usb: "VVVV:PPPP", "VVVV:PPPP:SERIAL", "serial:SERIAL" (any FTDI bridge with it) or "BBB:DDD" (bus
   // and device number as lsusb prints them).
   std::string device;
   // sim: pulse k happens at start_realtime_ns + k / rate_hz on CLOCK_REALTIME, so daemons on one

@@ -5,9 +5,9 @@
 // only the trigger pin is an output). Each edge is one byte on bulk OUT endpoint 0x02: the pin's
 // bit set (high) or clear (low); PulseGenerator (pulse_generator.h) times them.
 //
-// The bridge is chosen by `device`: "VVVV:PPPP" (the first such), "VVVV:PPPP:SERIAL", a bare
-// "SERIAL" (any FTDI bridge with that serial number) or "BBB:DDD" (bus and device number). The
-// kernel's ftdi_sio driver is detached from the interface while fvv holds it.
+// The bridge is chosen by `device`: "VVVV:PPPP" (the first such), "VVVV:PPPP:SERIAL",
+// "serial:SERIAL" (any FTDI bridge with that serial number) or "BBB:DDD" (bus and device
+// number). The kernel's ftdi_sio driver is detached from the interface while fvv holds it.
 //
 // Hot-plug: a transfer that fails because the device is gone (unplugged, or its hub lost
 // power) marks it gone; the generator logs it, counts the pulses it could not send as missing
@@ -62,17 +62,17 @@ Result<Selector> parse_selector(const std::string& s) {
     *out = static_cast<int>(v);
     return true;
   };
-  if (colon == std::string::npos) {
-    sel.serial = s;
-  } else if (colon <= 3 && number(s.substr(0, colon), 10, &sel.bus) &&
+  if (s.rfind("serial:", 0) == 0 && s.size() > 7) {
+    sel.serial = s.substr(7);
+  } else if (colon != std::string::npos && colon <= 3 && number(s.substr(0, colon), 10, &sel.bus) &&
              number(s.substr(colon + 1), 10, &sel.address)) {
   } else if (colon == 4 && number(s.substr(0, 4), 16, &sel.vendor) &&
              number(s.substr(5, 4), 16, &sel.product) && (s.size() == 9 || s[9] == ':')) {
     if (s.size() > 10) sel.serial = s.substr(10);
   } else {
     return make_error(ErrorCode::kInvalidArgument,
-                      "usb trigger: device \"{}\": expected \"VVVV:PPPP[:SERIAL]\", \"SERIAL\" or "
-                      "\"BBB:DDD\"",
+                      "usb trigger: device \"{}\": expected \"VVVV:PPPP[:SERIAL]\", \"serial:SERIAL\" "
+                      "or \"BBB:DDD\"",
                       s);
   }
   return sel;

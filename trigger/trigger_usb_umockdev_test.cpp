@@ -127,7 +127,7 @@ TEST_F(UsbTrigger, SelectsByBusAddressAndSerialWithClearErrors) {
   EXPECT_NE(other.error().message.find("serial \"FVVTRIG1\""), std::string::npos) << other.error().message;
   o.device = "001:009";
   EXPECT_EQ(create_trigger("usb", o).error().code, ErrorCode::kNotFound);
-  o.device = "FVVTRIG1";
+  o.device = "serial:FVVTRIG1";
   auto by_serial = create_trigger("usb", o);
   EXPECT_TRUE(by_serial.ok()) << by_serial.error().message;
   o.role = TriggerRole::kListener;
