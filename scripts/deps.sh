@@ -20,6 +20,9 @@ PACKAGES=(
   ffmpeg
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
+  # hardware trigger backends (GPIO through libgpiod, its gpiodetect/gpioinfo tools) and the
+  # device emulation their tests and the v4l2 camera's run under
+  libgpiod-dev gpiod umockdev libumockdev-dev
 )
 
 missing=()
