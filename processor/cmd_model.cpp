@@ -8,6 +8,9 @@
 
 #include "core/body_model.h"
 #include "core/mesh_io.h"
+#include "core/builtin_motion.h"
+#include "core/fv_package.h"
+#include "core/poses_io.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 
@@ -21,6 +24,9 @@ struct ModelOptions {
   double resolution = 1.0;
   std::string pose = "default";
   std::string obj, gltf, preview;
+  std::string animate;  // "builtin" or a poses.jsonl file: an animated glTF
+  std::string shape;    // shape.json (fvv track writes one) for the model
+  double fps = 15;
 };
 
 Result<body::Pose> named_pose(const BodyModel& model, const std::string& name) {
@@ -78,7 +84,12 @@ int run_export(const ModelOptions& o) {
     return report_error(make_error(ErrorCode::kInvalidArgument,
                                    "nothing to export: give --obj, --gltf and/or --preview"));
   }
-  const BodyModel model = BodyModel::generic({o.resolution});
+  BodyModel model = BodyModel::generic({o.resolution});
+  if (!o.shape.empty()) {
+    auto shape = read_shape_json(o.shape);
+    if (!shape.ok()) return report_error(shape.error());
+    model.set_shape(*shape);
+  }
   auto pose = named_pose(model, o.pose);
   if (!pose.ok()) return report_error(pose.error());
   if (!o.obj.empty()) {
@@ -88,11 +99,26 @@ int run_export(const ModelOptions& o) {
     std::fprintf(stderr, "wrote %s\n", o.obj.c_str());
   }
   if (!o.gltf.empty()) {
-    const body::Pose poses[] = {*pose};
-    if (auto st = body::write_gltf(model, poses, 0, o.gltf); !st.ok()) {
+    std::vector<body::Pose> poses = {*pose};
+    double fps = 0;
+    if (o.animate == "builtin") {
+      poses = body::builtin_walk(model, {o.fps, 6.0, 1.0});
+      fps = o.fps;
+    } else if (!o.animate.empty()) {
+      auto records = read_poses_jsonl(o.animate);
+      if (!records.ok()) return report_error(records.error());
+      if (records->empty()) {
+        return report_error(make_error(ErrorCode::kInvalidArgument, "{}: no poses", o.animate));
+      }
+      poses.clear();
+      for (const auto& r : *records) poses.push_back(r.params);
+      fps = o.fps;
+    }
+    if (auto st = body::write_gltf(model, poses, fps, o.gltf); !st.ok()) {
       return report_error(st.error());
     }
-    std::fprintf(stderr, "wrote %s\n", o.gltf.c_str());
+    std::fprintf(stderr, "wrote %s (%zu frame%s)\n", o.gltf.c_str(), poses.size(),
+                 poses.size() == 1 ? "" : "s");
   }
   if (!o.preview.empty()) {
     const cv::Mat img = body::render_preview(model, *pose, 800, 600);
@@ -131,6 +157,11 @@ void add_model_command(CLI::App& app, int* exit_code) {
       ->check(CLI::IsMember({"rest", "default", "init"}));
   exp->add_option("--resolution", opts->resolution, "Mesh resolution factor (1 = ~20k triangles)")
       ->check(CLI::Range(0.1, 4.0));
+  exp->add_option("--animate", opts->animate,
+                  "An animated glTF: 'builtin' (the built-in walk) or a poses.jsonl (fvv track's)");
+  exp->add_option("--shape", opts->shape, "The model's shape from a shape.json (fvv track's)");
+  exp->add_option("--fps", opts->fps, "Frame rate of the animation")->check(CLI::Range(1.0, 240.0))
+      ->capture_default_str();
   exp->callback([opts, exit_code] { *exit_code = run_export(*opts); });
 }
 

@@ -5,10 +5,6 @@
 // stage that finished. What ran, when and how it ended is kept in SESSION/process.json
 // (rewritten atomically after every stage); the systemd unit systemd/fvv-process@.service and
 // `fvv rig collect` (rig.toml `process`) start this command.
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -23,8 +19,7 @@
 #include "core/session.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
-
-extern char** environ;
+#include "processor/subprocess.h"
 
 namespace fvv::cli {
 namespace {
@@ -65,29 +60,12 @@ bool available(CLI::App* root, const Stage& stage) {
   return true;
 }
 
-std::filesystem::path self_executable() {
-  std::error_code ec;
-  auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::filesystem::path("fvv") : p;
-}
-
-// Runs `fvv WORDS... SESSION`, its output going where ours goes; returns its exit status
-// (128 + signal when killed, -1 when it could not start).
+// Runs `fvv WORDS... SESSION`, its output going where ours goes.
 int run_child(const std::vector<std::string>& words, const std::string& session) {
   std::vector<std::string> args = {self_executable().string()};
   args.insert(args.end(), words.begin(), words.end());
   args.push_back(session);
-  std::vector<char*> argv;
-  for (auto& s : args) argv.push_back(s.data());
-  argv.push_back(nullptr);
-  pid_t pid = 0;
-  if (posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) return -1;
-  }
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : -1;
+  return run(args);
 }
 
 nlohmann::ordered_json read_state(const std::filesystem::path& path) {

@@ -1,11 +1,6 @@
 // fvv rig status|record|stop|collect --rig RIG.toml: the coordinator of a rig of recording PCs
 // (daemon/rig/coordinator.h, docs/rig.md). Human output on stderr, --json documents on stdout; exit 1
 // when any host failed.
-#include <spawn.h>
-#include <sys/wait.h>
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
@@ -18,6 +13,7 @@
 #include "core/identifier.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/subprocess.h"
 #include "daemon/rig/coordinator.h"
 
 namespace fvv::cli {
@@ -31,37 +27,6 @@ struct RigArgs {
   bool json = false;
   std::string process;  // collect: none | exec | systemd ("" = the rig file's `process`)
 };
-
-extern "C" char** environ;
-
-// Spawns argv (argv[0] searched on PATH); stdout and stderr go to `log` when it is not empty.
-// With `wait`, returns the exit status (-1 when it could not start); without, 0 once started.
-int spawn(std::vector<std::string> args, const std::string& log, bool wait) {
-  std::vector<char*> argv;
-  for (auto& s : args) argv.push_back(s.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  if (!log.empty()) {
-    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(),
-                                     O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-    posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  }
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  if (!wait) posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSID);  // outlives the coordinator
-  pid_t pid = 0;
-  const int rc = posix_spawnp(&pid, argv[0], &actions, &attr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  posix_spawnattr_destroy(&attr);
-  if (rc != 0) return -1;
-  if (!wait) return 0;
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) return -1;
-  }
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
 
 // Hands a collected, complete session to the processor (rig.toml `process`, docs/rig.md).
 // Returns what was done, for the report; a failure to start is reported, never fatal: the take
@@ -77,10 +42,9 @@ nlohmann::ordered_json hand_off(const std::string& mode, const std::filesystem::
     return out;
   }
   if (mode == "exec") {
-    std::error_code ec;
-    fs::path exe = fs::read_symlink("/proc/self/exe", ec);
     const std::string log = (abs / "process.log").string();
-    const int rc = spawn({ec ? std::string("fvv") : exe.string(), "process", abs.string()}, log, false);
+    const int rc = spawn({self_executable().string(), "process", abs.string()},
+                         SpawnOptions::detached(log)) > 0 ? 0 : -1;
     out["started"] = rc == 0;
     out["log"] = log;
     std::fprintf(stderr, rc == 0 ? "  processing started in the background: %s (log %s)\n"
@@ -102,7 +66,7 @@ nlohmann::ordered_json hand_off(const std::string& mode, const std::filesystem::
                  root.c_str(), root.c_str(), manual.c_str());
     return out;
   }
-  const int rc = spawn({"systemctl", "start", "--no-block", unit}, "", true);
+  const int rc = run({"systemctl", "start", "--no-block", unit});
   out["started"] = rc == 0;
   if (rc != 0) out["error"] = fmt::format("systemctl exited with {}", rc);
   std::fprintf(stderr, rc == 0 ? "  processing queued: %s (journalctl -u %s)\n"

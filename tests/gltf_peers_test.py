@@ -51,10 +51,11 @@ def main():
         static = os.path.join(tmp, "model.glb")
         subprocess.run([args.fvv, "model", "export", "--pose", "init", "--gltf", static],
                        check=True, timeout=120)
-        subprocess.run([args.fvv, "demo", "--out", os.path.join(tmp, "demo")], check=True,
-                       timeout=600)
+        animated = os.path.join(tmp, "walk.glb")
+        subprocess.run([args.fvv, "model", "export", "--animate", "builtin", "--fps", "30",
+                        "--gltf", animated], check=True, timeout=120)
         ok = check(static, False)
-        ok = check(os.path.join(tmp, "demo", "demo.glb"), True) and ok
+        ok = check(animated, True) and ok
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print("1 passed, 0 failed" if ok else "0 passed, 1 failed")

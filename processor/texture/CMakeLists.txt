@@ -1,5 +1,5 @@
 # fvv_texture: prepared camera textures, visibility and blend weights (section 6.1 of the paper).
-add_library(fvv_texture STATIC texture.cpp)
+add_library(fvv_texture STATIC texture.cpp compare.cpp)
 target_link_libraries(fvv_texture PUBLIC fvv_core PRIVATE fvv_gl fvv_silhouettes fvv_warnings
                       opencv_imgproc)
 

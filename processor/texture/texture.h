@@ -34,7 +34,7 @@ Result<Weighting> parse_weighting(std::string_view name);
 
 struct Options {
   Weighting weighting = Weighting::kEq2;
-  double alpha = 2.0;             // equation (2)'s exponent
+  double alpha = 5.0;             // equation (2)'s exponent (docs/rendering.md: chosen by leave-one-out)
   int erode_px = 1;               // silhouette boundary layers removed from the textures
   int grow_px = 4;                // pixels the foreground colours are grown outward
   double displacement_px = 1.5;   // the displaced views of the visibility test (0: none)

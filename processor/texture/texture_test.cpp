@@ -79,3 +79,29 @@ TEST(Visibility, OccludedAndNearOcclusionEdgesAreNotVisible) {
 
 }  // namespace
 }  // namespace fvv::texture
+
+#include "processor/texture/compare.h"
+
+namespace fvv::texture {
+namespace {
+
+TEST(MaskedCompare, PsnrAndSsimCountOnlyTheMask) {
+  // Catches a PSNR over the whole image (the background difference must not count) and a wrong
+  // MSE normalization: an offset of 5 levels everywhere inside is 10 log10(255^2 / 25) dB.
+  cv::Mat a(40, 40, CV_8UC3, cv::Scalar(100, 120, 140));
+  cv::Mat b = a.clone();
+  cv::Mat mask(40, 40, CV_8UC1, cv::Scalar(0));
+  cv::rectangle(mask, {10, 10, 20, 20}, cv::Scalar(255), cv::FILLED);
+  b.setTo(cv::Scalar(0, 0, 0), ~mask);  // differs outside only
+  EXPECT_TRUE(std::isinf(masked_psnr(a, b, mask)));
+  b = a + cv::Scalar(5, 5, 5);
+  EXPECT_NEAR(masked_psnr(a, b, mask), 10 * std::log10(255.0 * 255.0 / 25.0), 1e-9);
+  EXPECT_NEAR(masked_ssim(a, a, mask), 1.0, 1e-12);
+  cv::Mat noisy = a.clone();
+  cv::randn(noisy, cv::Scalar::all(120), cv::Scalar::all(40));
+  EXPECT_LT(masked_ssim(a, noisy, mask), 0.5);
+  EXPECT_TRUE(std::isnan(masked_psnr(a, b, cv::Mat(40, 40, CV_8UC1, cv::Scalar(0)))));
+}
+
+}  // namespace
+}  // namespace fvv::texture
