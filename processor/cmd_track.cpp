@@ -1,0 +1,97 @@
+// fvv track SESSION: the body model fitted to every frame's silhouettes (processor/track).
+#include <unistd.h>
+
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "processor/cli_util.h"
+#include "processor/commands.h"
+#include "processor/track/track_session.h"
+
+namespace fvv::cli {
+namespace {
+
+struct TrackArgs {
+  std::string session;
+  std::string masks = "auto";
+  int init_frame = -1;
+  int max_frames = 0;
+  int threads = 2;
+  double lod = 0.35;
+  bool no_shape = false;
+  bool json = false;
+};
+
+int run_track(const TrackArgs& a) {
+  auto source = track::parse_mask_source(a.masks);
+  if (!source.ok()) return report_error(source.error());
+  track::SessionTrackOptions o;
+  o.masks = *source;
+  o.init_frame = a.init_frame;
+  o.max_frames = a.max_frames;
+  o.track.threads = a.threads;
+  o.track.lod = a.lod;
+  o.track.fit_shape = !a.no_shape;
+  const bool tty = isatty(STDERR_FILENO);
+  auto progress = [tty](int done, int total, double fps) {
+    if (!tty && done != total) return;
+    std::fprintf(stderr, "\r  tracking %d/%d frames [%-30s] %.2f frames/s%s", done, total,
+                 std::string(30 * done / std::max(total, 1), '#').c_str(), fps,
+                 done == total ? "\n" : "");
+    std::fflush(stderr);
+  };
+  std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
+  auto s = track::track_session(a.session, o, progress);
+  if (!s.ok()) return report_error(s.error());
+  if (a.json) {
+    print_json({{"frames", s->frames},
+                {"init_frame", s->init_frame},
+                {"silhouettes", s->masks},
+                {"init_seconds", s->init_seconds},
+                {"track_seconds", s->track_seconds},
+                {"seconds_per_frame", s->seconds_per_frame},
+                {"frames_per_second", s->frames_per_second},
+                {"evaluations", s->evaluations},
+                {"evaluations_per_second", s->evaluations_per_second},
+                {"lost_frames", s->lost_frames},
+                {"mean_energy", s->mean_energy},
+                {"poses", s->poses.string()},
+                {"bvh", s->bvh.string()}});
+  }
+  std::fprintf(stderr,
+               "fvv track: %d frames from %s (initialization at frame %d: %.1f s), %.3f s per "
+               "frame (%.2f frames/s), %lld energy evaluations (%.0f/s), %d lost frames, mean "
+               "energy %.0f px\n  wrote %s and %s\n",
+               s->frames, s->masks.c_str(), s->init_frame, s->init_seconds, s->seconds_per_frame,
+               s->frames_per_second, static_cast<long long>(s->evaluations),
+               s->evaluations_per_second, s->lost_frames, s->mean_energy, s->poses.c_str(),
+               s->bvh.c_str());
+  return 0;
+}
+
+void add_track_command(CLI::App& app, int* exit_code) {
+  auto a = std::make_shared<TrackArgs>();
+  auto* cmd = app.add_subcommand(
+      "track", "Fit the 35-DOF body model to every frame's silhouettes -> poses.jsonl, motion.bvh");
+  cmd->add_option("session", a->session, "Session folder")->required();
+  cmd->add_option("--silhouettes", a->masks,
+                  "auto (silhouettes/ if present, else truth/masks), silhouettes or truth")
+      ->check(CLI::IsMember({"auto", "silhouettes", "truth"}));
+  cmd->add_option("--init-frame", a->init_frame,
+                  "Frame with the initialization pose (default: truth/actor.json)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--frames", a->max_frames,
+                  "Track at most this many frames after the initialization frame (0: all)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2));
+  cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
+      ->check(CLI::Range(0.1, 1.0));
+  cmd->add_flag("--no-shape", a->no_shape, "Keep the generic shape (no shape fitting)");
+  cmd->add_flag("--json", a->json, "One JSON summary on stdout");
+  cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
+}
+
+}  // namespace
+FVV_REGISTER_COMMAND(74, add_track_command);
+}  // namespace fvv::cli

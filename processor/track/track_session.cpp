@@ -1,0 +1,180 @@
+#include "processor/track/track_session.h"
+
+#include <chrono>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "core/atomic_file.h"
+#include "core/bvh.h"
+#include "core/poses_io.h"
+#include "core/retarget.h"
+#include "core/session.h"
+
+namespace fvv::track {
+namespace fs = std::filesystem;
+
+Result<MaskSource> parse_mask_source(std::string_view name) {
+  if (name == "auto") return MaskSource::kAuto;
+  if (name == "silhouettes") return MaskSource::kSilhouettes;
+  if (name == "truth") return MaskSource::kTruth;
+  return make_error(ErrorCode::kInvalidArgument,
+                    "unknown silhouette source '{}': use auto, silhouettes or truth", name);
+}
+
+Result<SilhouetteSource> SilhouetteSource::open(const fs::path& session,
+                                                const std::vector<Camera>& cameras,
+                                                MaskSource source) {
+  const fs::path silhouettes = session / "silhouettes", truth = session / "truth" / "masks";
+  if (source == MaskSource::kAuto) {
+    source = MaskSource::kSilhouettes;
+    for (const Camera& c : cameras) {
+      if (!fs::exists(silhouettes / (c.id() + ".frames"))) source = MaskSource::kTruth;
+    }
+  }
+  SilhouetteSource s;
+  s.folder_name_ = source == MaskSource::kSilhouettes ? "silhouettes" : "truth/masks";
+  const fs::path folder = source == MaskSource::kSilhouettes ? silhouettes : truth;
+  for (const Camera& c : cameras) {
+    const fs::path path = folder / (c.id() + ".frames");
+    if (!fs::exists(path)) {
+      return make_error(ErrorCode::kNotFound,
+                        "no silhouettes for camera {}: {} is missing (run `fvv silhouettes {}` "
+                        "first)",
+                        c.id(), path.string(), session.string());
+    }
+    FVV_ASSIGN_OR_RETURN(auto log, FrameLogReader::open(path));
+    const FrameLogHeader& h = log->header();
+    if (h.format != FrameFormat::kMask1 || h.width != c.width() || h.height != c.height()) {
+      return make_error(ErrorCode::kCorrupt, "{}: expected a {}x{} mask1 log for camera {}",
+                        path.string(), c.width(), c.height(), c.id());
+    }
+    if (!s.logs_.empty() && log->frame_count() != s.frames_) {
+      return make_error(ErrorCode::kCorrupt, "{}: {} frames, but {} has {}", path.string(),
+                        log->frame_count(), cameras[0].id(), s.frames_);
+    }
+    s.frames_ = log->frame_count();
+    s.logs_.push_back(std::move(log));
+  }
+  return s;
+}
+
+Status SilhouetteSource::read(std::size_t i, std::vector<BitMask>* out) const {
+  if (i >= frames_) {
+    return make_error(ErrorCode::kOutOfRange, "silhouette frame {} of {}", i, frames_);
+  }
+  out->resize(logs_.size());
+  for (std::size_t c = 0; c < logs_.size(); ++c) {
+    FVV_ASSIGN_OR_RETURN((*out)[c], logs_[c]->read_mask(i));
+  }
+  return {};
+}
+
+std::uint64_t SilhouetteSource::trigger(std::size_t i) const {
+  return logs_[0]->meta(i).trigger_index;
+}
+
+namespace {
+
+Result<int> init_frame_of(const fs::path& session, int requested) {
+  if (requested >= 0) return requested;
+  const fs::path actor = session / "truth" / "actor.json";
+  if (!fs::exists(actor)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "{}: no initialization frame known (no truth/actor.json): pass --init-frame "
+                      "N, a frame where the actor holds the initialization pose",
+                      session.string());
+  }
+  FVV_ASSIGN_OR_RETURN(std::string text, read_file(actor));
+  try {
+    return nlohmann::json::parse(text).at("init_frame").get<int>();
+  } catch (const nlohmann::json::exception& e) {
+    return make_error(ErrorCode::kParse, "{}: key 'init_frame': {}", actor.string(), e.what());
+  }
+}
+
+}  // namespace
+
+Result<SessionTrackSummary> track_session(const fs::path& session,
+                                          const SessionTrackOptions& options,
+                                          const std::function<void(int, int, double)>& progress) {
+  FVV_TRY(options.track.check());
+  FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
+  FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
+  FVV_ASSIGN_OR_RETURN(SilhouetteSource source, SilhouetteSource::open(session, rig.cameras,
+                                                                       options.masks));
+  FVV_ASSIGN_OR_RETURN(const int init, init_frame_of(session, options.init_frame));
+  const int total = static_cast<int>(source.frame_count());
+  if (init < 0 || init >= total) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "initialization frame {} outside the session's {} frames", init, total);
+  }
+  const int last = options.max_frames > 0 ? std::min(total - 1, init + options.max_frames) : total - 1;
+  double fps = 15;
+  if (!s.info().cameras.empty()) fps = s.info().cameras[0].fps;
+
+  FVV_ASSIGN_OR_RETURN(auto tracker, Tracker::create(rig.cameras, options.track));
+  SessionTrackSummary summary;
+  summary.init_frame = init;
+  summary.masks = source.folder_name();
+  std::vector<FrameFit> fits(static_cast<std::size_t>(last + 1));
+  std::vector<BitMask> masks;
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  FVV_TRY(source.read(static_cast<std::size_t>(init), &masks));
+  const body::BodyModel generic = body::BodyModel::generic({options.track.lod});
+  FVV_ASSIGN_OR_RETURN(fits[static_cast<std::size_t>(init)],
+                       tracker->initialize(masks, generic.initialization_pose()));
+  const auto t1 = Clock::now();
+  summary.init_seconds = std::chrono::duration<double>(t1 - t0).count();
+  const int frames = last + 1;
+  int done = 1;
+  auto step = [&](int f) -> Status {
+    FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
+    FVV_ASSIGN_OR_RETURN(fits[static_cast<std::size_t>(f)], tracker->track(masks));
+    ++done;
+    if (progress) {
+      const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
+      progress(done, frames, dt > 0 ? (done - 1) / dt : 0.0);
+    }
+    return {};
+  };
+  for (int f = init + 1; f <= last; ++f) FVV_TRY(step(f));
+  tracker->reset_history(fits[static_cast<std::size_t>(init)].pose);
+  for (int f = init - 1; f >= 0; --f) FVV_TRY(step(f));
+  summary.track_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
+
+  std::vector<PoseRecord> records;
+  std::vector<body::Pose> poses;
+  double energy_sum = 0;
+  for (int f = 0; f < frames; ++f) {
+    const FrameFit& fit = fits[static_cast<std::size_t>(f)];
+    PoseRecord r;
+    r.frame = f;
+    r.trigger = source.trigger(static_cast<std::size_t>(f));
+    r.time_s = f / fps;
+    r.params = fit.pose;
+    r.compute_joints(tracker->model());
+    r.energy = static_cast<double>(fit.energy);
+    records.push_back(r);
+    poses.push_back(fit.pose);
+    summary.evaluations += fit.evaluations;
+    summary.lost_frames += fit.lost ? 1 : 0;
+    energy_sum += static_cast<double>(fit.energy);
+  }
+  summary.frames = frames;
+  summary.mean_energy = energy_sum / frames;
+  const double all_s = summary.init_seconds + summary.track_seconds;
+  summary.seconds_per_frame = frames > 1 ? summary.track_seconds / (frames - 1) : 0.0;
+  summary.frames_per_second = summary.seconds_per_frame > 0 ? 1.0 / summary.seconds_per_frame : 0;
+  summary.evaluations_per_second = all_s > 0 ? summary.evaluations / all_s : 0;
+  summary.poses = session / "poses.jsonl";
+  summary.bvh = session / "motion.bvh";
+  FVV_TRY(write_poses_jsonl(records, summary.poses));
+  FVV_ASSIGN_OR_RETURN(motion::BvhMotion bvh,
+                       body::model_motion_to_bvh(tracker->model(), poses, fps));
+  FVV_TRY(motion::write_bvh(bvh, summary.bvh));
+  return summary;
+}
+
+}  // namespace fvv::track

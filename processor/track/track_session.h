@@ -1,0 +1,80 @@
+// `fvv track SESSION` as a library call: reads calibration.json and the silhouettes, initializes
+// on the initialization frame, tracks forward to the last frame and backward to the first, and
+// writes SESSION/poses.jsonl (ARCHITECTURE.md schema, with the fit's energy) and
+// SESSION/motion.bvh (body::model_motion_to_bvh of the fitted model, metres, +Z up).
+//
+// Silhouettes (SilhouetteSource): SESSION/silhouettes/<cam>.frames, the output of `fvv
+// silhouettes`, or the simulator's SESSION/truth/masks/<cam>.frames; both are mask1 frame logs
+// with one frame per camera-log frame. kAuto takes silhouettes/ when every camera has it, else
+// truth/masks.
+//
+// The initialization frame (section 5.2: the actor holds the initialization pose) comes from
+// options.init_frame or, when that is -1, from truth/actor.json's "init_frame" (simulated
+// sessions); with neither, kInvalidArgument says to pass --init-frame.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/calibration_io.h"
+#include "core/frame_log.h"
+#include "core/mask.h"
+#include "core/result.h"
+#include "processor/track/tracker.h"
+
+namespace fvv::track {
+
+enum class MaskSource { kAuto, kSilhouettes, kTruth };
+// "auto", "silhouettes", "truth".
+Result<MaskSource> parse_mask_source(std::string_view name);
+
+// The per-camera silhouette logs of a session, frame by frame, in calibration.json's camera order.
+class SilhouetteSource {
+ public:
+  // kNotFound naming the camera and file when a log is missing; kCorrupt when the logs disagree
+  // in frame count or a log is not mask1 of the camera's size.
+  static Result<SilhouetteSource> open(const std::filesystem::path& session,
+                                       const std::vector<Camera>& cameras, MaskSource source);
+  std::size_t frame_count() const { return frames_; }
+  // The masks of frame i, one per camera. kOutOfRange past the end; read errors as FrameLogReader.
+  Status read(std::size_t i, std::vector<BitMask>* out) const;
+  // Trigger index of frame i (from the first camera's log).
+  std::uint64_t trigger(std::size_t i) const;
+  const std::string& folder_name() const { return folder_name_; }  // "silhouettes" or "truth/masks"
+
+ private:
+  std::vector<std::unique_ptr<FrameLogReader>> logs_;
+  std::size_t frames_ = 0;
+  std::string folder_name_;
+};
+
+struct SessionTrackOptions {
+  TrackOptions track;
+  MaskSource masks = MaskSource::kAuto;
+  int init_frame = -1;  // -1: truth/actor.json
+  int max_frames = 0;   // 0: every frame; else at most this many after the initialization frame
+};
+
+struct SessionTrackSummary {
+  int frames = 0;             // frames written to poses.jsonl
+  int init_frame = 0;
+  std::string masks;          // where the silhouettes came from
+  double init_seconds = 0;    // initialization (shape and pose)
+  double track_seconds = 0;   // every other frame
+  double seconds_per_frame = 0;
+  double frames_per_second = 0;
+  std::int64_t evaluations = 0;
+  double evaluations_per_second = 0;
+  int lost_frames = 0;
+  double mean_energy = 0;     // XOR pixels per frame, all cameras
+  std::filesystem::path poses, bvh;
+};
+
+// `progress(done, total, frames_per_second)` after every frame.
+Result<SessionTrackSummary> track_session(
+    const std::filesystem::path& session, const SessionTrackOptions& options,
+    const std::function<void(int, int, double)>& progress = {});
+
+}  // namespace fvv::track

@@ -1,0 +1,513 @@
+#include "processor/track/tracker.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <thread>
+
+#include <opencv2/imgproc.hpp>
+
+#include "processor/track/energy.h"
+
+namespace fvv::track {
+namespace {
+
+using body::BodyModel;
+using body::Pose;
+namespace param = body::param;
+namespace seg = body::seg;
+
+// Runs two functions at once: the first on the calling thread, the second on one persistent
+// worker thread (woken through std::atomic::wait, no thread start per call).
+class PairRunner {
+ public:
+  PairRunner() : thread_([this] { loop(); }) {}
+  ~PairRunner() {
+    job_ = nullptr;
+    stop_ = true;
+    request_.fetch_add(1);
+    request_.notify_one();
+    thread_.join();
+  }
+  void run(const std::function<void()>& first, const std::function<void()>& second) {
+    job_ = &second;
+    const std::uint32_t r = request_.fetch_add(1) + 1;
+    request_.notify_one();
+    first();
+    for (std::uint32_t d = done_.load(); d != r; d = done_.load()) done_.wait(d);
+  }
+
+ private:
+  void loop() {
+    std::uint32_t seen = 0;
+    for (;;) {
+      request_.wait(seen);
+      seen = request_.load();
+      if (stop_) return;
+      (*job_)();
+      done_.store(seen);
+      done_.notify_one();
+    }
+  }
+  const std::function<void()>* job_ = nullptr;
+  std::atomic<bool> stop_{false};
+  std::atomic<std::uint32_t> request_{0}, done_{0};
+  std::thread thread_;
+};
+
+// Shape parameters searched at initialization: multipliers of the generic shape.
+struct ShapeParam {
+  std::vector<int> segments;
+  int kind;  // 0: bone scale, 1: width across (Bezier axis 0), 2: width front-back (axis 1)
+  std::vector<int> inverse = {};  // kind 0 only: segments scaled by 1 / factor at the same time
+};
+const std::vector<ShapeParam>& shape_params() {
+  static const std::vector<ShapeParam> p = [] {
+    std::vector<ShapeParam> v;
+    const std::vector<std::vector<int>> lengths = {
+        {seg::kPelvis, seg::kLowerTrunk, seg::kUpperTrunk}, {seg::kHead},
+        {seg::kLUpperArm, seg::kRUpperArm}, {seg::kLForearm, seg::kRForearm},
+        {seg::kLThigh, seg::kRThigh}, {seg::kLShank, seg::kRShank}};
+    for (const auto& s : lengths) v.push_back({s, 0});
+    // Legs against trunk at about the same height: the valley a coordinate search cannot
+    // follow one length at a time (a longer leg alone lifts the whole upper body).
+    v.push_back({{seg::kLThigh, seg::kRThigh, seg::kLShank, seg::kRShank},
+                 0,
+                 {seg::kPelvis, seg::kLowerTrunk, seg::kUpperTrunk}});
+    const std::vector<std::vector<int>> widths = {
+        {seg::kPelvis}, {seg::kLowerTrunk}, {seg::kUpperTrunk}, {seg::kHead},
+        {seg::kLUpperArm, seg::kRUpperArm}, {seg::kLForearm, seg::kRForearm},
+        {seg::kLThigh, seg::kRThigh}, {seg::kLShank, seg::kRShank}};
+    for (const auto& s : widths) {
+      v.push_back({s, 1});
+      v.push_back({s, 2});
+    }
+    return v;
+  }();
+  return p;
+}
+
+body::Shape make_shape(std::span<const double> factors) {
+  body::Shape shape;
+  const auto& params = shape_params();
+  for (std::size_t i = 0; i < params.size(); ++i) {
+    for (int s : params[i].segments) {
+      if (params[i].kind == 0) {
+        shape.bone_scale[s] *= factors[i];
+      } else {
+        for (double& c : shape.bezier[s][params[i].kind - 1]) c *= factors[i];
+      }
+    }
+    for (int t : params[i].inverse) shape.bone_scale[t] /= factors[i];
+  }
+  return shape;
+}
+
+// Minimum search steps per parameter (m for translations and limb tips, rad otherwise).
+double min_step(int p) {
+  if (p < 3) return 0.01;
+  if (p < param::kLArm) return 0.03;
+  if (p < param::kLHand) return (p - param::kLArm) % 4 == 3 ? 0.1 : 0.015;
+  return 0.1;
+}
+double max_step(int p) {
+  if (p < 3) return 0.15;
+  if (p < param::kLArm) return 0.4;
+  if (p < param::kLHand) return (p - param::kLArm) % 4 == 3 ? 0.8 : 0.15;
+  return 0.5;
+}
+
+}  // namespace
+
+Status TrackOptions::check() const {
+  if (!(lod >= 0.1 && lod <= 1.0)) {
+    return make_error(ErrorCode::kInvalidArgument, "track: lod {} outside [0.1, 1]", lod);
+  }
+  if (threads != 1 && threads != 2) {
+    return make_error(ErrorCode::kInvalidArgument, "track: threads must be 1 or 2, not {}",
+                      threads);
+  }
+  if (!(lost_factor > 1.0)) {
+    return make_error(ErrorCode::kInvalidArgument, "track: lost_factor {} must be above 1",
+                      lost_factor);
+  }
+  if (shape_rounds < 0 || shape_rounds > 10) {
+    return make_error(ErrorCode::kInvalidArgument, "track: shape_rounds {} outside 0..10",
+                      shape_rounds);
+  }
+  return {};
+}
+
+struct Tracker::Impl {
+  struct Worker {
+    std::unique_ptr<BodyModel> model;
+    std::array<std::unique_ptr<CpuEnergy>, 3> energy;  // pyramid levels 0, 1, 2
+  };
+  TrackOptions options;
+  std::vector<Camera> cameras;
+  std::vector<Worker> workers;
+  std::unique_ptr<PairRunner> runner;
+  std::vector<BitMask> valid_masks;  // the silhouettes dilated by 2 px, for the validity test
+  std::vector<Pose> history;         // last fitted poses, newest last (at most 2)
+  std::vector<std::int64_t> recent;  // recent frame energies
+  std::int64_t evaluations = 0;
+
+  Status set_masks(std::span<const BitMask> masks) {
+    for (Worker& w : workers) {
+      for (auto& e : w.energy) FVV_TRY(e->set_silhouettes(masks));
+    }
+    valid_masks.clear();
+    const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5});
+    for (const BitMask& m : masks) {
+      cv::Mat d;
+      cv::dilate(m.to_mat(), d, kernel);
+      FVV_ASSIGN_OR_RETURN(BitMask b, BitMask::from_mat(d));
+      valid_masks.push_back(std::move(b));
+    }
+    return {};
+  }
+
+  // Energies of `poses` at `level`, split between the threads in two contiguous halves.
+  // With `only` >= 0 everything runs on that worker (inside a job that already runs on it).
+  std::vector<std::int64_t> evaluate(std::span<const Pose> poses, int level, int only = -1) {
+    std::vector<std::int64_t> out(poses.size());
+    if (only < 0) evaluations += static_cast<std::int64_t>(poses.size());
+    auto range = [&](int w, std::size_t a, std::size_t b) {
+      for (std::size_t i = a; i < b; ++i) out[i] = workers[w].energy[level]->evaluate(poses[i]);
+    };
+    if (only >= 0) {
+      range(only, 0, poses.size());
+    } else if (workers.size() == 1 || poses.size() < 2) {
+      range(0, 0, poses.size());
+    } else {
+      const std::size_t half = (poses.size() + 1) / 2;
+      runner->run([&] { range(0, 0, half); }, [&] { range(1, half, poses.size()); });
+    }
+    return out;
+  }
+  std::int64_t evaluate(const Pose& pose, int level, int only = -1) {
+    return evaluate(std::span<const Pose>(&pose, 1), level, only)[0];
+  }
+
+  // Compass search over `params` with initial `steps`: try +step and -step of each parameter
+  // (in parallel), keep the better if it lowers the energy; halve all steps after a sweep that
+  // found nothing, `halvings` times.
+  // With `limb` >= 0, candidates that put that limb in an invalid pose (valid_limb) are skipped.
+  std::int64_t pattern(Pose* pose, std::span<const int> params, std::vector<double> steps,
+                       int level, int halvings = 3, int max_sweeps = 30, int only = -1,
+                       int limb = -1) {
+    std::int64_t best = evaluate(*pose, level, only);
+    int halved = 0;
+    for (int sweep = 0; sweep < max_sweeps && halved <= halvings; ++sweep) {
+      bool improved = false;
+      for (std::size_t i = 0; i < params.size(); ++i) {
+        std::array<Pose, 2> c{*pose, *pose};
+        c[0][params[i]] += steps[i];
+        c[1][params[i]] -= steps[i];
+        auto e = evaluate(c, level, only);
+        for (int k = 0; k < 2; ++k) {
+          if (limb >= 0 && !valid_limb(c[k], limb)) e[k] = std::numeric_limits<std::int64_t>::max();
+        }
+        const int k = e[1] < e[0] ? 1 : 0;
+        if (e[k] < best) {
+          best = e[k];
+          *pose = c[k];
+          improved = true;
+        }
+      }
+      if (!improved) {
+        for (double& s : steps) s *= 0.5;
+        ++halved;
+      }
+    }
+    return best;
+  }
+
+  // Section 5.3's validity: the limb's middle joint and tip project inside (2 px of) every
+  // silhouette that sees them.
+  bool valid_limb(const Pose& pose, int limb) const {
+    body::JointPositions j;
+    workers[0].model->joint_positions(pose, &j);
+    const int root = BodyModel::limb_root_joint(limb);
+    for (int joint : {root + 1, root + 2}) {
+      for (std::size_t v = 0; v < cameras.size(); ++v) {
+        const auto px = cameras[v].project(j[joint]);
+        if (!px || !cameras[v].in_image(*px)) continue;
+        if (!valid_masks[v].get(static_cast<int>(std::lround(px->x())),
+                                static_cast<int>(std::lround(px->y())))) {
+          return false;
+        }
+      }
+    }
+    return true;
+  }
+
+  // Coarse to fine grids of 3 values per limb parameter (81 poses each) at level 1, valid poses
+  // only: the first at least kLimbGridTip / kLimbGridSwivel wide (a limb can move far in one
+  // frame, and after a restart there is no motion history), each next one half as wide around
+  // the best so far; then a downhill pattern search at full resolution.
+  static constexpr double kLimbGridTip = 0.08, kLimbGridSwivel = 0.5;
+  void fit_limb(Pose* pose, int limb, std::span<const double> range) {
+    const int p0 = BodyModel::limb_param_offset(limb);
+    std::array<double, 4> r{std::max(range[0], kLimbGridTip), std::max(range[1], kLimbGridTip),
+                            std::max(range[2], kLimbGridTip), std::max(range[3], kLimbGridSwivel)};
+    for (int round = 0; round < 3; ++round) {
+      std::vector<Pose> grid;
+      for (int a = -1; a <= 1; ++a) {
+        for (int b = -1; b <= 1; ++b) {
+          for (int c = -1; c <= 1; ++c) {
+            for (int d = -1; d <= 1; ++d) {
+              Pose q = *pose;
+              q[p0] += a * r[0];
+              q[p0 + 1] += b * r[1];
+              q[p0 + 2] += c * r[2];
+              q[p0 + 3] += d * r[3];
+              if ((a | b | c | d) == 0 || valid_limb(q, limb)) grid.push_back(q);
+            }
+          }
+        }
+      }
+      const auto e = evaluate(grid, 1);
+      *pose = grid[static_cast<std::size_t>(std::min_element(e.begin(), e.end()) - e.begin())];
+      for (double& x : r) x *= 0.5;
+    }
+    const std::array<int, 4> params{p0, p0 + 1, p0 + 2, p0 + 3};
+    pattern(pose, params, {r[0], r[1], r[2], r[3]}, 0, 2, 8, -1, limb);
+  }
+
+  // The whole hierarchy from `start`, search ranges `range` (per parameter).
+  std::int64_t fit(Pose* pose, std::span<const double> range) {
+    auto steps_of = [&](std::span<const int> ps, double f) {
+      std::vector<double> s;
+      for (int p : ps) s.push_back(range[p] * f);
+      return s;
+    };
+    const std::array<int, 6> root{0, 1, 2, 3, 4, 5};
+    pattern(pose, root, steps_of(root, 1.0), 1, 2);
+    pattern(pose, root, steps_of(root, 0.5), 0, 2);
+    std::array<int, 9> trunk;
+    for (int i = 0; i < 9; ++i) trunk[i] = param::kLowerTrunk + i;
+    pattern(pose, trunk, steps_of(trunk, 1.0), 0, 2);
+    for (int limb = 0; limb < body::kNumLimbs; ++limb) {
+      const int p0 = BodyModel::limb_param_offset(limb);
+      fit_limb(pose, limb, range.subspan(static_cast<std::size_t>(p0), 4));
+    }
+    const std::array<int, 4> ends{param::kLHand, param::kRHand, param::kLFoot, param::kRFoot};
+    pattern(pose, ends, steps_of(ends, 1.0), 0, 2);
+    // A last pass over root and trunk with the limbs in place.
+    pattern(pose, root, steps_of(root, 0.25), 0, 1);
+    return pattern(pose, trunk, steps_of(trunk, 0.25), 0, 1);
+  }
+
+  std::vector<double> ranges(double scale) const {
+    std::vector<double> r(body::kNumPoseParams);
+    for (int p = 0; p < body::kNumPoseParams; ++p) {
+      double motion = 0;
+      if (history.size() >= 2) motion = std::abs(history[1][p] - history[0][p]);
+      r[p] = std::clamp(1.5 * motion * scale, min_step(p) * scale, max_step(p));
+    }
+    return r;
+  }
+
+  void set_shape_all(const body::Shape& shape) {
+    for (Worker& w : workers) {
+      w.model->set_shape(shape);
+      for (auto& e : w.energy) e->invalidate();
+    }
+  }
+
+  // `pose` (fitted with `ref`'s shape) re-expressed for `model`'s shape: the same joint angles
+  // in every limb (a longer shank moves the ankle instead of bending the knee at a fixed tip),
+  // the root raised or lowered so that the ankles keep their height above the floor.
+  static Pose carry_pose(const BodyModel& ref, const BodyModel& model, const Pose& pose) {
+    Pose out = pose;
+    for (int limb = 0; limb < body::kNumLimbs; ++limb) {
+      const int p0 = BodyModel::limb_param_offset(limb);
+      body::LimbParams lp;
+      lp.tip = Eigen::Vector3d(pose[p0], pose[p0 + 1], pose[p0 + 2]);
+      lp.swivel = pose[p0 + 3];
+      const body::LimbParams carried = model.limb_params(limb, ref.limb_angles(limb, lp));
+      for (int k = 0; k < 3; ++k) out[p0 + k] = carried.tip[k];
+      out[p0 + 3] = carried.swivel;
+    }
+    body::JointPositions a, b;
+    ref.joint_positions(pose, &a);
+    model.joint_positions(out, &b);
+    const int la = body::joint::kLAnkle, ra = body::joint::kRAnkle;
+    out[param::kRootTz] += 0.5 * ((a[la].z() - b[la].z()) + (a[ra].z() - b[ra].z()));
+    return out;
+  }
+
+  // Pattern search over the shape multipliers, both threads evaluating their own candidate on
+  // their own model copy; the pose is carried along (carry_pose) with every candidate.
+  void fit_shape(Pose* pose, std::vector<double>* factors) {
+    BodyModel ref = *workers[0].model;  // the accepted shape
+    std::array<Pose, 2> carried;
+    bool length = false;
+    auto eval_shapes = [&](const std::array<std::vector<double>, 2>& f) {
+      std::array<std::int64_t, 2> e{};
+      auto one = [&](int w, int k) {
+        workers[w].model->set_shape(make_shape(f[k]));
+        for (auto& energy : workers[w].energy) energy->invalidate();
+        carried[k] = carry_pose(ref, *workers[w].model, *pose);
+        if (length) {
+          // A length moves everything above or below it: let the root follow before judging.
+          static constexpr std::array<int, 6> kRoot{0, 1, 2, 3, 4, 5};
+          pattern(&carried[k], kRoot, {0.02, 0.02, 0.02, 0.03, 0.03, 0.05}, 1, 1, 4, w);
+        }
+        e[k] = workers[w].energy[0]->evaluate(carried[k]);
+      };
+      evaluations += 2;
+      if (workers.size() == 1) {
+        one(0, 0);
+        one(0, 1);
+      } else {
+        runner->run([&] { one(0, 0); }, [&] { one(1, 1); });
+      }
+      return e;
+    };
+    set_shape_all(make_shape(*factors));
+    std::int64_t best = workers[0].energy[0]->evaluate(*pose);
+    double step = 0.08;
+    for (int halving = 0; halving < 3; ++halving, step *= 0.5) {
+      for (int sweep = 0; sweep < 6; ++sweep) {
+        bool improved = false;
+        for (std::size_t i = 0; i < factors->size(); ++i) {
+          std::array<std::vector<double>, 2> c{*factors, *factors};
+          length = shape_params()[i].kind == 0;
+          c[0][i] = std::clamp(c[0][i] + step, 0.6, 1.6);
+          c[1][i] = std::clamp(c[1][i] - step, 0.6, 1.6);
+          const auto e = eval_shapes(c);
+          const int k = e[1] < e[0] ? 1 : 0;
+          if (e[k] < best) {
+            best = e[k];
+            *factors = c[k];
+            *pose = carried[k];
+            ref.set_shape(make_shape(*factors));
+            improved = true;
+          }
+        }
+        if (!improved) break;
+      }
+    }
+    set_shape_all(make_shape(*factors));
+  }
+
+  void push_history(const Pose& p) {
+    history.push_back(p);
+    if (history.size() > 2) history.erase(history.begin());
+  }
+};
+
+Tracker::Tracker() : impl_(std::make_unique<Impl>()) {}
+Tracker::~Tracker() = default;
+
+Result<std::unique_ptr<Tracker>> Tracker::create(std::vector<Camera> cameras,
+                                                 const TrackOptions& options) {
+  FVV_TRY(options.check());
+  if (cameras.empty()) return make_error(ErrorCode::kInvalidArgument, "track: no cameras");
+  std::unique_ptr<Tracker> t(new Tracker());
+  Impl& m = *t->impl_;
+  m.options = options;
+  m.cameras = std::move(cameras);
+  m.workers.resize(static_cast<std::size_t>(options.threads));
+  for (Impl::Worker& w : m.workers) {
+    w.model = std::make_unique<BodyModel>(BodyModel::generic({options.lod}));
+    for (int level = 0; level < 3; ++level) {
+      w.energy[level] = std::make_unique<CpuEnergy>(w.model.get(), m.cameras, level);
+    }
+  }
+  if (options.threads == 2) m.runner = std::make_unique<PairRunner>();
+  return t;
+}
+
+const BodyModel& Tracker::model() const { return *impl_->workers[0].model; }
+
+void Tracker::reset_history(const Pose& pose) {
+  impl_->history = {pose};
+}
+
+Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose& guess) {
+  Impl& m = *impl_;
+  const std::int64_t evals_before = m.evaluations;
+  FVV_TRY(m.set_masks(masks));
+  // Global position and heading: a grid over the floor at the coarsest level.
+  std::vector<Pose> grid;
+  for (int ix = -10; ix <= 10; ++ix) {
+    for (int iy = -10; iy <= 10; ++iy) {
+      for (int ir = 0; ir < 12; ++ir) {
+        Pose p = guess;
+        p[param::kRootTx] = 0.2 * ix;
+        p[param::kRootTy] = 0.2 * iy;
+        p[param::kRootRz] = guess[param::kRootRz] + ir * M_PI / 6;
+        grid.push_back(p);
+      }
+    }
+  }
+  const auto e = m.evaluate(grid, 2);
+  Pose pose = grid[static_cast<std::size_t>(std::min_element(e.begin(), e.end()) - e.begin())];
+  const std::array<int, 6> root{0, 1, 2, 3, 4, 5};
+  m.pattern(&pose, root, {0.1, 0.1, 0.05, 0.1, 0.1, 0.25}, 1, 3);
+  // Shape and pose, alternating; then the shape stays.
+  std::vector<double> factors(shape_params().size(), 1.0);
+  std::vector<double> wide(body::kNumPoseParams);
+  for (int p = 0; p < body::kNumPoseParams; ++p) wide[p] = 2 * min_step(p);
+  m.fit(&pose, wide);
+  if (m.options.fit_shape) {
+    for (int round = 0; round < m.options.shape_rounds; ++round) {
+      m.fit_shape(&pose, &factors);
+      m.fit(&pose, wide);
+    }
+  }
+  FrameFit fit;
+  fit.pose = pose;
+  fit.energy = m.evaluate(pose, 0);
+  fit.evaluations = m.evaluations - evals_before;
+  m.history = {pose};
+  m.recent = {fit.energy};
+  return fit;
+}
+
+Result<FrameFit> Tracker::track(std::span<const BitMask> masks) {
+  Impl& m = *impl_;
+  if (m.history.empty()) {
+    return make_error(ErrorCode::kInvalidArgument, "track: initialize() first");
+  }
+  const std::int64_t evals_before = m.evaluations;
+  FVV_TRY(m.set_masks(masks));
+  const Pose& last = m.history.back();
+  Pose predicted = last;
+  if (m.history.size() == 2) {
+    for (int p = 0; p < body::kNumPoseParams; ++p) {
+      predicted[p] += 0.5 * (last[p] - m.history[0][p]);
+    }
+  }
+  FrameFit fit;
+  fit.pose = predicted;
+  std::vector<double> r = m.ranges(1.0);
+  fit.energy = m.fit(&fit.pose, r);
+  std::vector<std::int64_t> sorted = m.recent;
+  std::sort(sorted.begin(), sorted.end());
+  const double median = static_cast<double>(sorted[sorted.size() / 2]);
+  if (static_cast<double>(fit.energy) > m.options.lost_factor * median) {
+    // Lost: from the last pose (not the prediction), wider ranges, twice through.
+    fit.lost = true;
+    Pose retry = last;
+    std::vector<double> wide = m.ranges(3.0);
+    m.fit(&retry, wide);
+    const std::int64_t e_retry = m.fit(&retry, m.ranges(1.0));
+    if (e_retry < fit.energy) {
+      fit.pose = retry;
+      fit.energy = e_retry;
+    }
+  }
+  fit.evaluations = m.evaluations - evals_before;
+  m.push_history(fit.pose);
+  m.recent.push_back(fit.energy);
+  if (m.recent.size() > 9) m.recent.erase(m.recent.begin());
+  return fit;
+}
+
+}  // namespace fvv::track

@@ -1,0 +1,73 @@
+// Marker-free motion capture by silhouette fitting (sections 5.2 and 5.3 of the paper): the
+// body model is initialized on the initialization pose (global position by grid search, then
+// segment scales and widths alternating with the pose, shape then fixed) and tracked frame by
+// frame from the previous pose through a hierarchy of small searches on the XOR energy:
+//   1. root translation and rotation (pattern search, pyramid level 1 then 0),
+//   2. lower trunk, upper trunk and head (pattern search),
+//   3. each arm and leg: a grid over its 4 limb parameters (tip position, swivel) keeping only
+//      valid poses (tip and middle joint inside every silhouette), then a downhill step,
+//   4. hands and feet (1-D search),
+// with search ranges adapted to the last two frames' motion. A frame whose energy jumps above
+// `lost_factor` times the recent median is "lost": the hierarchy is re-run from the previous
+// pose with ranges widened and a root grid search, and the better result kept.
+//
+// Parallelism: two evaluation threads, each with its own copy of the model and energies; the
+// candidates of every search step are split between them and reduced in candidate order, so
+// results do not depend on timing (deterministic for given input and options).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "core/body_model.h"
+#include "core/camera.h"
+#include "core/mask.h"
+#include "core/result.h"
+
+namespace fvv::track {
+
+struct TrackOptions {
+  double lod = 0.35;          // tracking mesh resolution (BodyModel resolution, 0.1..1)
+  int threads = 2;            // 1 or 2 evaluation threads
+  bool fit_shape = true;      // fit segment scales and widths at initialization
+  int shape_rounds = 3;       // alternations of shape and pose at initialization
+  double lost_factor = 1.8;   // energy above this times the recent median: lost frame
+  // Kept for a future random restart in recovery; the searches themselves are deterministic.
+  std::uint64_t seed = 1;
+  Status check() const;
+};
+
+struct FrameFit {
+  body::Pose pose{};
+  std::int64_t energy = 0;       // XOR pixels at full resolution, all cameras
+  bool lost = false;             // the energy jumped: recovery ran
+  std::int64_t evaluations = 0;  // energy evaluations spent on this frame
+};
+
+class Tracker {
+ public:
+  // kInvalidArgument for bad options or no cameras.
+  static Result<std::unique_ptr<Tracker>> create(std::vector<Camera> cameras,
+                                                 const TrackOptions& options);
+  ~Tracker();
+
+  // Fits the global position, then shape and pose, to the silhouettes of the initialization
+  // frame, starting from `guess` (the generic initialization pose somewhere in the studio).
+  Result<FrameFit> initialize(std::span<const BitMask> masks, const body::Pose& guess);
+  // Fits the next frame (in either time direction) from the last fitted ones.
+  Result<FrameFit> track(std::span<const BitMask> masks);
+  // Restarts the motion history at `fit` (to track the other way from the initialization frame).
+  void reset_history(const body::Pose& pose);
+
+  // The model with the fitted shape (joint positions for the output).
+  const body::BodyModel& model() const;
+
+ private:
+  Tracker();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fvv::track

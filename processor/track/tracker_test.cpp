@@ -1,0 +1,127 @@
+// The tracker and its energy against the simulator's ground truth: a small simulated take (the
+// built-in walk, 8 cameras at 320x240, rendered once for all tests here).
+#include <unistd.h>
+
+#include <filesystem>
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "core/atomic_file.h"
+#include "core/calibration_io.h"
+#include "core/poses_io.h"
+#include "processor/track/energy.h"
+#include "processor/track/evaluate.h"
+#include "processor/track/track_session.h"
+#include "sim/session_writer.h"
+#include "sim/take.h"
+
+namespace fvv::track {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Take {
+  sim::TakePlan plan;
+  fs::path folder;
+};
+
+const Take* take() {
+  static std::optional<Take> t;
+  static bool tried = false;
+  if (tried) return t ? &*t : nullptr;
+  tried = true;
+  sim::TakeOptions o;
+  o.frames = 8;
+  o.background_frames = 1;
+  o.board_views = 1;
+  o.stand_s = 0.2;
+  o.step_s = 0.4;
+  o.hold_s = 0.2;
+  o.blend_s = 0.4;
+  auto plan = sim::plan_builtin_take(o);
+  if (!plan.ok()) return nullptr;
+  const fs::path folder = fs::temp_directory_path() / ("fvv_track_test_" + std::to_string(getpid()));
+  fs::remove_all(folder);
+  if (!sim::write_session(*plan, folder, {}).ok()) return nullptr;
+  t = Take{*plan, folder};
+  std::atexit([] { std::error_code ec; fs::remove_all(t->folder, ec); });
+  return &*t;
+}
+
+#define REQUIRE_TAKE(t)         \
+  const Take* t = take();       \
+  if (!t) GTEST_SKIP() << "no headless GL context to render the simulated take"
+
+// Catches: a projection convention that differs from the simulator's (half-pixel shift, a
+// distortion applied the wrong way, rows flipped): at the true pose and shape the energy is only
+// the 1-px disagreement along the silhouette boundary (the simulator's mesh is finer than the
+// tracking level of detail), far below that of a 3 cm shift.
+TEST(TrackerTest, TruePoseFitsTheTrueMasks) {
+  REQUIRE_TAKE(t);
+  auto rig = read_calibration(t->folder / "calibration.json");
+  ASSERT_TRUE(rig.ok());
+  auto source = SilhouetteSource::open(t->folder, rig->cameras, MaskSource::kTruth);
+  ASSERT_TRUE(source.ok()) << source.error().message;
+  body::BodyModel model = body::BodyModel::generic({0.35});
+  model.set_shape(t->plan.actor_shape);
+  CpuEnergy e(&model, rig->cameras, 0);
+  std::vector<BitMask> masks;
+  std::int64_t silhouette = 0;
+  const int f = t->plan.init_frame;
+  ASSERT_TRUE(source->read(static_cast<std::size_t>(f), &masks).ok());
+  for (const BitMask& m : masks) silhouette += static_cast<std::int64_t>(m.count());
+  ASSERT_TRUE(e.set_silhouettes(masks).ok());
+  const std::int64_t at_truth = e.evaluate(t->plan.poses[f]);
+  body::Pose shifted = t->plan.poses[f];
+  shifted[body::param::kRootTx] += 0.03;
+  const std::int64_t off = e.evaluate(shifted);
+  std::printf("silhouette pixels %lld, energy at the truth %lld, 3 cm off %lld\n",
+              static_cast<long long>(silhouette), static_cast<long long>(at_truth),
+              static_cast<long long>(off));
+  EXPECT_LT(at_truth, silhouette / 8);
+  EXPECT_LT(3 * at_truth, off);
+}
+
+// Catches: a tracker that does not find the actor or loses it: initialization from the generic
+// model anywhere in the studio, then every frame of the take, against truth/poses.jsonl. Also
+// that poses.jsonl and motion.bvh are written and that eval reads them.
+TEST(TrackerTest, TracksTheSimulatedTake) {
+  REQUIRE_TAKE(t);
+  SessionTrackOptions o;
+  auto s = track_session(t->folder, o);
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  EXPECT_EQ(s->frames, static_cast<int>(t->plan.poses.size()));
+  EXPECT_TRUE(fs::exists(t->folder / "motion.bvh"));
+  auto e = evaluate_track(t->folder, t->folder / "err.png");
+  ASSERT_TRUE(e.ok()) << e.error().message;
+  std::printf("%d frames: mean %.1f mm, p95 %.1f mm, max %.1f mm; %.3f s per frame\n", e->frames,
+              e->all.mean_mm, e->all.p95_mm, e->all.max_mm, s->seconds_per_frame);
+  for (int j = 0; j < body::kNumEvaluationJoints; ++j) {
+    std::printf("  %s %.1f\n", std::string(body::joint_name(body::evaluation_joints()[j])).c_str(),
+                e->per_joint[j].mean_mm);
+  }
+  // What the tracker reaches here today (docs/tracking.md): mean 28 mm, 95th percentile 43 mm;
+  // one arm is lost for a few frames while stepping into the initialization pose, so the
+  // maximum is reported but not bounded. A tracker that loses the actor scores over 300 mm.
+  EXPECT_LT(e->all.mean_mm, 40.0);
+  EXPECT_LT(e->all.p95_mm, 80.0);
+  EXPECT_TRUE(fs::exists(t->folder / "err.png"));
+}
+
+// Catches: a session without an initialization frame crashing or guessing silently.
+TEST(TrackerTest, MissingInitializationFrameIsAClearError) {
+  REQUIRE_TAKE(t);
+  const fs::path copy = t->folder.string() + "_noinit";
+  fs::remove_all(copy);
+  fs::copy(t->folder, copy, fs::copy_options::recursive);
+  fs::remove(copy / "truth" / "actor.json");
+  auto s = track_session(copy, {});
+  fs::remove_all(copy);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.error().message.find("--init-frame"), std::string::npos) << s.error().message;
+}
+
+}  // namespace
+}  // namespace fvv::track
