@@ -18,6 +18,8 @@ PACKAGES=(
   libcpp-httplib-dev libsystemd-dev chromium
   # fvv export --format mkv (FFV1 through the ffmpeg program)
   ffmpeg
+  # fvv calibrate: Ceres' automatic differentiation (Jet)
+  libceres-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
   # hardware trigger backends (GPIO through libgpiod, its gpiodetect/gpioinfo tools) and the

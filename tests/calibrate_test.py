@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+"""`fvv calibrate intrinsics|points|rig` against published numbers and the simulator's truth.
+
+Cases (each check names the fault it catches):
+  - DATA/calib/opencv-left (OpenCV's left01..14.jpg, reference_results.txt B): Zhang with the
+    reference's settings (9x6, cornerSubPix 11x11, default flags, no view rejected) must give
+    fx, fy, cx, cy within 0.5 px of OpenCV's published numbers (a wrong corner refinement, object
+    point order or flag set moves them by pixels); Tsai must land within 1 % on f with an RMS no
+    worse than 1.25x Zhang's (a wrong RAC sign or distortion direction does not converge there);
+    the default outlier rule must reject a view and say why.
+  - DATA/calib/heikkila-3d (491 3-D points, 768x576): Tsai's non-coplanar method must reach an
+    RMS under 0.2 px (OpenCV's DLT + calibrateCamera reaches 0.07 px on it).
+  - A simulated 8-camera session (fvv sim render): `fvv calibrate rig` must keep the truth
+    (truth/calibration.json), reach an RMS under 0.3 px per camera, put every camera near its
+    true centre and rotation with NO alignment (the floor board defines the world in both: a
+    wrong floor convention or a board turned by 180 degrees puts cameras metres off), triangulate
+    held-out corners within millimetres of the TRUE board corners (catches a scale, a chaining or
+    a triangulation fault that the adjusted boards alone would hide), and find colour gains that match the true ones up to
+    one factor per channel within 2 %.
+  - Bad input: a glob that matches nothing, a board never found, too few views, a malformed CSV
+    (its line number), a wrong image size, a degenerate point set, a folder that is no session:
+    each a one-line `fvv: error:` naming the problem, exit status non-zero.
+
+Usage: calibrate_test.py --fvv BIN --data DATADIR   (exit 77 = the real-data cases were skipped
+because DATADIR/calib is absent; the simulated and bad-input cases still ran and passed).
+"""
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from testlib import check, finish  # noqa: E402
+
+OPENCV_B = {"fx": 536.07343, "fy": 536.01635, "cx": 342.37038, "cy": 235.53685, "rms": 0.408695}
+# The default simulated take (24 held-board views at 320x240) constrains focal lengths and
+# principal points only loosely (docs/calibration.md): these bounds are what it reaches with
+# margin, far below what a wrong corner order, floor convention or chaining produces (metres,
+# tens of degrees).
+SIM_MAX_CENTER_MM = 40.0
+SIM_MAX_ROTATION_DEG = 2.5
+SIM_MAX_HELD_OUT_MM = 15.0  # worst corner (measured 8.2 mm; RMS 3.2 mm)
+SIM_MAX_HELD_OUT_RMS_MM = 5.0
+
+
+def run(fvv, args, expect_ok=True):
+    p = subprocess.run([fvv] + args, capture_output=True, text=True, timeout=600)
+    if expect_ok and p.returncode != 0:
+        print(p.stderr, file=sys.stderr)
+    return p
+
+
+def expect_error(fvv, args, needle, what):
+    p = run(fvv, args, expect_ok=False)
+    lines = [l for l in p.stderr.splitlines() if l.startswith("fvv: error:")]
+    check(p.returncode != 0 and len(lines) == 1 and needle in lines[0],
+          f"{what}: expected one 'fvv: error:' line containing '{needle}', got rc={p.returncode} "
+          f"stderr={p.stderr.strip()[-300:]!r}")
+
+
+def params(report):
+    return {p["name"]: p["value"] for p in report["parameters"]}
+
+
+def opencv_left(fvv, data, tmp):
+    imgs = os.path.join(data, "calib", "opencv-left", "left*.jpg")
+    out = os.path.join(tmp, "zhang.json")
+    p = run(fvv, ["calibrate", "intrinsics", "--images", imgs, "--pattern", "chessboard:9x6:1",
+                  "--method", "zhang", "--reject-factor", "0", "--out", out, "--json"])
+    if not check(p.returncode == 0, "opencv-left zhang: exit 0"):
+        return
+    z = json.loads(p.stdout)
+    zp = params(z)
+    for k in ("fx", "fy", "cx", "cy"):
+        check(abs(zp[k] - OPENCV_B[k]) < 0.5,
+              f"opencv-left zhang {k} = {zp[k]:.4f}, published {OPENCV_B[k]} (within 0.5 px)")
+    check(abs(z["rms_px"] - OPENCV_B["rms"]) < 0.01, f"opencv-left zhang RMS {z['rms_px']:.4f} vs 0.4087")
+    check(all(p["stddev"] > 0 for p in z["parameters"]), "zhang: every parameter has an uncertainty")
+    cam = json.load(open(out))["cameras"][0]
+    check(cam["distortion"]["model"] == "opencv" and abs(cam["K"][0][0] - zp["fx"]) < 1e-9,
+          "zhang: CAM.json is a calibration.json with the reported K")
+    print(f"  opencv-left zhang: fx {zp['fx']:.3f} fy {zp['fy']:.3f} cx {zp['cx']:.3f} cy {zp['cy']:.3f} "
+          f"RMS {z['rms_px']:.4f}", file=sys.stderr)
+
+    p = run(fvv, ["calibrate", "intrinsics", "--images", imgs, "--pattern", "chessboard:9x6:1",
+                  "--method", "tsai", "--reject-factor", "0", "--out", os.path.join(tmp, "tsai.json"), "--json"])
+    if check(p.returncode == 0, "opencv-left tsai: exit 0"):
+        t = json.loads(p.stdout)
+        tp = params(t)
+        for k in ("fx", "fy"):
+            check(abs(tp[k] / OPENCV_B[k] - 1) < 0.01, f"opencv-left tsai {k} = {tp[k]:.3f} within 1 % of {OPENCV_B[k]}")
+        check(t["rms_px"] < 1.25 * z["rms_px"], f"opencv-left tsai RMS {t['rms_px']:.4f} comparable to zhang's")
+        check([s["name"] for s in t["stages"]][:3] == ["linear (radial alignment, f, Tz)",
+                                                      "non-linear: f, Tz, kappa1", "non-linear: all parameters"],
+              "tsai: the three stages are reported")
+        check(json.load(open(os.path.join(tmp, "tsai.json")))["cameras"][0]["distortion"]["model"] == "tsai",
+              "tsai: CAM.json stores the tsai model")
+        print(f"  opencv-left tsai: fx {tp['fx']:.3f} fy {tp['fy']:.3f} RMS {t['rms_px']:.4f}", file=sys.stderr)
+
+    # The default outlier rule: left02 (4.8 px worst corner) is rejected, with the reason.
+    p = run(fvv, ["calibrate", "intrinsics", "--images", imgs, "--pattern", "chessboard:9x6:1",
+                  "--out", os.path.join(tmp, "z2.json"), "--json"])
+    if check(p.returncode == 0, "opencv-left default rejection: exit 0"):
+        r = json.loads(p.stdout)
+        rejected = [v for v in r["views"] if v["rejected"]]
+        check(len(rejected) >= 1 and all("outlier" in v["reason"] for v in rejected),
+              f"opencv-left: outlier views rejected with a reason ({[v['name'] for v in rejected]})")
+
+    # Bad input on real images.
+    expect_error(fvv, ["calibrate", "intrinsics", "--images", imgs, "--pattern", "chessboard:10x7:1",
+                       "--out", os.path.join(tmp, "x.json")], "never found", "board never found")
+    expect_error(fvv, ["calibrate", "intrinsics", "--images",
+                       os.path.join(data, "calib", "opencv-left", "left0[12].jpg"),
+                       "--pattern", "chessboard:9x6:1", "--out", os.path.join(tmp, "x.json")],
+                 "too few views", "two images for zhang")
+
+
+def heikkila(fvv, data, tmp):
+    pts = os.path.join(data, "calib", "heikkila-3d", "points.csv")
+    p = run(fvv, ["calibrate", "points", "--points", pts, "--image-size", "768x576", "--method", "tsai",
+                  "--out", os.path.join(tmp, "h.json"), "--json"])
+    if check(p.returncode == 0, "heikkila tsai: exit 0"):
+        r = json.loads(p.stdout)
+        check(not r["coplanar"], "heikkila: the target is recognised as non-coplanar")
+        check(r["rms_px"] < 0.2, f"heikkila tsai RMS {r['rms_px']:.4f} < 0.2 px")
+        print(f"  heikkila tsai: RMS {r['rms_px']:.4f} px, f {params(r)['f']:.2f}", file=sys.stderr)
+    p = run(fvv, ["calibrate", "points", "--points", pts, "--image-size", "768x576", "--method", "zhang",
+                  "--out", os.path.join(tmp, "hz.json"), "--json"])
+    if check(p.returncode == 0, "heikkila zhang: exit 0"):
+        check(json.loads(p.stdout)["rms_px"] < 0.2, "heikkila zhang (DLT start) RMS < 0.2 px")
+    expect_error(fvv, ["calibrate", "points", "--points", pts, "--image-size", "320x240", "--method", "tsai",
+                       "--out", os.path.join(tmp, "x.json")], "outside the 320x240 image", "wrong image size")
+
+
+def center(c):
+    R, t = c["R"], c["t"]
+    return [-(R[0][k] * t[0] + R[1][k] * t[1] + R[2][k] * t[2]) for k in range(3)]
+
+
+def rotation_deg(A, B):
+    tr = sum(A[i][k] * B[i][k] for i in range(3) for k in range(3))
+    return math.degrees(math.acos(max(-1.0, min(1.0, (tr - 1) / 2))))
+
+
+def simulated_rig(fvv, tmp):
+    s = os.path.join(tmp, "simcal")
+    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1"])
+    if not check(p.returncode == 0, "sim render: exit 0"):
+        return
+    truth_path = os.path.join(s, "truth", "calibration.json")
+    check(os.path.exists(truth_path), "the simulator writes truth/calibration.json")
+    p = run(fvv, ["calibrate", "rig", s, "--json"])
+    if not check(p.returncode == 0, "calibrate rig: exit 0"):
+        return
+    r = json.loads(p.stdout)
+    est = json.load(open(os.path.join(s, "calibration.json")))
+    truth = json.load(open(truth_path))
+    check(est != truth, "calibration.json was replaced by the estimate, the truth kept in truth/")
+    tc = {c["id"]: c for c in truth["cameras"]}
+    ratios = []
+    for c in est["cameras"]:
+        t = tc[c["id"]]
+        dc = 1000 * math.dist(center(c), center(t))
+        dr = rotation_deg(c["R"], t["R"])
+        check(dc < SIM_MAX_CENTER_MM, f"{c['id']}: centre {dc:.1f} mm from the truth (< {SIM_MAX_CENTER_MM})")
+        check(dr < SIM_MAX_ROTATION_DEG, f"{c['id']}: rotation {dr:.3f} deg from the truth (< {SIM_MAX_ROTATION_DEG})")
+        check(c["rms_px"] < 0.3, f"{c['id']}: RMS {c['rms_px']:.3f} px < 0.3")
+        ratios.append([a / b for a, b in zip(c["color_gains"], t["color_gains"])])
+        print(f"  {c['id']}: centre {dc:5.1f} mm, rotation {dr:.3f} deg, RMS {c['rms_px']:.3f} px", file=sys.stderr)
+    mean = [sum(r_[k] for r_ in ratios) / len(ratios) for k in range(3)]
+    spread = max(abs(r_[k] / mean[k] - 1) for r_ in ratios for k in range(3))
+    check(spread < 0.02, f"colour gains match the truth up to one factor per channel: spread {100 * spread:.2f} %")
+    # Held-out corners against the TRUE corners of their frame (truth/calibration_targets.json).
+    # The simulator's held-board poses are reflections (det R = -1: its board y runs down while
+    # z faces the camera), so no right-handed corner labelling matches its indices: each point is
+    # compared with the nearest true corner, unambiguous at errors far below the 130 mm square.
+    targets = json.load(open(os.path.join(s, "truth", "calibration_targets.json")))
+    frames = {f["frame"]: f for f in targets["frames"]}
+    cols, rows = targets["board"]["cols"], targets["board"]["rows"]
+    pts = r["held_out"]["points"]
+    check(len(pts) >= 50, f"held-out corners triangulated: {len(pts)} (>= 50)")
+    worst, sq = 0.0, 0.0
+    for h in pts:
+        f = frames[h["frame"]]
+        R, t, s_m = f["R"], f["t"], f["square_m"]
+        best = 1e9
+        for j in range(rows):
+            for i in range(cols):
+                b = [i * s_m, j * s_m, 0.0]
+                true = [sum(R[a][k] * b[k] for k in range(3)) + t[a] for a in range(3)]
+                best = min(best, 1000 * math.dist(true, h["xyz"]))
+        worst = max(worst, best)
+        sq += best * best
+    rms = math.sqrt(sq / max(1, len(pts)))
+    check(rms < SIM_MAX_HELD_OUT_RMS_MM, f"held-out corners vs truth: RMS {rms:.2f} mm (< {SIM_MAX_HELD_OUT_RMS_MM})")
+    check(worst < SIM_MAX_HELD_OUT_MM, f"held-out corners vs truth: worst {worst:.2f} mm (< {SIM_MAX_HELD_OUT_MM})")
+    print(f"  rig: RMS {r['rms_px']:.3f} px, held-out {len(pts)} corners vs truth RMS {rms:.2f} mm, worst "
+          f"{worst:.2f} mm (vs the adjusted boards {r['held_out']['rms_mm']:.2f} mm), colour spread "
+          f"{100 * spread:.2f} %, {r['seconds']:.1f} s", file=sys.stderr)
+    # Bad input on the session: a pattern it does not show.
+    expect_error(fvv, ["calibrate", "rig", s, "--board", "chessboard:9x6:130", "--floor-board",
+                       "chessboard:9x6:250", "--out", os.path.join(tmp, "x.json")], "never found",
+                 "rig: board never found")
+
+
+def bad_input(fvv, tmp):
+    expect_error(fvv, ["calibrate", "intrinsics", "--images", os.path.join(tmp, "nothing*.png"),
+                       "--pattern", "chessboard:9x6:25", "--out", os.path.join(tmp, "x.json")],
+                 "no file matches", "glob matching nothing")
+    expect_error(fvv, ["calibrate", "intrinsics", "--images", os.path.join(tmp, "*.png"),
+                       "--pattern", "chessboard:9x6", "--out", os.path.join(tmp, "x.json")],
+                 "--pattern", "pattern without a square size")
+    csv = os.path.join(tmp, "bad.csv")
+    with open(csv, "w") as f:
+        f.write("# X,Y,Z,u,v\n1,2,3,4,5\n1,2,3,4\n")
+    expect_error(fvv, ["calibrate", "points", "--points", csv, "--image-size", "640x480", "--out",
+                       os.path.join(tmp, "x.json")], "bad.csv:3:", "malformed CSV names its line")
+    line = os.path.join(tmp, "line.csv")
+    with open(line, "w") as f:
+        for i in range(12):
+            f.write(f"{10 * i},0,0,{100 + 5 * i},200\n")
+    expect_error(fvv, ["calibrate", "points", "--points", line, "--image-size", "640x480", "--method", "tsai",
+                       "--out", os.path.join(tmp, "x.json")], "degenerate", "collinear points")
+    expect_error(fvv, ["calibrate", "points", "--points", line, "--image-size", "640", "--out",
+                       os.path.join(tmp, "x.json")], "--image-size", "malformed image size")
+    expect_error(fvv, ["calibrate", "rig", tmp], "session.json", "rig on a folder that is no session")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured")
+    ap.add_argument("--data", required=True)
+    a = ap.parse_args()
+    have_data = os.path.isdir(os.path.join(a.data, "calib"))
+    with tempfile.TemporaryDirectory(prefix="fvv_calibrate_test.") as tmp:
+        bad_input(a.fvv, tmp)
+        if have_data:
+            opencv_left(a.fvv, a.data, tmp)
+            heikkila(a.fvv, a.data, tmp)
+        simulated_rig(a.fvv, tmp)
+    rc = finish("calibrate")
+    if rc == 0 and not have_data:
+        print(f"skipped the real-data cases: {a.data}/calib is absent", file=sys.stderr)
+        return 77
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
