@@ -20,10 +20,11 @@
 //
 // Frames and pulses: UVC cameras have no trigger counter. A frame's time is its buffer
 // timestamp when the driver stamps CLOCK_MONOTONIC (V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC, all UVC
-// drivers since Linux 3.x), else its arrival; its pulse is the host trigger's latest pulse at
-// or before that time (frames before the take's first pulse are not recorded), never the index
-// of an earlier frame (two frames on one pulse: the second takes the next index), and the
-// record carries kFrameFlagTriggerEstimated. Without a host trigger, frames are numbered by the
+// drivers since Linux 3.x), else its arrival; its pulse is the host trigger's pulse nearest to
+// that time within half a period (a frame with none: the previous frame's index plus the
+// sequence step; frames before the take's first pulse are not recorded), never the index of an
+// earlier frame (two frames on one pulse: the second takes the next index), and the record
+// carries kFrameFlagTriggerEstimated. Without a host trigger, frames are numbered by the
 // driver's sequence. Gaps in the sequence are frames the camera or the USB link lost
 // (stats().lost). A camera that vanishes (ENODEV: unplugged) is reopened every second.
 #include <fcntl.h>
@@ -389,16 +390,32 @@ class V4l2Camera final : public Camera {
     if (pulses_.size() > 256) pulses_.pop_front();
   }
 
-  // The latest pulse at or before `t_ns` (CLOCK_MONOTONIC); false when there is none yet.
-  bool pulse_at(std::int64_t t_ns, std::uint64_t* index) {
-    std::lock_guard lock(pulse_mutex_);
-    for (auto it = pulses_.rbegin(); it != pulses_.rend(); ++it) {
-      if (it->monotonic_ns <= t_ns) {
-        *index = it->index;
-        return true;
+  // The pulse nearest to `t_ns` (CLOCK_MONOTONIC) within half a pulse period; false when there
+  // is none. A frame can be dequeued before its pulse has reached the subscribers (the trigger
+  // thread stamps a pulse after its write returns): when the newest pulse is older than that,
+  // wait for the next one for up to 5 ms.
+  bool nearest_pulse(std::int64_t t_ns, std::uint64_t* index) {
+    for (int attempt = 0;; ++attempt) {
+      {
+        std::lock_guard lock(pulse_mutex_);
+        const std::int64_t period =
+            pulses_.size() >= 2 ? pulses_.back().monotonic_ns - pulses_[pulses_.size() - 2].monotonic_ns
+                                : static_cast<std::int64_t>(1e9 / config_.fps);
+        std::int64_t best = period / 2 + 1;
+        for (auto it = pulses_.rbegin(); it != pulses_.rend(); ++it) {
+          const std::int64_t d = std::abs(it->monotonic_ns - t_ns);
+          if (d < best) {
+            best = d;
+            *index = it->index;
+          }
+          if (it->monotonic_ns < t_ns - period) break;
+        }
+        if (best <= period / 2) return true;
+        const bool may_come = pulses_.empty() || pulses_.back().monotonic_ns < t_ns + period / 2;
+        if (!may_come || attempt == 5 || !running_) return false;
       }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
-    return false;
   }
 
   void run() {
@@ -468,7 +485,10 @@ class V4l2Camera final : public Camera {
     }
     std::uint64_t index = 0;
     if (has_trigger_) {
-      if (!pulse_at(mono_stamp ? stamp : arrival_mono, &index)) return;  // before the take
+      if (!nearest_pulse(mono_stamp ? stamp : arrival_mono, &index)) {
+        if (!have_last_) return;  // before the take's first pulse
+        index = last_index_ + (b.sequence - last_sequence_);  // between pulses: count frames
+      }
       if (have_last_ && index <= last_index_) index = last_index_ + 1;
     } else {
       index = have_last_ ? last_index_ + (b.sequence - last_sequence_) : 0;

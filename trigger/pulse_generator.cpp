@@ -160,6 +160,7 @@ void PulseGenerator::run(std::int64_t start_ns) {
     try_reopen(k);
     sleep_until_monotonic(due);
     if (stopping()) break;
+    const std::int64_t before_ns = monotonic_ns();
     if (!gone && set_level(true) == Level::kGone) lost_device(k);
     if (gone) {
       record_missing(k);
@@ -168,8 +169,10 @@ void PulseGenerator::run(std::int64_t start_ns) {
     }
     Pulse p;
     p.index = k;
-    p.monotonic_ns = monotonic_ns();
-    p.realtime_ns = realtime_ns();
+    // The edge happened during the write: stamp the middle of it (a USB write takes ~0.1-1 ms).
+    const std::int64_t after_ns = monotonic_ns();
+    p.monotonic_ns = before_ns + (after_ns - before_ns) / 2;
+    p.realtime_ns = realtime_ns() - (after_ns - p.monotonic_ns);
     deliver(p, std::abs(static_cast<double>(p.monotonic_ns - due)) / 1e3);
     sleep_until_monotonic(due + static_cast<std::int64_t>(period_ns / 2));
     if (set_level(false) == Level::kGone) lost_device(k);

@@ -6,8 +6,9 @@
 // Pulse k rises at start + k / rate and falls half a period later (50 % duty). The start is the
 // CLOCK_REALTIME time given to start() (or the options'), converted once to CLOCK_MONOTONIC, else
 // the next whole 100 ms of CLOCK_REALTIME, as for the sim trigger, so that daemons armed together
-// number their pulses alike. Subscribers get every pulse that reached the line, with the host
-// time just after the output changed.
+// number their pulses alike. Subscribers get every pulse that reached the line, stamped with the
+// host time midway through the write that raised it; jitter is that stamp's distance from the
+// deadline.
 //
 // A subclass owns the device: open_output() before the first pulse, set_level() for each edge,
 // close_output() after the last. When set_level() reports the device gone, the pulse is counted
