@@ -18,7 +18,8 @@ Cases (each check names the fault it catches):
     a triangulation fault that the adjusted boards alone would hide), and find colour gains that match the true ones up to
     one factor per channel within 2 %.
   - Bad input: a glob that matches nothing, a board never found, too few views, a malformed CSV
-    (its line number), a wrong image size, a degenerate point set, a folder that is no session:
+    (its line number), a wrong image size, a degenerate point set, a folder that is no session,
+    a rig whose two cameras never see the board at once (both named):
     each a one-line `fvv: error:` naming the problem, exit status non-zero.
 
 Usage: calibrate_test.py --fvv BIN --data DATADIR   (exit 77 = the real-data cases were skipped
@@ -206,6 +207,16 @@ def simulated_rig(fvv, tmp):
                  "rig: board never found")
 
 
+def disconnected_rig(fvv, tmp):
+    # Two cameras facing each other: each sees the held board only from the front when it faces
+    # that camera, never both at once.
+    s = os.path.join(tmp, "simcal2")
+    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1", "--cameras", "2"])
+    if check(p.returncode == 0, "sim render --cameras 2: exit 0"):
+        expect_error(fvv, ["calibrate", "rig", s, "--out", os.path.join(tmp, "x.json")],
+                     "no board view is shared between cam1 and cam0", "rig: cameras not connected")
+
+
 def bad_input(fvv, tmp):
     expect_error(fvv, ["calibrate", "intrinsics", "--images", os.path.join(tmp, "nothing*.png"),
                        "--pattern", "chessboard:9x6:25", "--out", os.path.join(tmp, "x.json")],
@@ -242,6 +253,7 @@ def main():
             opencv_left(a.fvv, a.data, tmp)
             heikkila(a.fvv, a.data, tmp)
         simulated_rig(a.fvv, tmp)
+        disconnected_rig(a.fvv, tmp)
     rc = finish("calibrate")
     if rc == 0 and not have_data:
         print(f"skipped the real-data cases: {a.data}/calib is absent", file=sys.stderr)

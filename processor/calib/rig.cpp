@@ -332,8 +332,8 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
     }
     if (!missing.empty()) {
       return make_error(ErrorCode::kInvalidArgument,
-                        "cameras not connected by any shared view: {} share no board view with {} "
-                        "(hold the board where cameras of both groups see it at once)",
+                        "cameras not connected by any shared view: no board view is shared between "
+                        "{} and {} (hold the board where cameras of both groups see it at once)",
                         missing, placed);
     }
   }
