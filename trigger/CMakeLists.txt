@@ -49,4 +49,16 @@ if(FVV_BUILD_TESTS AND UMOCKDEV_FOUND AND FVV_TRIGGER_HW_TESTS)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                          PROPERTIES LABELS hw SKIP_RETURN_CODE 77 TIMEOUT 120)
   endforeach()
+  # The generator once more where SCHED_FIFO is refused: it must fall back and say so.
+  find_program(FVV_SETPRIV setpriv)
+  find_program(FVV_PRLIMIT prlimit)
+  if(GPIOD_FOUND AND FVV_SETPRIV AND FVV_PRLIMIT)
+    add_test(NAME GpiodTrigger.GeneratorWithoutRealtimePriority
+             COMMAND ${FVV_PRLIMIT} --rtprio=0:0 ${FVV_SETPRIV} --bounding-set=-sys_nice
+                     --inh-caps=-sys_nice $<TARGET_FILE:trigger_gpiod_umockdev_test>
+                     --gtest_filter=GpiodTrigger.GeneratorDrivesASquarePulseTrainOnTheLine)
+    set_tests_properties(GpiodTrigger.GeneratorWithoutRealtimePriority PROPERTIES
+                         LABELS hw SKIP_RETURN_CODE 77 TIMEOUT 120
+                         ENVIRONMENT FVV_EXPECT_REALTIME=0)
+  endif()
 endif()

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <filesystem>
@@ -90,6 +91,12 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
   EXPECT_GT(s.jitter_mean_us, 0.0);
   EXPECT_GE(s.jitter_max_us, s.jitter_mean_us);
   EXPECT_EQ(s.realtime, s.warning.empty()) << s.warning;
+  // CTest runs this case again with SCHED_FIFO impossible (no CAP_SYS_NICE, RLIMIT_RTPRIO 0):
+  // the generator must still pulse, and say why it is not real-time.
+  if (const char* expect = std::getenv("FVV_EXPECT_REALTIME"); expect && expect[0] == '0') {
+    EXPECT_FALSE(s.realtime);
+    EXPECT_NE(s.warning.find("SCHED_FIFO"), std::string::npos) << s.warning;
+  }
 }
 
 // Catches: counting falling edges as pulses (or asking for both edges), a bounce counted as a
