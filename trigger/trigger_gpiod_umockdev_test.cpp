@@ -125,7 +125,7 @@ TEST_F(GpiodTrigger, ListenerCountsRisingEdgesByKernelTimestamp) {
     EXPECT_TRUE(chip_.event_requests[0].handleflags & GPIOHANDLE_REQUEST_INPUT);
     flags = chip_.event_requests[0].eventflags;
   }
-  // The wire: 40 pulses at 100 Hz, 3 ms wide; 5, 17 and 18 never arrive; pulse 30 bounces.
+  // The wire: 40 pulses at 100 Hz, 6 ms wide; 5, 17 and 18 never arrive; pulse 30 bounces.
   const std::set<std::uint64_t> lost = {5, 17, 18};
   const std::int64_t t0 = monotonic_ns() - 2'000'000'000;  // in the past: read time differs
   std::vector<std::int64_t> truth;
@@ -148,7 +148,8 @@ TEST_F(GpiodTrigger, ListenerCountsRisingEdgesByKernelTimestamp) {
       edge(rise + 500'000, GPIOEVENT_EVENT_FALLING_EDGE);
       edge(rise + 900'000, GPIOEVENT_EVENT_RISING_EDGE);
     }
-    edge(rise + 3'000'000, GPIOEVENT_EVENT_FALLING_EDGE);
+    // 60 % duty: a falling edge counted as a pulse would not pass for a bounce.
+    edge(rise + 6'000'000, GPIOEVENT_EVENT_FALLING_EDGE);
   }
   for (int i = 0; i < 100; ++i) {
     if ((*trig)->stats().pulses >= truth.size()) break;
