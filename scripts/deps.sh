@@ -25,6 +25,8 @@ PACKAGES=(
   # hardware trigger backends (GPIO through libgpiod, its gpiodetect/gpioinfo tools) and the
   # device emulation their tests and the v4l2 camera's run under
   libgpiod-dev gpiod umockdev libumockdev-dev
+  # fvv view's window (GLFW) and the virtual X server its test runs under
+  libglfw3-dev xvfb xauth
 )
 
 missing=()

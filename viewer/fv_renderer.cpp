@@ -36,8 +36,11 @@ out vec4 wb;
 out vec3 world_normal;
 void main() {
   gl_Position = fvv_clip_from_world(fvv_camera, position);
+  float w[8] = float[8](weights_a.x, weights_a.y, weights_a.z, weights_a.w,
+                        weights_b.x, weights_b.y, weights_b.z, weights_b.w);
+  // Only the cameras that texture this vertex are projected (most vertices have one to three).
   for (int i = 0; i < 8; ++i) {
-    if (i < source_count) {
+    if (i < source_count && w[i] > 0.0) {
       vec4 c = fvv_clip_from_world(src[i], position);
       uv[i] = (c.xy / c.w + 1.0) * 0.5;
     } else {
@@ -137,6 +140,13 @@ struct FreeViewpointRenderer::Impl {
   FvPackage package;
   CameraRig rig;
   std::optional<body::BodyModel> model;
+  // The contact shadow is drawn from a coarse copy of the model (same shape and pose): a shadow
+  // on the floor shows no detail, and every triangle costs setup time on a software rasterizer.
+  std::optional<body::BodyModel> shadow_model;
+  std::vector<std::array<std::uint32_t, 3>> shadow_triangles;
+  std::vector<Eigen::Vector3f> shadow_positions;
+  gl::Buffer shadow_position_buffer, shadow_index_buffer;
+  gl::VertexArray shadow_vao;
   std::vector<std::array<std::uint32_t, 3>> triangles;
   std::unique_ptr<FrameLogReader> weights;
   std::vector<std::unique_ptr<FrameLogReader>> textures;
@@ -205,6 +215,9 @@ Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const
   m.model = m.package.model();
   const body::Mesh rest = m.model->posed_mesh(m.package.frames.front().params);
   m.triangles = rest.triangles;
+  m.shadow_model = body::BodyModel::generic({0.35});
+  m.shadow_model->set_shape(m.package.shape);
+  m.shadow_triangles = m.shadow_model->posed_mesh(m.package.frames.front().params).triangles;
 
   FVV_ASSIGN_OR_RETURN(m.context, gl::Context::create());
   FVV_ASSIGN_OR_RETURN(m.actor, gl::Program::create("fv actor", gl::vertex_source_with_camera(kActorVertex),
@@ -227,6 +240,14 @@ Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const
   m.actor_vao.attribute(4, m.weight_buffer, 4, GL_UNSIGNED_BYTE, true, kMaxCameras, 0);
   m.actor_vao.attribute(5, m.weight_buffer, 4, GL_UNSIGNED_BYTE, true, kMaxCameras, 4);
   m.actor_vao.element_buffer(m.index_buffer);
+  FVV_ASSIGN_OR_RETURN(m.shadow_position_buffer,
+                       gl::Buffer::create(static_cast<std::size_t>(m.shadow_model->num_vertices()) *
+                                          sizeof(Eigen::Vector3f)));
+  FVV_ASSIGN_OR_RETURN(m.shadow_index_buffer,
+                       gl::Buffer::create(std::span<const std::array<std::uint32_t, 3>>(m.shadow_triangles)));
+  FVV_ASSIGN_OR_RETURN(m.shadow_vao, gl::VertexArray::create());
+  m.shadow_vao.attribute(0, m.shadow_position_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
+  m.shadow_vao.element_buffer(m.shadow_index_buffer);
 
   const float s = 12.0f;
   const std::array<Eigen::Vector3f, 6> quad = {Eigen::Vector3f(-s, -s, 0), Eigen::Vector3f(s, -s, 0),
@@ -259,6 +280,7 @@ Status FreeViewpointRenderer::set_frame(int index) {
     return make_error(ErrorCode::kOutOfRange, "frame {} of {}", index, frame_count());
   }
   if (index == m.frame) return {};
+  FVV_TRY(m.context->make_current());
   const FvPackageFrame& f = m.package.frames[static_cast<std::size_t>(index)];
   body::SegmentTransforms transforms;
   m.model->segment_transforms(f.params, &transforms);
@@ -266,6 +288,10 @@ Status FreeViewpointRenderer::set_frame(int index) {
   gl::compute_vertex_normals(m.positions, m.triangles, &m.normals);
   FVV_TRY(m.position_buffer.write(0, std::span<const Eigen::Vector3f>(m.positions)));
   FVV_TRY(m.normal_buffer.write(0, std::span<const Eigen::Vector3f>(m.normals)));
+  body::SegmentTransforms shadow_transforms;
+  m.shadow_model->segment_transforms(f.params, &shadow_transforms);
+  m.shadow_model->posed_vertices(shadow_transforms, &m.shadow_positions);
+  FVV_TRY(m.shadow_position_buffer.write(0, std::span<const Eigen::Vector3f>(m.shadow_positions)));
   body::JointPositions joints;
   m.model->joint_positions(transforms, &joints);
   m.root = joints[0];
@@ -357,8 +383,9 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
       glEnable(GL_STENCIL_TEST);
       glStencilFunc(GL_EQUAL, 0, 0xff);
       glStencilOp(GL_KEEP, GL_KEEP, GL_INCR);
-      m.actor_vao.bind();
-      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * m.triangles.size()), GL_UNSIGNED_INT, nullptr);
+      m.shadow_vao.bind();
+      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * m.shadow_triangles.size()), GL_UNSIGNED_INT,
+                     nullptr);
       glDisable(GL_STENCIL_TEST);
       glDepthMask(GL_TRUE);
       glDisable(GL_BLEND);
@@ -389,6 +416,8 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
   }
   return m.target->read_rgb8();
 }
+
+void FreeViewpointRenderer::release_context() { impl_->context->release_current(); }
 
 Result<Camera> look_at(const std::string& id, int width, int height, double vertical_fov_deg,
                        const Eigen::Vector3d& eye, const Eigen::Vector3d& target) {

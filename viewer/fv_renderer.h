@@ -55,6 +55,9 @@ class FreeViewpointRenderer {
   // Renders the current frame through `view` (any fvv::Camera; its distortion is applied per
   // vertex) at the view's size. rgb8, top row first.
   Result<Image> render(const Camera& view, const RenderSettings& settings);
+  // Releases the renderer's GL context from this thread (render() makes it current again), so
+  // that a window's context can be made current in between (one current context per thread).
+  void release_context();
 
  private:
   FreeViewpointRenderer();
