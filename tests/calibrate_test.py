@@ -41,10 +41,10 @@ OPENCV_B = {"fx": 536.07343, "fy": 536.01635, "cx": 342.37038, "cy": 235.53685, 
 # principal points only loosely (docs/calibration.md): these bounds are what it reaches with
 # margin, far below what a wrong corner order, floor convention or chaining produces (metres,
 # tens of degrees).
-SIM_MAX_CENTER_MM = 40.0
-SIM_MAX_ROTATION_DEG = 2.5
-SIM_MAX_HELD_OUT_MM = 15.0  # worst corner (measured 8.2 mm; RMS 3.2 mm)
-SIM_MAX_HELD_OUT_RMS_MM = 5.0
+SIM_MAX_CENTER_MM = 30.0
+SIM_MAX_ROTATION_DEG = 1.0
+SIM_MAX_HELD_OUT_MM = 10.0  # worst corner (measured 3.96 mm; RMS 1.91 mm)
+SIM_MAX_HELD_OUT_RMS_MM = 4.0
 
 
 def run(fvv, args, expect_ok=True):

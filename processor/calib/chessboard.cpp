@@ -54,33 +54,43 @@ std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
   const cv::Size size(pattern.cols, pattern.rows);
   std::vector<cv::Point2f> corners;
   bool found = false;
-  try {
-    found = cv::findChessboardCorners(grey, size, corners,
-                                      cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
-    if (found) {
-      int half = o.subpix_half_window;
-      if (half <= 0) {
-        double spacing = 1e9;
-        // Along rows and columns both: a tilted board is foreshortened in one direction.
-        for (int j = 0; j < pattern.rows; ++j) {
-          for (int i = 0; i < pattern.cols; ++i) {
-            const auto& c = corners[j * pattern.cols + i];
-            if (i + 1 < pattern.cols) {
-              const auto d = corners[j * pattern.cols + i + 1] - c;
-              spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
-            }
-            if (j + 1 < pattern.rows) {
-              const auto d = corners[(j + 1) * pattern.cols + i] - c;
-              spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
-            }
+  // cornerSubPix with the given half window, or 0.35 of the smallest corner spacing along rows
+  // and columns (a tilted board is foreshortened in one direction).
+  auto refine = [&] {
+    int half = o.subpix_half_window;
+    if (half <= 0) {
+      double spacing = 1e9;
+      for (int j = 0; j < pattern.rows; ++j) {
+        for (int i = 0; i < pattern.cols; ++i) {
+          const auto& c = corners[j * pattern.cols + i];
+          if (i + 1 < pattern.cols) {
+            const auto d = corners[j * pattern.cols + i + 1] - c;
+            spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
+          }
+          if (j + 1 < pattern.rows) {
+            const auto d = corners[(j + 1) * pattern.cols + i] - c;
+            spacing = std::min(spacing, static_cast<double>(std::hypot(d.x, d.y)));
           }
         }
-        half = std::clamp(static_cast<int>(0.35 * spacing), 2, 11);
       }
-      cv::cornerSubPix(grey, corners, cv::Size(half, half), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 30, 0.001));
-    } else if (o.sector_fallback) {
-      found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_ACCURACY);
+      half = std::clamp(static_cast<int>(0.35 * spacing), 2, 11);
+    }
+    cv::cornerSubPix(grey, corners, cv::Size(half, half), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 30, 0.001));
+  };
+  const int classic_flags = cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE;
+  try {
+    if (o.sector_first) {
+      found = cv::findChessboardCornersSB(grey, size, corners, 0);
+      if (!found) found = cv::findChessboardCorners(grey, size, corners, classic_flags | cv::CALIB_CB_FAST_CHECK);
+      if (found) refine();
+    } else {
+      found = cv::findChessboardCorners(grey, size, corners, classic_flags);
+      if (found) {
+        refine();
+      } else if (o.sector_fallback) {
+        found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_ACCURACY);
+      }
     }
   } catch (const cv::Exception&) {
     return std::nullopt;  // OpenCV rejects the image (e.g. too small): not found

@@ -32,6 +32,10 @@ struct DetectOptions {
   int subpix_half_window = 11;
   // Try OpenCV's sector-based detector (findChessboardCornersSB) when the classic one fails.
   bool sector_fallback = true;
+  // Run the sector-based detector first (without its slow ACCURACY upsampling; the corners are
+  // refined by cornerSubPix as above), the classic one with FAST_CHECK only where it fails: about
+  // 6x faster on views where the board is mostly absent (the rig's calibration frames).
+  bool sector_first = false;
 };
 
 // The inner corners of the board in an 8-bit grey image, in pixels ((0, 0) the centre of the

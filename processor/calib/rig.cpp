@@ -174,6 +174,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
   std::vector<std::map<int, std::vector<Eigen::Vector2d>>> found(n_cam);  // camera -> frame -> corners
   DetectOptions detect;
   detect.subpix_half_window = 0;
+  detect.sector_first = true;
   int last_found = -1, n_frames = 0;
   for (int c = 0; c < n_cam; ++c) n_frames = std::max(n_frames, static_cast<int>(logs[c]->frame_count()));
   // Cameras in parallel (FrameLogReader's const methods may run concurrently).
