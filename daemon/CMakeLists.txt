@@ -58,7 +58,9 @@ if(FVV_BUILD_TESTS AND UMOCKDEV_FOUND AND FVV_HAVE_VIDEODEV2)
                  camera_conformance_test.cpp capture_host_umockdev_test.cpp)
   target_link_libraries(camera_v4l2_umockdev_test PRIVATE fvv_daemon fvv_warnings GTest::gtest
                         PkgConfig::UMOCKDEV opencv_imgcodecs opencv_imgproc)
-  target_compile_definitions(camera_v4l2_umockdev_test PRIVATE FVV_CONFORMANCE_V4L2=1)
+  target_compile_definitions(camera_v4l2_umockdev_test PRIVATE FVV_CONFORMANCE_V4L2=1
+                             FVV_CAPTURED_BINARY="$<TARGET_FILE:fvv-captured>")
+  add_dependencies(camera_v4l2_umockdev_test fvv-captured)
   gtest_discover_tests(camera_v4l2_umockdev_test DISCOVERY_TIMEOUT 60
                        PROPERTIES LABELS hw SKIP_RETURN_CODE 77 TIMEOUT 120)
 endif()

@@ -2,11 +2,13 @@
 // hardware wired as in a studio: the trigger line's output (an emulated GPIO chip's line, or an
 // emulated FTDI bridge's pin) exposes the emulated UVC camera, which frames on every rising
 // edge it sees and writes the number of edges so far into every pixel. A take is recorded to
-// disk and read back from the session's frame log. Part of camera_v4l2_umockdev_test (runs under
+// disk (by the capture host in this process, and by the fvv-captured program in a child) and
+// read back from the session's frame log. Part of camera_v4l2_umockdev_test (runs under
 // umockdev-wrapper).
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <thread>
 
@@ -54,28 +56,21 @@ exposure_us = 10000
                      root.string(), trigger, kW, kH);
 }
 
-// Records `seconds` with the config and checks the take end to end: every pulse recorded, the
-// frames on disk in pulse order with the camera's content (a frame of pulse k shows the k-th
-// edge since the first frame: nothing repeated, skipped or mismatched).
-void record_and_check(const std::string& toml, const std::filesystem::path& root, double seconds) {
-  auto config = parse_daemon_config(toml, "capture-hw.toml");
-  ASSERT_TRUE(config.ok()) << config.error().message;
-  auto host = CaptureHost::create(*config);
-  ASSERT_TRUE(host.ok()) << host.error().message;
-  ASSERT_TRUE((*host)->start_take("hw-take").ok());
-  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
-  auto report = (*host)->stop_take();
-  ASSERT_TRUE(report.ok()) << report.error().message;
-  SCOPED_TRACE(report->dump());
-  EXPECT_EQ((*report)["state"], "complete");
-  EXPECT_TRUE((*report)["trigger_missing"].empty());
-  const auto& cam = (*report)["cameras"]["uvc0"];
+// Checks a take end to end from its report and its session: every pulse recorded, the frames
+// on disk in pulse order with the camera's content (a frame of pulse k shows the k-th edge
+// since the first frame: nothing repeated, skipped or mismatched).
+void check_take(const nlohmann::ordered_json& report, const std::filesystem::path& session_dir,
+                double seconds) {
+  SCOPED_TRACE(report.dump());
+  EXPECT_EQ(report["state"], "complete");
+  EXPECT_TRUE(report["trigger_missing"].empty());
+  const auto& cam = report["cameras"]["uvc0"];
   EXPECT_TRUE(cam["missing_pulses"].empty());
   EXPECT_EQ(cam["lost_by_camera"], 0);
   const std::uint64_t frames = cam["frames"];
   EXPECT_GE(frames, static_cast<std::uint64_t>(seconds * 30 * 0.8));
 
-  auto session = Session::open(root / "hw-take");
+  auto session = Session::open(session_dir);
   ASSERT_TRUE(session.ok()) << session.error().message;
   auto log = session->open_log("uvc0", LogKind::kTake);
   ASSERT_TRUE(log.ok()) << log.error().message;
@@ -91,6 +86,19 @@ void record_and_check(const std::string& toml, const std::filesystem::path& root
     EXPECT_EQ(k, i) << "frame " << i;
     EXPECT_EQ(px[kW * kH / 2], static_cast<std::uint8_t>(first_edge + k)) << "frame " << i << " is not pulse " << k;
   }
+}
+
+// Records `seconds` through the capture host (in this process) and checks the take.
+void record_and_check(const std::string& toml, const std::filesystem::path& root, double seconds) {
+  auto config = parse_daemon_config(toml, "capture-hw.toml");
+  ASSERT_TRUE(config.ok()) << config.error().message;
+  auto host = CaptureHost::create(*config);
+  ASSERT_TRUE(host.ok()) << host.error().message;
+  ASSERT_TRUE((*host)->start_take("hw-take").ok());
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  auto report = (*host)->stop_take();
+  ASSERT_TRUE(report.ok()) << report.error().message;
+  check_take(*report, root / "hw-take", seconds);
 }
 
 class CaptureHostOnHardware : public ::testing::Test {
@@ -123,6 +131,36 @@ TEST_F(CaptureHostOnHardware, UsbGeneratorAndV4l2CameraRecordATake) {
   ftdi.on_pins = [this](std::uint8_t pins, std::int64_t t) { wire(pins & 1, t); };
   record_and_check(config_text(root_.path(), "backend = \"usb\"\ndevice = \"0403:6001:FVVTRIG1\"\nline = 0"),
                    root_.path(), 1.5);
+}
+
+// The fvv-captured program itself, as a technician runs it: `--config FILE --record 2 --json`
+// in a child process that inherits the testbed (its ioctls are answered here, over umockdev's
+// socket), with the preflight. The gpiod chip cannot take part: its line handles are
+// descriptors of this process.
+// Catches: the program's config reading, preflight or one-shot take failing on these backends.
+TEST_F(CaptureHostOnHardware, FvvCapturedRecordsFromTheCommandLine) {
+  fvv::hwtest::FakeFtdi ftdi(bed_);
+  ftdi.on_pins = [this](std::uint8_t pins, std::int64_t t) { wire(pins & 1, t); };
+  const std::filesystem::path config = root_.path() / "captured.toml";
+  {
+    std::ofstream out(config);
+    out << config_text(root_.path(), "backend = \"usb\"\ndevice = \"001:004\"\nline = 0");
+  }
+  const std::string cmd = fmt::format("'{}' --config '{}' --record 2 --session cli-take --json 2>'{}'",
+                                      FVV_CAPTURED_BINARY, config.string(),
+                                      (root_.path() / "stderr.txt").string());
+  FILE* child = ::popen(cmd.c_str(), "r");
+  ASSERT_NE(child, nullptr);
+  std::string out;
+  char buf[4096];
+  for (std::size_t n; (n = std::fread(buf, 1, sizeof(buf), child)) > 0;) out.append(buf, n);
+  const int status = ::pclose(child);
+  std::ifstream err_in(root_.path() / "stderr.txt");
+  const std::string err((std::istreambuf_iterator<char>(err_in)), std::istreambuf_iterator<char>());
+  ASSERT_EQ(status, 0) << err;
+  const auto report = nlohmann::ordered_json::parse(out, nullptr, false);
+  ASSERT_FALSE(report.is_discarded()) << out << err;
+  check_take(report, root_.path() / "cli-take", 2.0);
 }
 
 }  // namespace
