@@ -7,6 +7,7 @@
 
 #include "core/atomic_file.h"
 #include "core/bvh.h"
+#include "core/fv_package.h"
 #include "core/poses_io.h"
 #include "core/retarget.h"
 #include "core/session.h"
@@ -174,6 +175,8 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   FVV_ASSIGN_OR_RETURN(motion::BvhMotion bvh,
                        body::model_motion_to_bvh(tracker->model(), poses, fps));
   FVV_TRY(motion::write_bvh(bvh, summary.bvh));
+  // The fitted shape, fixed for the take: what `fvv texture` and the viewer build the model from.
+  FVV_TRY(write_shape_json(tracker->model().shape(), session / "shape.json"));
   return summary;
 }
 

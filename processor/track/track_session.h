@@ -1,7 +1,8 @@
 // `fvv track SESSION` as a library call: reads calibration.json and the silhouettes, initializes
 // on the initialization frame, tracks forward to the last frame and backward to the first, and
 // writes SESSION/poses.jsonl (ARCHITECTURE.md schema, with the fit's energy) and
-// SESSION/motion.bvh (body::model_motion_to_bvh of the fitted model, metres, +Z up).
+// SESSION/motion.bvh (body::model_motion_to_bvh of the fitted model, metres, +Z up), and the
+// fitted shape as SESSION/shape.json (core/fv_package.h, docs/formats.md).
 //
 // Silhouettes (SilhouetteSource): SESSION/silhouettes/<cam>.frames, the output of `fvv
 // silhouettes`, or the simulator's SESSION/truth/masks/<cam>.frames; both are mask1 frame logs
