@@ -177,7 +177,11 @@ int run_intrinsics(const CalibArgs& a) {
   auto r = calib::calibrate_camera(views, o);
   if (r.ok()) {
     for (const auto& f : not_found) {
-      r->views.push_back({f, 0, 0, 0, true, "chessboard not found", {}, {}});
+      calib::ViewQuality q;
+      q.name = f;
+      q.rejected = true;
+      q.reason = "chessboard not found";
+      r->views.push_back(q);
     }
   }
   return finish_single(a, r);

@@ -103,7 +103,7 @@ struct RigCalibrationReport {
 };
 
 // Calibrates the session's rig. `progress` (optional) is called with (done, total) frames while
-// detecting. Errors name the camera or frame and what to do: too few views of a camera (fewer
+// detecting, from the detection threads, one call at a time. Errors name the camera or frame and what to do: too few views of a camera (fewer
 // than 3 frames with the board), the board never found by any camera, the floor board not
 // found, cameras not connected to the others by any shared view (naming both groups), a log
 // that does not match session.json (kCorrupt), a log missing (kNotFound).
