@@ -78,7 +78,10 @@ class FakeFtdi {
 
   long ioctl(Ioctl& io, int* err) {
     std::lock_guard lock(mutex);
-    if (unplugged) return *err = ENODEV, -1;
+    // After an unplug the kernel still hands out URBs that had completed (usbdevfs
+    // proc_reapurbnonblock), and answers everything else with ENODEV.
+    const bool reap = io.request == USBDEVFS_REAPURB || io.request == USBDEVFS_REAPURBNDELAY;
+    if (unplugged && !(reap && !done.empty())) return *err = ENODEV, -1;
     switch (io.request) {
       case USBDEVFS_GET_CAPABILITIES: {
         auto* caps = io.data<std::uint32_t>();

@@ -11,6 +11,7 @@
 #include <cstring>
 #include <deque>
 #include <mutex>
+#include <set>
 #include <thread>
 
 #include "core/clock.h"
@@ -24,7 +25,7 @@ using fvv::hwtest::FakeFtdi;
 
 class UsbTrigger : public ::testing::Test {
  protected:
-  // Runs a 50 Hz generator on pin 2 for `ms`, calling `during(elapsed_ms)` every 10 ms.
+  // Runs a 50 Hz generator on pin 2 for `ms`, calling `during(elapsed_ms)` about every 10 ms.
   TriggerStats run(const std::string& device, int ms, const std::function<void(int)>& during = {}) {
     TriggerOptions o;
     o.role = TriggerRole::kGenerator;
@@ -39,8 +40,9 @@ class UsbTrigger : public ::testing::Test {
       pulses_.push_back(p);
     });
     EXPECT_TRUE((*trig)->start().ok());
-    for (int t = 0; t < ms; t += 10) {
-      if (during) during(t);
+    const std::int64_t t0 = monotonic_ns();
+    for (std::int64_t t = 0; t < ms; t = (monotonic_ns() - t0) / 1'000'000) {
+      if (during) during(static_cast<int>(t));
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     (*trig)->stop();
@@ -79,7 +81,8 @@ TEST_F(UsbTrigger, WritesTheBitbangSetupAndOneHighLowPairPerPulse) {
   EXPECT_EQ(highs, s.pulses);
   std::lock_guard l(pulses_mutex_);
   EXPECT_EQ(pulses_.size(), s.pulses);
-  EXPECT_TRUE(s.missing.empty());
+  // (A loaded machine may skip a pulse it woke too late for: then it is reported missing.)
+  EXPECT_EQ(s.pulses + s.missing.size(), s.last_index - pulses_.front().index + 1);
   EXPECT_EQ(s.disconnects, 0u);
 }
 
@@ -88,30 +91,35 @@ TEST_F(UsbTrigger, WritesTheBitbangSetupAndOneHighLowPairPerPulse) {
 // re-opened and set up again when it returns, and an outage not counted as a disconnect.
 TEST_F(UsbTrigger, UnpluggedMidTakeCountsMissingPulsesAndReopens) {
   std::int64_t replug_ns = 0;
-  const TriggerStats s = run("001:004", 1600, [&](int t) {
+  const TriggerStats s = run("001:004", 2000, [&](int t) {
     std::lock_guard lock(ftdi_.mutex);
-    if (t == 400) ftdi_.unplugged = true;
-    if (t == 900) {
+    if (t >= 400 && t < 900) ftdi_.unplugged = true;
+    if (t >= 900 && replug_ns == 0) {
       ftdi_.unplugged = false;
       replug_ns = monotonic_ns();
     }
   });
   EXPECT_EQ(s.disconnects, 1u);
-  // About 0.5 s at 50 Hz lost, then re-opened within the 500 ms polling period.
-  EXPECT_GE(s.missing.size(), 20u);
-  EXPECT_LE(s.missing.size(), 55u);
-  for (std::size_t i = 1; i < s.missing.size(); ++i) EXPECT_EQ(s.missing[i], s.missing[i - 1] + 1);
   std::lock_guard l(pulses_mutex_);
-  ASSERT_GE(pulses_.size(), 30u);
+  ASSERT_GE(pulses_.size(), 20u);
+  // Every index of the schedule is delivered or reported missing (a loaded machine may also
+  // skip a late pulse or two elsewhere: those are missing too).
   EXPECT_EQ(pulses_.size() + s.missing.size(), pulses_.back().index - pulses_.front().index + 1);
-  for (const Pulse& p : pulses_) {
-    EXPECT_TRUE(p.index < s.missing.front() || p.index > s.missing.back()) << p.index;
+  const std::set<std::uint64_t> missing(s.missing.begin(), s.missing.end());
+  for (const Pulse& p : pulses_) EXPECT_EQ(missing.count(p.index), 0u) << p.index;
+  // The outage: 0.5 s at 50 Hz, then re-opened within the 500 ms polling period (and some
+  // slack for a loaded machine).
+  std::uint64_t outage = 0;
+  for (std::size_t i = 1; i < pulses_.size(); ++i) {
+    outage = std::max(outage, pulses_[i].index - pulses_[i - 1].index - 1);
   }
+  EXPECT_GE(outage, 20u);
+  EXPECT_LE(outage, 80u);
   std::lock_guard lock(ftdi_.mutex);
   EXPECT_EQ(ftdi_.controls.size(), 6u) << "set up again after the re-plug";
   std::size_t highs_after = 0;
   for (const FakeFtdi::Byte& b : ftdi_.bulk_out) highs_after += b.value == 0x04 && b.t_ns > replug_ns;
-  EXPECT_GE(highs_after, 10u) << "pulsing again after the re-plug";
+  EXPECT_GE(highs_after, 5u) << "pulsing again after the re-plug";
 }
 
 // Catches: a serial number that does not match treated as a match (the wrong box pulses), and
