@@ -6,14 +6,20 @@ add_library(fvv_track STATIC ${FVV_TRACK_SOURCES})
 target_link_libraries(fvv_track PUBLIC fvv_core fvv_gl PRIVATE fvv_warnings Threads::Threads
                       opencv_imgproc opencv_imgcodecs)
 
-file(GLOB FVV_TRACK_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
-if(FVV_BUILD_TESTS AND FVV_TRACK_TESTS)
-  add_executable(track_tests ${FVV_TRACK_TESTS} ${PROJECT_SOURCE_DIR}/core/gl/gl_test_util.cpp)
-  target_link_libraries(track_tests PRIVATE fvv_track fvv_sim fvv_warnings GTest::gtest_main)
+if(FVV_BUILD_TESTS)
   set(FVV_TRACK_TEST_ENV "")
   if(FVV_SANITIZE)
     set(FVV_TRACK_TEST_ENV ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")  # llvmpipe's JIT leaks
   endif()
+  # Unit tests (fast, also run under the sanitizers): rasterizers, CPU and GL energies.
+  add_executable(track_tests energy_test.cpp gl_energy_test.cpp
+                 ${PROJECT_SOURCE_DIR}/core/gl/gl_test_util.cpp)
+  target_link_libraries(track_tests PRIVATE fvv_track fvv_sim fvv_warnings GTest::gtest_main)
   gtest_discover_tests(track_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77
                        LABELS unit TIMEOUT 300 ${FVV_TRACK_TEST_ENV})
+  # The tracker on a rendered simulated take (about 25 s in release; not a unit test).
+  add_executable(track_sim_tests tracker_test.cpp)
+  target_link_libraries(track_sim_tests PRIVATE fvv_track fvv_sim fvv_warnings GTest::gtest_main)
+  gtest_discover_tests(track_sim_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77
+                       TIMEOUT 600 ${FVV_TRACK_TEST_ENV})
 endif()

@@ -194,6 +194,22 @@ struct Tracker::Impl {
   // Compass search over `params` with initial `steps`: try +step and -step of each parameter
   // (in parallel), keep the better if it lowers the energy; halve all steps after a sweep that
   // found nothing, `halvings` times.
+  // Limb tips beyond reach are clamped by the kinematics, so the energy is flat there and a
+  // search would wander off: keep every tip on the reachable shell of its limb.
+  void clamp_reach(Pose* p) const {
+    const BodyModel& m = *workers[0].model;
+    for (int limb = 0; limb < body::kNumLimbs; ++limb) {
+      const int p0 = BodyModel::limb_param_offset(limb);
+      Eigen::Vector3d tip((*p)[p0], (*p)[p0 + 1], (*p)[p0 + 2]);
+      const double a = m.limb_upper_length(limb), b = m.limb_lower_length(limb);
+      const double r = tip.norm(), hi = 0.995 * (a + b), lo = std::abs(a - b) + 0.02;
+      if (r > hi || (r < lo && r > 1e-9)) {
+        tip *= std::clamp(r, lo, hi) / r;
+        for (int k = 0; k < 3; ++k) (*p)[p0 + k] = tip[k];
+      }
+    }
+  }
+
   // With `limb` >= 0, candidates that put that limb in an invalid pose (valid_limb) are skipped.
   std::int64_t pattern(Pose* pose, std::span<const int> params, std::vector<double> steps,
                        int level, int halvings = 3, int max_sweeps = 30, int only = -1,
@@ -206,6 +222,8 @@ struct Tracker::Impl {
         std::array<Pose, 2> c{*pose, *pose};
         c[0][params[i]] += steps[i];
         c[1][params[i]] -= steps[i];
+        clamp_reach(&c[0]);
+        clamp_reach(&c[1]);
         auto e = evaluate(c, level, only);
         for (int k = 0; k < 2; ++k) {
           if (limb >= 0 && !valid_limb(c[k], limb)) e[k] = std::numeric_limits<std::int64_t>::max();
@@ -245,15 +263,18 @@ struct Tracker::Impl {
   }
 
   // Coarse to fine grids of 3 values per limb parameter (81 poses each) at level 1, valid poses
-  // only: the first at least kLimbGridTip / kLimbGridSwivel wide (a limb can move far in one
-  // frame, and after a restart there is no motion history), each next one half as wide around
-  // the best so far; then a downhill pattern search at full resolution.
-  static constexpr double kLimbGridTip = 0.08, kLimbGridSwivel = 0.5;
+  // only: the first at least `tip` m / `swivel` rad wide (a limb can move far in one frame, and
+  // after a restart there is no motion history), each next one half as wide around the best so
+  // far; then a downhill pattern search at full resolution. Arms move faster than legs, and a
+  // wide leg grid lets a leg jump onto the other leg's silhouette where they cross in a walk.
   void fit_limb(Pose* pose, int limb, std::span<const double> range) {
+    const bool arm = limb == body::limb::kLArm || limb == body::limb::kRArm;
+    const double tip = arm ? 0.12 : 0.08, swivel = arm ? 0.6 : 0.5;
+    const int rounds = arm ? 4 : 3;
     const int p0 = BodyModel::limb_param_offset(limb);
-    std::array<double, 4> r{std::max(range[0], kLimbGridTip), std::max(range[1], kLimbGridTip),
-                            std::max(range[2], kLimbGridTip), std::max(range[3], kLimbGridSwivel)};
-    for (int round = 0; round < 3; ++round) {
+    std::array<double, 4> r{std::max(range[0], tip), std::max(range[1], tip),
+                            std::max(range[2], tip), std::max(range[3], swivel)};
+    for (int round = 0; round < rounds; ++round) {
       std::vector<Pose> grid;
       for (int a = -1; a <= 1; ++a) {
         for (int b = -1; b <= 1; ++b) {
@@ -264,6 +285,7 @@ struct Tracker::Impl {
               q[p0 + 1] += b * r[1];
               q[p0 + 2] += c * r[2];
               q[p0 + 3] += d * r[3];
+              clamp_reach(&q);
               if ((a | b | c | d) == 0 || valid_limb(q, limb)) grid.push_back(q);
             }
           }
@@ -370,26 +392,57 @@ struct Tracker::Impl {
     };
     set_shape_all(make_shape(*factors));
     std::int64_t best = workers[0].energy[0]->evaluate(*pose);
+    auto try_pair = [&](std::size_t i, double a, double b) {
+      std::array<std::vector<double>, 2> c{*factors, *factors};
+      length = shape_params()[i].kind == 0;
+      c[0][i] = std::clamp(a, 0.6, 1.6);
+      c[1][i] = std::clamp(b, 0.6, 1.6);
+      const auto e = eval_shapes(c);
+      const int k = e[1] < e[0] ? 1 : 0;
+      if (e[k] >= best) return false;
+      best = e[k];
+      *factors = c[k];
+      *pose = carried[k];
+      ref.set_shape(make_shape(*factors));
+      return true;
+    };
     double step = 0.08;
     for (int halving = 0; halving < 3; ++halving, step *= 0.5) {
       for (int sweep = 0; sweep < 6; ++sweep) {
         bool improved = false;
         for (std::size_t i = 0; i < factors->size(); ++i) {
-          std::array<std::vector<double>, 2> c{*factors, *factors};
-          length = shape_params()[i].kind == 0;
-          c[0][i] = std::clamp(c[0][i] + step, 0.6, 1.6);
-          c[1][i] = std::clamp(c[1][i] - step, 0.6, 1.6);
-          const auto e = eval_shapes(c);
-          const int k = e[1] < e[0] ? 1 : 0;
-          if (e[k] < best) {
-            best = e[k];
-            *factors = c[k];
-            *pose = carried[k];
-            ref.set_shape(make_shape(*factors));
-            improved = true;
-          }
+          const double f = (*factors)[i];
+          if (try_pair(i, f + step, f - step)) improved = true;
         }
         if (!improved) break;
+      }
+    }
+    set_shape_all(make_shape(*factors));
+  }
+
+  // Segment lengths by a scan in which every candidate gets the whole pose hierarchy re-fitted:
+  // a wrong length is a narrow valley (the pose compensates for it, so that changing one length
+  // at the fitted pose only climbs), which only a joint move of shape and pose gets out of.
+  void scan_lengths(Pose* pose, std::vector<double>* factors) {
+    std::vector<double> small(body::kNumPoseParams);
+    for (int p = 0; p < body::kNumPoseParams; ++p) small[p] = min_step(p);
+    std::int64_t best = evaluate(*pose, 0);
+    for (std::size_t i = 0; i < factors->size(); ++i) {
+      if (shape_params()[i].kind != 0) continue;
+      for (double d : {0.06, -0.06, 0.12, -0.12}) {
+        std::vector<double> candidate = *factors;
+        candidate[i] = std::clamp(candidate[i] * (1 + d), 0.6, 1.6);
+        const BodyModel ref = *workers[0].model;
+        set_shape_all(make_shape(candidate));
+        Pose p = carry_pose(ref, *workers[0].model, *pose);
+        const std::int64_t e = fit(&p, small);
+        if (e < best) {
+          best = e;
+          *factors = candidate;
+          *pose = p;
+          break;  // the next length from here
+        }
+        set_shape_all(make_shape(*factors));
       }
     }
     set_shape_all(make_shape(*factors));
@@ -457,6 +510,7 @@ Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose&
   m.fit(&pose, wide);
   if (m.options.fit_shape) {
     for (int round = 0; round < m.options.shape_rounds; ++round) {
+      m.scan_lengths(&pose, &factors);
       m.fit_shape(&pose, &factors);
       m.fit(&pose, wide);
     }
@@ -480,10 +534,14 @@ Result<FrameFit> Tracker::track(std::span<const BitMask> masks) {
   const Pose& last = m.history.back();
   Pose predicted = last;
   if (m.history.size() == 2) {
+    // Half the last motion, damped against noise; the heading with all of it (a pirouette
+    // turns at a steady rate, 20 degrees a frame at 15 fps).
     for (int p = 0; p < body::kNumPoseParams; ++p) {
-      predicted[p] += 0.5 * (last[p] - m.history[0][p]);
+      const double gain = p == param::kRootRz ? 1.0 : 0.5;
+      predicted[p] += gain * (last[p] - m.history[0][p]);
     }
   }
+  m.clamp_reach(&predicted);
   FrameFit fit;
   fit.pose = predicted;
   std::vector<double> r = m.ranges(1.0);

@@ -33,7 +33,7 @@ struct TrackOptions {
   int threads = 2;            // 1 or 2 evaluation threads
   bool fit_shape = true;      // fit segment scales and widths at initialization
   int shape_rounds = 3;       // alternations of shape and pose at initialization
-  double lost_factor = 1.8;   // energy above this times the recent median: lost frame
+  double lost_factor = 1.3;   // energy above this times the recent median: lost frame
   // Kept for a future random restart in recovery; the searches themselves are deterministic.
   std::uint64_t seed = 1;
   Status check() const;

@@ -90,6 +90,7 @@ TEST(TrackerTest, TruePoseFitsTheTrueMasks) {
 TEST(TrackerTest, TracksTheSimulatedTake) {
   REQUIRE_TAKE(t);
   SessionTrackOptions o;
+  o.track.shape_rounds = 1;  // the test's budget; the default 3 fits the shape a little better
   auto s = track_session(t->folder, o);
   ASSERT_TRUE(s.ok()) << s.error().message;
   EXPECT_EQ(s->frames, static_cast<int>(t->plan.poses.size()));
