@@ -108,6 +108,9 @@ std::vector<Backend> backends() {
   return b;
 }
 
+// Test names and failure messages show the backend's name.
+void PrintTo(const Backend& b, std::ostream* os) { *os << b.name; }
+
 class CameraConformance : public ::testing::TestWithParam<Backend> {};
 
 struct Collected {
