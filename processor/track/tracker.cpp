@@ -507,7 +507,13 @@ Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose&
   std::vector<double> factors(shape_params().size(), 1.0);
   std::vector<double> wide(body::kNumPoseParams);
   for (int p = 0; p < body::kNumPoseParams; ++p) wide[p] = 2 * min_step(p);
-  m.fit(&pose, wide);
+  // The initialization pose seen from behind has nearly the same silhouettes: fit both headings
+  // and keep the better.
+  Pose turned = pose;
+  turned[param::kRootRz] += M_PI;
+  m.pattern(&turned, root, {0.05, 0.05, 0.03, 0.05, 0.05, 0.1}, 1, 2);
+  const std::int64_t e_pose = m.fit(&pose, wide), e_turned = m.fit(&turned, wide);
+  if (e_turned < e_pose) pose = turned;
   if (m.options.fit_shape) {
     for (int round = 0; round < m.options.shape_rounds; ++round) {
       m.scan_lengths(&pose, &factors);

@@ -36,6 +36,7 @@ const Take* take() {
   o.frames = 8;
   o.background_frames = 1;
   o.board_views = 1;
+  o.close_views = 0;
   o.stand_s = 0.2;
   o.step_s = 0.4;
   o.hold_s = 0.2;
