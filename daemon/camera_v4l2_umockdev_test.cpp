@@ -240,6 +240,39 @@ TEST_F(V4l2Camera, UserptrGreyCountsLostFramesAndSetsRateAndExposure) {
   }
 }
 
+// Catches: an unplugged camera that stops the recording thread (or spins on errors), an
+// outage not counted as a disconnect, a camera not opened and set up again when it returns,
+// and frames after the return that repeat pulse indices from before it.
+TEST_F(V4l2Camera, UnpluggedCameraIsReopenedWhenItReturns) {
+  FakeV4l2 fake(bed_, {{V4L2_PIX_FMT_GREY}, kW, kH});
+  Take take;
+  CameraStats stats;
+  const std::vector<std::uint8_t> px(kW * kH, 7);
+  std::thread plug([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    fake.unplug();
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    fake.replug();
+  });
+  record(uvc_config(PixelFormat::kMono8), fake, [&](const trigger::Pulse&) { return px; }, 2.2,
+         &take, &stats);
+  plug.join();
+  EXPECT_EQ(stats.disconnects, 1u);
+  const FakeV4l2::Record r = fake.record();
+  EXPECT_GE(r.reqbufs.size(), 4u) << "set up again after the return (MMAP then USERPTR, twice)";
+  std::lock_guard lock(take.mutex);
+  ASSERT_GE(take.meta.size(), 30u);
+  std::size_t after = 0;
+  std::uint64_t gap = 0;
+  for (std::size_t i = 1; i < take.meta.size(); ++i) {
+    ASSERT_GT(take.meta[i].trigger_index, take.meta[i - 1].trigger_index) << i;
+    gap = std::max(gap, take.meta[i].trigger_index - take.meta[i - 1].trigger_index);
+    after += take.meta[i].host_monotonic_ns > take.meta[0].host_monotonic_ns + 1'500'000'000;
+  }
+  EXPECT_GE(gap, 20u) << "the outage's pulses have no frames";
+  EXPECT_GE(after, 10u) << "recording again after the return";
+}
+
 // Catches: a format the camera lacks, or a size it adjusts, accepted until the take; a
 // "card:" name that is not looked up; errors that do not say what the camera offers.
 TEST_F(V4l2Camera, NegotiationErrorsNameWhatTheCameraOffers) {

@@ -4,8 +4,8 @@
 // granted, but mmap() of an emulated node fails, as on a driver without it), QBUF/DQBUF of
 // USERPTR buffers (the frame is written into the client's own buffer), STREAMON/OFF.
 //
-// Frames come from push_frame() (e.g. on every pulse of a sim trigger: feed()). The node is a
-// pseudo-terminal: one byte per ready frame makes poll() on it readable, and DQBUF reads that
+// Frames come from push_frame() (e.g. on every pulse of a sim trigger: feed()); unplug() and
+// replug() make it vanish and return. The node is a pseudo-terminal: one byte per ready frame makes poll() on it readable, and DQBUF reads that
 // byte back through a second opening of the terminal.
 #pragma once
 
@@ -102,6 +102,24 @@ class FakeV4l2 {
     return record_;
   }
 
+  // The camera is unplugged: streaming stops, every ioctl fails with ENODEV, and the node
+  // turns readable (as poll() reports POLLERR on a vanished V4L2 device) so the client finds out.
+  void unplug() {
+    std::lock_guard lock(mutex_);
+    unplugged_ = true;
+    streaming_ = false;
+    queued_.clear();
+    ready_.clear();
+    const char c = 'u';
+    if (::write(master_, &c, 1) != 1) ADD_FAILURE() << "fake v4l2: cannot signal the unplug";
+  }
+  // Plugged back in: answers again (the client must open and set it up anew).
+  void replug() {
+    std::lock_guard lock(mutex_);
+    unplugged_ = false;
+    drain_signals();
+  }
+
  private:
   struct Frame {
     std::int64_t t_ns;
@@ -128,6 +146,7 @@ class FakeV4l2 {
 
   long ioctl(Ioctl& io, int* err) {
     std::lock_guard lock(mutex_);
+    if (unplugged_) return *err = ENODEV, -1L;
     auto fault = [&] { return *err = EFAULT, -1L; };
     auto invalid = [&] { return *err = EINVAL, -1L; };
     switch (io.request) {
@@ -268,7 +287,7 @@ class FakeV4l2 {
   int master_ = -1, slave_ = -1;
   std::uint32_t fourcc_ = 0, bytesperline_ = 0, sizeimage_ = 0, count_ = 0;
   v4l2_memory memory_ = V4L2_MEMORY_MMAP;
-  bool streaming_ = false;
+  bool streaming_ = false, unplugged_ = false;
   std::uint32_t sequence_ = 0;
   std::deque<Frame> ready_;
   std::deque<Queued> queued_;
