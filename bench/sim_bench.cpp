@@ -26,6 +26,7 @@ sim::TakeOptions options(const benchmark::State& state, int frames) {
   o.rig.width = static_cast<int>(state.range(0));
   o.rig.height = static_cast<int>(state.range(1));
   o.frames = frames;
+  o.close_views = 0;  // the take as first measured (24 board views; docs/benchmarks.md)
   return o;
 }
 

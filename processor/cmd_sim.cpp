@@ -34,6 +34,8 @@ struct SimArgs {
   int supersample = 2;
   bool json = false;
   std::string contact_sheet;
+  int board_views = sim::TakeOptions{}.board_views;
+  int close_views = sim::TakeOptions{}.close_views;
 };
 
 int run_sim_render(const SimArgs& a) {
@@ -47,6 +49,8 @@ int run_sim_render(const SimArgs& a) {
   to.fps = a.fps;
   to.frames = a.frames;
   to.seed = a.seed;
+  to.board_views = a.board_views;
+  to.close_views = a.close_views;
   if (auto st = to.check(); !st.ok()) return report_error(st.error());
 
   std::optional<sim::SkinnedActor> mh;
@@ -136,6 +140,13 @@ void add_sim_command(CLI::App& app, int* exit_code) {
   render->add_option("--frames", a->frames,
                      "Frames after the initialization pose (0: the whole motion)")
       ->check(CLI::NonNegativeNumber);
+  render->add_option("--board-views", a->board_views,
+                     "Calibration board poses in the middle of the volume (shared by cameras)")
+      ->check(CLI::Range(0, 1000))->capture_default_str();
+  render->add_option("--close-views", a->close_views,
+                     "Calibration board poses close to each camera in turn (0 for sessions that "
+                     "will not be calibrated: faster)")
+      ->check(CLI::Range(0, 1000))->capture_default_str();
   render->add_option("--seed", a->seed, "Actor shape and look, camera variation, noise")
       ->capture_default_str();
   render->add_option("--actor", a->actor, "model (fvv's body model mesh) or makehuman (skinned CC0 mesh)")

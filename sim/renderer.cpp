@@ -634,8 +634,12 @@ Result<std::unique_ptr<StudioRenderer>> StudioRenderer::create(const CameraRig& 
     const float w = (board_cols + 2) * sq, h = (board_rows + 2) * sq;
     std::vector<Vertex> bv;
     std::vector<uint32_t> bi;
-    // Texture v runs down the image: board +y is image up.
-    add_grid(&bv, &bi, corner, {w, 0, 0}, {0, h, 0}, 8, 8, 1.0f, 1.0f, kBoardLayer);
+    // Texture v runs down the image: board +y is image up. Four cells per square each way: the
+    // lens distortion is applied per vertex, and inside a cell the pattern is interpolated
+    // linearly, so coarse cells would move the corners off their true distorted positions
+    // (about 0.2 px for one cell per square on a board that fills the image, 0.01 px here).
+    add_grid(&bv, &bi, corner, {w, 0, 0}, {0, h, 0}, 4 * (board_cols + 2), 4 * (board_rows + 2),
+             1.0f, 1.0f, kBoardLayer);
     for (auto& v : bv) v.l[1] = 1.0f - v.l[1];
     const auto back_base = static_cast<uint32_t>(bv.size());
     add_grid(&bv, &bi, corner + Eigen::Vector3f(0, h, -0.01f), {w, 0, 0}, {0, -h, 0}, 2, 2, 1.0f, 1.0f,

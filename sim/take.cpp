@@ -150,6 +150,36 @@ Result<TakePlan> plan(body::BodyModel actor, std::vector<Pose> motion_poses,
     b.t = centre - R * Eigen::Vector3d(0.5 * bw, 0.5 * bh, 0);
     out.boards.push_back(b);
   }
+  // Close views: the board 1.55-2.15 m in front of a camera, off its axis by up to a quarter of the
+  // field of view, tilted up to 35 degrees about each in-plane axis, so that over its three views it covers the image
+  // out to the corners at several angles.
+  for (int i = 0; i < o.close_views; ++i) {
+    const Camera& cam = out.rig.cameras[i % out.rig.cameras.size()];
+    const double dist = 1.85 + 0.3 * u(rng);
+    const Eigen::Vector3d axis = cam.optical_axis();
+    const Eigen::Vector3d right = axis.cross(Eigen::Vector3d::UnitZ()).normalized();
+    const Eigen::Vector3d up = right.cross(axis).normalized();
+    const double half_w = std::atan(0.5 * cam.width() / cam.intrinsics().fx);
+    const double half_h = std::atan(0.5 * cam.height() / cam.intrinsics().fy);
+    const Eigen::Vector3d centre = cam.center() + dist * axis +
+                                   dist * std::tan(0.35 * half_w * u(rng)) * right +
+                                   dist * std::tan(0.35 * half_h * u(rng)) * up;
+    Eigen::Vector3d n = (cam.center() - centre).normalized();
+    Eigen::Vector3d x = Eigen::Vector3d::UnitZ().cross(n).normalized();
+    Eigen::Vector3d y = n.cross(x);
+    const Eigen::Matrix3d tilt =
+        Eigen::AngleAxisd(0.6 * u(rng), x).toRotationMatrix() *
+        Eigen::AngleAxisd(0.6 * u(rng), y).toRotationMatrix() *
+        Eigen::AngleAxisd(0.5 * u(rng), n).toRotationMatrix();
+    Eigen::Matrix3d R;
+    R << x, -y, n;  // as the views in the middle of the volume
+    R = tilt * R;
+    BoardPose b;
+    b.R = R;
+    b.square_m = o.board_square_m;
+    b.t = centre - R * Eigen::Vector3d(0.5 * bw, 0.5 * bh, 0);
+    out.boards.push_back(b);
+  }
   // The large board flat on the floor, centred on the origin, columns along +X.
   BoardPose floor;
   floor.on_floor = true;
@@ -169,7 +199,7 @@ Status TakeOptions::check() const {
     return make_error(ErrorCode::kOutOfRange, "--fps {}: must be 1 to 240", fps);
   }
   if (frames < 0) return make_error(ErrorCode::kOutOfRange, "--frames {}: must be >= 0", frames);
-  if (background_frames < 1 || board_views < 0 || board_cols < 3 || board_rows < 3) {
+  if (background_frames < 1 || board_views < 0 || close_views < 0 || board_cols < 3 || board_rows < 3) {
     return make_error(ErrorCode::kOutOfRange, "take options out of range");
   }
   return {};

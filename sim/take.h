@@ -30,7 +30,12 @@ struct TakeOptions {
   int frames = 0;              // frames after the initialization pose; 0 = the whole motion
   uint64_t seed = 1;           // actor shape and look, camera variation, noise
   int background_frames = 5;
-  int board_views = 24;        // chessboard poses in the volume (plus one on the floor)
+  // Chessboard poses (plus one on the floor): board_views in the middle of the volume, facing
+  // the cameras in turn (seen by several at once: the rig's extrinsics), and close_views close
+  // to each camera in turn, strongly tilted and off-centre so that they fill its image
+  // (intrinsics: focal length, principal point and distortion are only pinned down by such views).
+  int board_views = 24;
+  int close_views = 72;
   int board_cols = 8, board_rows = 6;  // squares; inner corners (cols-1) x (rows-1)
   double board_square_m = 0.13;        // the hand-held board
   double floor_square_m = 0.25;        // the same pattern, printed large, laid on the floor

@@ -43,6 +43,7 @@ const SmallTake* small_take() {
   o.frames = 6;
   o.background_frames = 1;
   o.board_views = 2;
+  o.close_views = 0;
   o.stand_s = 0.2;
   o.step_s = 0.2;
   o.hold_s = 0.2;

@@ -87,7 +87,8 @@ def test_preflight_refuses(captured, tmp):
 # of `fvv sim render` must record, for every pulse k, exactly take frame k mod N of that camera.
 def test_studio_playback(fvv, captured, tmp):
     studio = os.path.join(tmp, "studio")
-    r = run([fvv, "sim", "render", "--out", studio, "--cameras", "2", "--size", "160x120", "--frames", "4"])
+    r = run([fvv, "sim", "render", "--out", studio, "--cameras", "2", "--size", "160x120", "--frames", "4",
+             "--close-views", "0"])
     if not check(r.returncode == 0, f"a small simulated session: {r.stderr[-500:]}"):
         return
     root = os.path.join(tmp, "rec")

@@ -124,7 +124,7 @@ def main():
         return 77
     with tempfile.TemporaryDirectory() as tmp:
         session = os.path.join(tmp, "walk")
-        r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "12")
+        r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "12", "--close-views", "0")
         if not check(r.returncode == 0, f"sim render: {r.stderr[-800:]}"):
             return finish("render")
         with open(os.path.join(session, "truth", "actor.json")) as f:

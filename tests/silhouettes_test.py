@@ -112,7 +112,7 @@ def main():
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         session = os.path.join(tmp, "walk")
-        r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "10")
+        r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "10", "--close-views", "0")
         if not check(r.returncode == 0, f"sim render: {r.stderr[-800:]}"):
             return finish("silhouettes")
         test_quality(a.fvv, session)
