@@ -76,6 +76,7 @@ const std::vector<ShapeParam>& shape_params() {
     v.push_back({{seg::kLThigh, seg::kRThigh, seg::kLShank, seg::kRShank},
                  0,
                  {seg::kPelvis, seg::kLowerTrunk, seg::kUpperTrunk}});
+    v.push_back({{seg::kLThigh, seg::kRThigh}, 0, {seg::kPelvis, seg::kLowerTrunk, seg::kUpperTrunk}});
     const std::vector<std::vector<int>> widths = {
         {seg::kPelvis}, {seg::kLowerTrunk}, {seg::kUpperTrunk}, {seg::kHead},
         {seg::kLUpperArm, seg::kRUpperArm}, {seg::kLForearm, seg::kRForearm},
@@ -429,7 +430,7 @@ struct Tracker::Impl {
     std::int64_t best = evaluate(*pose, 0);
     for (std::size_t i = 0; i < factors->size(); ++i) {
       if (shape_params()[i].kind != 0) continue;
-      for (double d : {0.06, -0.06, 0.12, -0.12}) {
+      for (double d : {0.06, -0.06, 0.12, -0.12, 0.2, -0.2}) {
         std::vector<double> candidate = *factors;
         candidate[i] = std::clamp(candidate[i] * (1 + d), 0.6, 1.6);
         const BodyModel ref = *workers[0].model;
