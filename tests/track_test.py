@@ -1,0 +1,109 @@
+#!/usr/bin/env python3
+"""`fvv track` and `fvv eval track` end to end, against the simulator's ground truth.
+
+Renders a short simulated session driven by a real mocap clip (DATA/mocap/cmu-cc/007_01.bvh, a
+walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), runs
+`fvv track SESSION --json`, then `fvv eval track SESSION --json`, and checks:
+  - the tracked joints against truth/poses.jsonl: mean < 40 mm and 95th percentile < 150 mm
+    (measured 30.1 and 106.3 mm, the ankles worst; docs/tracking.md; a tracker that loses the
+    actor scores hundreds of mm) — catches a broken
+    tracker, a frame offset between poses.jsonl and the logs, joints computed with the wrong shape;
+  - poses.jsonl follows ARCHITECTURE.md's schema (every frame, 35 params, the 15 evaluation
+    joints, an energy) — catches a contract break with the texture stage and the viewer;
+  - motion.bvh reads back with `fvv motion inspect` and has one BVH frame per session frame;
+  - the error plot PNG exists; `--json` prints one JSON document on stdout;
+  - bad input: a missing session and `eval track` before `track` fail with one
+    "fvv: error: ..." line naming what to do, and a non-zero exit.
+
+Usage: track_test.py --fvv BIN --data DATADIR   (exit 77 = skipped: no mocap data or no GL).
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+EVAL_JOINTS = ["pelvis", "neck", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder",
+               "r_elbow", "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle"]
+failures = []
+
+
+def check(cond, msg):
+    if not cond:
+        failures.append(msg)
+        print("FAIL: " + msg, file=sys.stderr)
+
+
+def run(cmd, **kw):
+    return subprocess.run(cmd, capture_output=True, text=True, **kw)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fvv", required=True)
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--captured")
+    a = ap.parse_args()
+    clip = os.path.join(a.data, "mocap", "cmu-cc", "007_01.bvh")
+    if not os.path.exists(clip):
+        print("skip: no " + clip)
+        return 77
+    tmp = tempfile.mkdtemp(prefix="fvv_track_test_")
+    try:
+        session = os.path.join(tmp, "walk")
+        r = run([a.fvv, "sim", "render", "--motion", clip, "--out", session, "--frames", "10"])
+        if r.returncode != 0:
+            if "EGL" in r.stderr or "display" in r.stderr:
+                print("skip: no headless GL to render the session: " + r.stderr.strip())
+                return 77
+            check(False, "sim render failed: " + r.stderr)
+            return 1
+
+        # Bad input first: eval before track, a missing session.
+        r = run([a.fvv, "eval", "track", session])
+        check(r.returncode != 0 and "fvv track" in r.stderr and r.stderr.count("\n") == 1,
+              "eval track before track must fail saying to run fvv track: " + r.stderr)
+        r = run([a.fvv, "track", os.path.join(tmp, "nope")])
+        check(r.returncode != 0 and "fvv: error:" in r.stderr,
+              "track on a missing session must fail with fvv: error: " + r.stderr)
+
+        r = run([a.fvv, "track", session, "--json"])
+        check(r.returncode == 0, "fvv track failed: " + r.stderr)
+        summary = json.loads(r.stdout)
+        truth = [json.loads(l) for l in open(os.path.join(session, "truth", "poses.jsonl"))]
+        check(summary["frames"] == len(truth),
+              "tracked %d frames, the session has %d" % (summary["frames"], len(truth)))
+        poses = [json.loads(l) for l in open(os.path.join(session, "poses.jsonl"))]
+        check([p["frame"] for p in poses] == [t["frame"] for t in truth], "poses.jsonl frames")
+        for p in poses:
+            check(len(p["params"]) == 35, "frame %d: 35 params" % p["frame"])
+            check(sorted(p["joints"]) == sorted(EVAL_JOINTS), "frame %d: joint names" % p["frame"])
+            check(isinstance(p["energy"], (int, float)) and p["energy"] >= 0,
+                  "frame %d: energy" % p["frame"])
+        r = run([a.fvv, "motion", "inspect", os.path.join(session, "motion.bvh"), "--json"])
+        check(r.returncode == 0, "motion.bvh does not read back: " + r.stderr)
+        if r.returncode == 0:
+            bvh = json.loads(r.stdout)
+            check(bvh.get("frames") == len(truth),
+                  "motion.bvh has %s frames, expected %d" % (bvh.get("frames"), len(truth)))
+
+        r = run([a.fvv, "eval", "track", session, "--json"])
+        check(r.returncode == 0, "fvv eval track failed: " + r.stderr)
+        e = json.loads(r.stdout)
+        print("tracked %d frames: mean %.1f mm, p95 %.1f mm, max %.1f mm; %.3f s per frame"
+              % (e["frames"], e["all"]["mean_mm"], e["all"]["p95_mm"], e["all"]["max_mm"],
+                 summary["seconds_per_frame"]))
+        check(e["frames"] == len(truth), "eval frames")
+        check(e["all"]["mean_mm"] < 40, "mean joint error %.1f mm >= 40" % e["all"]["mean_mm"])
+        check(e["all"]["p95_mm"] < 150, "p95 joint error %.1f mm >= 150" % e["all"]["p95_mm"])
+        check(os.path.getsize(e["plot"]) > 1000, "error plot missing: " + e["plot"])
+        check(sorted(e["per_joint"]) == sorted(EVAL_JOINTS), "per-joint keys")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
