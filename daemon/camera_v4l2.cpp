@@ -21,8 +21,9 @@
 // Frames and pulses: UVC cameras have no trigger counter. A frame's time is its buffer
 // timestamp when the driver stamps CLOCK_MONOTONIC (V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC, all UVC
 // drivers since Linux 3.x), else its arrival; its pulse is the host trigger's pulse nearest to
-// that time within half a period (a frame with none: the previous frame's index plus the
-// sequence step; frames before the take's first pulse are not recorded), never the index of an
+// that time within half a period (a frame whose pulse has not been delivered yet: the previous
+// frame's index plus the whole periods between them; frames before the take's first pulse are
+// not recorded), never the index of an
 // earlier frame (two frames on one pulse: the second takes the next index), and the record
 // carries kFrameFlagTriggerEstimated. Without a host trigger, frames are numbered by the
 // driver's sequence. Gaps in the sequence are frames the camera or the USB link lost
@@ -394,13 +395,22 @@ class V4l2Camera final : public Camera {
   // is none. A frame can be dequeued before its pulse has reached the subscribers (the trigger
   // thread stamps a pulse after its write returns): when the newest pulse is older than that,
   // wait for the next one for up to 5 ms.
+  // The pulse period: the mean over the host's recent pulses (by index, so a lost pulse or two
+  // delivered in a burst by a late thread do not skew it), else the camera's frame period.
+  std::int64_t pulse_period_locked() const {
+    if (pulses_.size() >= 2 && pulses_.back().index > pulses_.front().index) {
+      const std::int64_t span = pulses_.back().monotonic_ns - pulses_.front().monotonic_ns;
+      const auto n = static_cast<std::int64_t>(pulses_.back().index - pulses_.front().index);
+      if (span > 0) return span / n;
+    }
+    return static_cast<std::int64_t>(1e9 / config_.fps);
+  }
+
   bool nearest_pulse(std::int64_t t_ns, std::uint64_t* index) {
     for (int attempt = 0;; ++attempt) {
       {
         std::lock_guard lock(pulse_mutex_);
-        const std::int64_t period =
-            pulses_.size() >= 2 ? pulses_.back().monotonic_ns - pulses_[pulses_.size() - 2].monotonic_ns
-                                : static_cast<std::int64_t>(1e9 / config_.fps);
+        const std::int64_t period = pulse_period_locked();
         std::int64_t best = period / 2 + 1;
         for (auto it = pulses_.rbegin(); it != pulses_.rend(); ++it) {
           const std::int64_t d = std::abs(it->monotonic_ns - t_ns);
@@ -484,16 +494,25 @@ class V4l2Camera final : public Camera {
       stats_.lost += b.sequence - last_sequence_ - 1;
     }
     std::uint64_t index = 0;
+    const std::int64_t frame_t = mono_stamp ? stamp : arrival_mono;
     if (has_trigger_) {
-      if (!nearest_pulse(mono_stamp ? stamp : arrival_mono, &index)) {
+      if (!nearest_pulse(frame_t, &index)) {
         if (!have_last_) return;  // before the take's first pulse
-        index = last_index_ + (b.sequence - last_sequence_);  // between pulses: count frames
+        // Its pulse has not reached this thread yet: count whole periods since the last frame.
+        std::int64_t period = 0;
+        {
+          std::lock_guard lock(pulse_mutex_);
+          period = std::max<std::int64_t>(1, pulse_period_locked());
+        }
+        index = last_index_ + static_cast<std::uint64_t>(std::max<std::int64_t>(
+                                  1, (frame_t - last_frame_t_ + period / 2) / period));
       }
       if (have_last_ && index <= last_index_) index = last_index_ + 1;
     } else {
       index = have_last_ ? last_index_ + (b.sequence - last_sequence_) : 0;
     }
     have_last_ = true;
+    last_frame_t_ = frame_t;
     last_sequence_ = b.sequence;
     last_index_ = index;
 
@@ -573,6 +592,7 @@ class V4l2Camera final : public Camera {
   std::mutex pulse_mutex_;
   std::deque<trigger::Pulse> pulses_;
   bool have_last_ = false;
+  std::int64_t last_frame_t_ = 0;
   std::uint32_t last_sequence_ = 0;
   std::uint64_t last_index_ = 0;
   std::vector<std::uint8_t> frame_;

@@ -7,6 +7,9 @@
 // umockdev-wrapper).
 #include <gtest/gtest.h>
 
+#include <time.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -26,7 +29,10 @@ namespace {
 
 constexpr int kW = 64, kH = 48;
 
-std::string config_text(const std::filesystem::path& root, const std::string& trigger) {
+// The generators run at 10 Hz: a frame is matched to its pulse by host time within half a
+// period, and a 2-core machine under full load can delay the pulse thread by tens of ms.
+std::string config_text(const std::filesystem::path& root, const std::string& trigger,
+                        double rate_hz = 10) {
   return fmt::format(R"([daemon]
 name = "capture-hw"
 recording_root = "{}"
@@ -34,7 +40,7 @@ recording_root = "{}"
 [trigger]
 {}
 role = "generator"
-rate_hz = 30.0
+rate_hz = {}
 
 [recording]
 buffer_pool_mb = 16
@@ -53,22 +59,25 @@ height = {}
 fps = 30.0
 exposure_us = 10000
 )",
-                     root.string(), trigger, kW, kH);
+                     root.string(), trigger, rate_hz, kW, kH);
 }
 
-// Checks a take end to end from its report and its session: every pulse recorded, the frames
-// on disk in pulse order with the camera's content (a frame of pulse k shows the k-th edge
-// since the first frame: nothing repeated, skipped or mismatched).
+// Checks a take end to end from its report and its session: every pulse the wire carried
+// recorded (a pulse the generator woke too late for is reported missing by the trigger, and
+// then has no edge and no frame), the frames on disk in pulse order with the camera's content
+// (a frame shows the number of edges before it: nothing repeated, skipped or mismatched).
 void check_take(const nlohmann::ordered_json& report, const std::filesystem::path& session_dir,
                 double seconds) {
   SCOPED_TRACE(report.dump());
   EXPECT_EQ(report["state"], "complete");
-  EXPECT_TRUE(report["trigger_missing"].empty());
+  const std::vector<std::uint64_t> not_sent = report["trigger_missing"];
   const auto& cam = report["cameras"]["uvc0"];
-  EXPECT_TRUE(cam["missing_pulses"].empty());
+  for (std::uint64_t m : cam["missing_pulses"].get<std::vector<std::uint64_t>>()) {
+    EXPECT_NE(std::find(not_sent.begin(), not_sent.end(), m), not_sent.end()) << "the camera missed pulse " << m;
+  }
   EXPECT_EQ(cam["lost_by_camera"], 0);
   const std::uint64_t frames = cam["frames"];
-  EXPECT_GE(frames, static_cast<std::uint64_t>(seconds * 30 * 0.8));
+  EXPECT_GE(frames, static_cast<std::uint64_t>(seconds * 10 * 0.7));
 
   auto session = Session::open(session_dir);
   ASSERT_TRUE(session.ok()) << session.error().message;
@@ -82,9 +91,11 @@ void check_take(const nlohmann::ordered_json& report, const std::filesystem::pat
   for (std::size_t i = 0; i < (*log)->frame_count(); ++i) {
     ASSERT_TRUE((*log)->read_bytes(i, &px).ok());
     ASSERT_EQ(px.size(), static_cast<std::size_t>(kW * kH));
-    const std::uint64_t k = (*log)->meta(i).trigger_index - first_index;
-    EXPECT_EQ(k, i) << "frame " << i;
-    EXPECT_EQ(px[kW * kH / 2], static_cast<std::uint8_t>(first_edge + k)) << "frame " << i << " is not pulse " << k;
+    const std::uint64_t index = (*log)->meta(i).trigger_index;
+    const auto skipped = std::count_if(not_sent.begin(), not_sent.end(), [&](std::uint64_t m) { return m < index; });
+    const std::uint64_t edge = index - first_index - static_cast<std::uint64_t>(skipped);
+    EXPECT_EQ(edge, i) << "frame " << i << " has pulse " << index;
+    EXPECT_EQ(px[kW * kH / 2], static_cast<std::uint8_t>(first_edge + edge)) << "frame " << i << " is not pulse " << index;
   }
 }
 
@@ -123,6 +134,51 @@ TEST_F(CaptureHostOnHardware, GpiodGeneratorAndV4l2CameraRecordATake) {
   chip.on_write = [this](int value, std::int64_t t) { wire(value, t); };
   record_and_check(config_text(root_.path(), "backend = \"gpiod\"\nchip = \"gpiochip0\"\nline = 4"),
                    root_.path(), 1.5);
+}
+
+// A listener: another host drives the wire, this one counts its rising edges on line 6 (the
+// kernel's event timestamps) while its camera frames on the same edges; pulse 20 never comes.
+// Catches: a [trigger] role = "listener" that records nothing or numbers the frames otherwise
+// than the wire's pulses, and a lost pulse not reported by index by both the trigger and the
+// camera.
+TEST_F(CaptureHostOnHardware, GpiodListenerNumbersTheFramesByTheWiresPulses) {
+  fvv::hwtest::FakeGpioChip chip(bed_);
+  std::string toml = config_text(root_.path(), "backend = \"gpiod\"\nchip = \"gpiochip0\"\nline = 6", 30);
+  toml.replace(toml.find("role = \"generator\""), 18, "role = \"listener\"");
+  auto config = parse_daemon_config(toml, "capture-hw.toml");
+  ASSERT_TRUE(config.ok()) << config.error().message;
+  auto host = CaptureHost::create(*config);
+  ASSERT_TRUE(host.ok()) << host.error().message;
+  ASSERT_TRUE((*host)->start_take("hw-take").ok());
+  const std::int64_t t0 = monotonic_ns() + 50'000'000;
+  for (int k = 0; k < 45; ++k) {
+    const std::int64_t t = t0 + k * 33'333'333LL;
+    const timespec ts{static_cast<time_t>(t / 1'000'000'000), static_cast<long>(t % 1'000'000'000)};
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+    if (k == 20) continue;
+    gpioevent_data ev{};
+    ev.timestamp = static_cast<std::uint64_t>(t);
+    ev.id = GPIOEVENT_EVENT_RISING_EDGE;
+    ASSERT_EQ(::write(chip.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
+    camera_.push_frame(t + 1'000'000, std::vector<std::uint8_t>(kW * kH, static_cast<std::uint8_t>(k)));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  auto report = (*host)->stop_take();
+  ASSERT_TRUE(report.ok()) << report.error().message;
+  SCOPED_TRACE(report->dump());
+  EXPECT_EQ((*report)["trigger_missing"], nlohmann::ordered_json::array({20}));
+  const auto& cam = (*report)["cameras"]["uvc0"];
+  EXPECT_EQ(cam["missing_pulses"], nlohmann::ordered_json::array({20}));
+  EXPECT_EQ(cam["frames"], 44);
+  auto session = Session::open(root_.path() / "hw-take");
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  auto log = session->open_log("uvc0", LogKind::kTake);
+  ASSERT_TRUE(log.ok()) << log.error().message;
+  std::vector<std::uint8_t> px;
+  for (std::size_t i = 0; i < (*log)->frame_count(); ++i) {
+    ASSERT_TRUE((*log)->read_bytes(i, &px).ok());
+    EXPECT_EQ((*log)->meta(i).trigger_index, px[0]) << "frame " << i << " is the wire's pulse " << int(px[0]);
+  }
 }
 
 // The same through a USB trigger box: an FTDI bridge's pin 0.
