@@ -93,11 +93,14 @@ int run_eval_render(const EvalRenderArgs& a) {
   const auto gains = silhouettes::gain_tables({g[0], g[1], g[2]});
   auto take = session->open_log(a.leave_out, LogKind::kTake);
   if (!take.ok()) return report_error(take.error());
+  // The left-out camera's silhouette to compare inside: the simulator's true mask when the
+  // session has one (the actor's exact outline), else its extracted silhouette.
   std::unique_ptr<FrameLogReader> masks;
+  const fs::path true_mask = session->truth_folder() / "masks" / (a.leave_out + ".frames");
+  const bool compare_truth = fs::exists(true_mask);
   {
-    auto m = a.masks == "truth"
-                 ? FrameLogReader::open(session->truth_folder() / "masks" / (a.leave_out + ".frames"))
-                 : session->open_log(a.leave_out, LogKind::kSilhouettes);
+    auto m = compare_truth ? FrameLogReader::open(true_mask)
+                           : session->open_log(a.leave_out, LogKind::kSilhouettes);
     if (!m.ok()) return report_error(m.error().with_context("the left-out camera's silhouettes"));
     masks = std::move(*m);
   }
@@ -108,7 +111,8 @@ int run_eval_render(const EvalRenderArgs& a) {
   std::stringstream ss(a.weightings);
   for (std::string w; std::getline(ss, w, ',');) names.push_back(w);
   nlohmann::ordered_json doc = {{"session", a.session}, {"left_out", a.leave_out}, {"frames", n},
-                                {"alpha", a.alpha}, {"masks", a.masks}};
+                                {"alpha", a.alpha}, {"texture_masks", a.masks},
+                                {"compared_inside", compare_truth ? "true silhouette" : "extracted silhouette"}};
   std::vector<cv::Mat> rows;
   std::fprintf(stderr, "fvv eval render: %s without %s, %d frames\n", a.session.c_str(),
                a.leave_out.c_str(), n);
@@ -233,7 +237,9 @@ void add_eval_render_command(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--alpha", a->alpha, "Equation (2)'s exponent")->capture_default_str();
   cmd->add_option("--poses", a->poses, "Poses file (default SESSION/poses.jsonl)");
-  cmd->add_option("--masks", a->masks, "silhouettes or truth (simulated sessions)")->capture_default_str();
+  cmd->add_option("--masks", a->masks, "Silhouettes the textures are cut with: silhouettes or truth "
+                                       "(simulated sessions); the comparison is always inside the "
+                                       "true silhouette when the session has one")->capture_default_str();
   cmd->add_option("--picture", a->picture, "Side-by-side PNG (default SESSION/eval/render-CAM/side_by_side.png)");
   cmd->add_flag("--json", a->json, "One JSON document on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_eval_render(*a); });

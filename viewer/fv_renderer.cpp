@@ -36,11 +36,10 @@ out vec4 wb;
 out vec3 world_normal;
 void main() {
   gl_Position = fvv_clip_from_world(fvv_camera, position);
-  float w[8] = float[8](weights_a.x, weights_a.y, weights_a.z, weights_a.w,
-                        weights_b.x, weights_b.y, weights_b.z, weights_b.w);
-  // Only the cameras that texture this vertex are projected (most vertices have one to three).
+  // Every camera is projected at every vertex, even where its weight is 0: a triangle whose
+  // other vertices weigh that camera interpolates these coordinates too.
   for (int i = 0; i < 8; ++i) {
-    if (i < source_count && w[i] > 0.0) {
+    if (i < source_count) {
       vec4 c = fvv_clip_from_world(src[i], position);
       uv[i] = (c.xy / c.w + 1.0) * 0.5;
     } else {

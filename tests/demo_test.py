@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""fvv demo, the README's first command: the whole flow on the simulated studio (4 capture
+daemons, the coordinator, calibration, silhouettes, tracking, texture, fly-through). Each case
+states the fault it catches."""
+import argparse
+import json
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from testlib import check, finish  # noqa: E402
+
+
+# Catches: a broken link anywhere in the chain (a stage that fails, or hands the next one
+# nothing), daemons left running after the demo, a take that lost frames between the daemons and
+# the collected session, and quality numbers that show a stage silently doing the wrong thing
+# (loose bounds: each stage's own tests hold the tight ones).
+def test_demo(fvv, tmp):
+    out = os.path.join(tmp, "demo")
+    r = subprocess.run([fvv, "demo", "--out", out, "--frames", "20", "--size", "640x360", "--json"],
+                       capture_output=True, text=True, timeout=900)
+    if not check(r.returncode == 0, f"fvv demo runs: {r.stderr[-1500:]}"):
+        return
+    doc = json.loads(r.stdout)
+    leftover = subprocess.run(["pgrep", "-f", os.path.join(out, "rig")], capture_output=True, text=True)
+    check(leftover.stdout.strip() == "", f"no capture daemon left running: {leftover.stdout}")
+    take = doc["files"]["session"]
+    ins = subprocess.run([fvv, "inspect", take, "--json"], capture_output=True, text=True)
+    if check(ins.returncode == 0, f"the collected take inspects: {ins.stderr[-500:]}"):
+        logs = json.loads(ins.stdout)["logs"]["take"]["cameras"]
+        check(len(logs) == 8 and all(l["missing_count"] == 0 and l["first_trigger"] == 0 for l in logs),
+              "8 cameras from pulse 0 with no pulse missing")
+    cal = doc.get("calibration", {})
+    check(cal and cal["max_camera_centre_error_mm"] < 30 and cal["max_rotation_error_deg"] < 0.5,
+          f"calibration near the true cameras: {cal and {k: cal[k] for k in cal if k != 'report'}}")
+    check(doc["silhouettes_mean_iou"] > 0.88, f"silhouettes: IoU {doc['silhouettes_mean_iou']:.3f}")
+    check(doc["tracking"]["mean_mm"] < 80, f"tracking: mean joint error {doc['tracking']['mean_mm']:.1f} mm")
+    psnr = doc["leave_one_out"]["results"]["eq2"]["psnr_db"]
+    check(psnr > 18, f"a left-out camera's view is reproduced: {psnr:.1f} dB")
+    v = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries",
+                        "stream=nb_read_frames,width,height", "-of", "json", doc["files"]["fly_through"]],
+                       capture_output=True, text=True)
+    s = json.loads(v.stdout)["streams"][0] if v.returncode == 0 else {}
+    check(s.get("width") == 640 and s.get("height") == 360 and int(s.get("nb_read_frames", 0)) > 20,
+          f"the fly-through is a playable 640x360 video: {s}")
+    with open(doc["files"]["contact_sheet"], "rb") as f:
+        head = f.read(24)
+    check(struct.unpack(">II", head[16:24]) == (1920, 720), "contact sheet: 4 input over 4 novel views")
+    with open(doc["files"]["gltf"], "rb") as f:
+        check(f.read(4) == b"glTF", "an animated glTF of the tracked model")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fvv", required=True)
+    ap.add_argument("--captured")
+    ap.add_argument("--data")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        test_demo(a.fvv, tmp)
+    return finish("demo")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
