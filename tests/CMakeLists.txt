@@ -22,7 +22,9 @@ endforeach()
 # GigE Vision streams over UDP on loopback: with another heavy test beside them on a 2-core
 # machine the kernel drops datagrams and whole frames go missing (the recorder counts them, and
 # these tests demand zero). They run alone.
-foreach(serial aravis_test rig_test)
+# The demo records a live take from four daemons: under a second heavy test its sim cameras can
+# miss pulses, which the demo's test counts as a fault.
+foreach(serial aravis_test rig_test demo_test)
   if(TEST py.${serial})
     set_tests_properties(py.${serial} PROPERTIES RUN_SERIAL TRUE)
   endif()
