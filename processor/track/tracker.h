@@ -34,8 +34,6 @@ struct TrackOptions {
   bool fit_shape = true;      // fit segment scales and widths at initialization
   int shape_rounds = 3;       // alternations of shape and pose at initialization
   double lost_factor = 1.3;   // energy above this times the recent median: lost frame
-  // Kept for a future random restart in recovery; the searches themselves are deterministic.
-  std::uint64_t seed = 1;
   Status check() const;
 };
 
