@@ -398,6 +398,9 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
   report["trigger_missing"] = ts.missing;
   report["trigger_jitter_mean_us"] = ts.jitter_mean_us;
   report["trigger_jitter_max_us"] = ts.jitter_max_us;
+  report["trigger_disconnects"] = ts.disconnects;
+  report["trigger_realtime"] = ts.realtime;
+  if (!ts.warning.empty()) report["trigger_warning"] = ts.warning;
   report["max_queued"] = rs.max_queued;
   report["buffers"] = rs.buffers;
   report["cameras"] = nlohmann::ordered_json::object();
@@ -444,7 +447,10 @@ nlohmann::ordered_json CaptureHost::status() const {
                   {"pulses", ts.pulses},
                   {"missing", ts.missing.size()},
                   {"jitter_mean_us", ts.jitter_mean_us},
-                  {"jitter_max_us", ts.jitter_max_us}};
+                  {"jitter_max_us", ts.jitter_max_us},
+                  {"disconnects", ts.disconnects},
+                  {"realtime", ts.realtime},
+                  {"warning", ts.warning}};
   const double seconds =
       take_ ? std::chrono::duration<double>(std::chrono::steady_clock::now() - take_->started).count() : 0;
   s["take_seconds"] = seconds;
