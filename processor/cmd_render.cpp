@@ -1,10 +1,13 @@
 // fvv render SESSION --path orbit|freeze|FILE --out OUT.mp4|DIR: a fly-through of the
 // free-viewpoint package (viewer/fv_renderer.h) rendered headless, written as an H.264 MP4
 // through ffmpeg or as numbered PNGs.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -31,6 +34,10 @@ struct RenderArgs {
   bool no_floor = false;
   bool skeleton = false;
   bool json = false;
+  std::vector<std::string> add;  // more sessions: SESSION[@X,Y[,HEADING]]
+  std::string scene;             // an OBJ scene
+  bool scene_z_up = false;
+  double scene_scale = 1.0;
 };
 
 // An ffmpeg process reading raw RGB frames on stdin and writing an H.264 MP4.
@@ -82,6 +89,9 @@ int run_render(const RenderArgs& a) {
   auto r = viewer::FreeViewpointRenderer::open(package);
   if (!r.ok()) return report_error(r.error().with_context("fvv render"));
   auto& renderer = **r;
+  if (auto st = viewer::add_composite(renderer, a.add, a.scene, a.scene_z_up, a.scene_scale); !st.ok()) {
+    return report_error(st.error().with_context("fvv render"));
+  }
   const double fps = a.fps > 0 ? a.fps : renderer.package().fps;
   const int frames = renderer.frame_count();
   // The orbit centre: the actor's mean root position over the take.
@@ -91,11 +101,24 @@ int run_render(const RenderArgs& a) {
     center += Eigen::Vector3d(p[0], p[1], 0);
   }
   center /= frames;
+  double radius = 3.2;
+  if (renderer.actor_count() > 1) {
+    // A composite: turn around all the actors, far enough out to see them all.
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (int i = 0; i < renderer.actor_count(); ++i) sum += renderer.actor_root(i);
+    const Eigen::Vector3d mid = sum / renderer.actor_count();
+    double spread = 0;
+    for (int i = 0; i < renderer.actor_count(); ++i) {
+      spread = std::max(spread, (renderer.actor_root(i) - mid).head<2>().norm());
+    }
+    center = {mid.x(), mid.y(), 0};
+    radius += 1.5 * spread;
+  }
   std::vector<viewer::Keyframe> keys;
   if (a.path == "orbit") {
-    keys = viewer::orbit_path(frames, renderer.package().fps, center);
+    keys = viewer::orbit_path(frames, renderer.package().fps, center, radius);
   } else if (a.path == "freeze") {
-    keys = viewer::freeze_rotate_path(frames, renderer.package().fps, center);
+    keys = viewer::freeze_rotate_path(frames, renderer.package().fps, center, 4, radius);
   } else {
     auto k = viewer::read_path_file(a.path);
     if (!k.ok()) return report_error(k.error());
@@ -170,6 +193,12 @@ void add_render_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--samples", a->samples, "Multisampling (1: none)")->check(CLI::Range(1, 16))->capture_default_str();
   cmd->add_flag("--no-floor", a->no_floor, "The actor alone on the background");
   cmd->add_flag("--skeleton", a->skeleton, "Draw the tracked joints over the actor");
+  cmd->add_option("--add", a->add, "Another session's actor in the same scene: SESSION@X,Y[,HEADING_DEG] "
+                                   "(repeatable; composite scenes)");
+  cmd->add_option("--scene", a->scene, "A virtual environment from a Wavefront OBJ (with its MTL colours)");
+  cmd->add_flag("--scene-z-up", a->scene_z_up, "The OBJ is +Z up already (default: +Y up, as most tools write)");
+  cmd->add_option("--scene-scale", a->scene_scale, "Metres per OBJ unit")->check(CLI::PositiveNumber)
+      ->capture_default_str();
   cmd->add_flag("--json", a->json, "Print a summary as JSON on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_render(*a); });
 }

@@ -1,6 +1,7 @@
 // fvv view SESSION: the interactive free-viewpoint viewer (viewer/viewer_app.h).
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "processor/cli_util.h"
 #include "processor/commands.h"
@@ -14,6 +15,10 @@ struct ViewArgs {
   std::string size = "1280x720";
   std::string script;
   double speed = 1.0;
+  std::vector<std::string> add;
+  std::string scene;
+  bool scene_z_up = false;
+  double scene_scale = 1.0;
 };
 
 int run_view(const ViewArgs& a) {
@@ -30,6 +35,10 @@ int run_view(const ViewArgs& a) {
   o.height = size->second;
   o.script = a.script;
   o.speed = a.speed;
+  o.add = a.add;
+  o.scene = a.scene;
+  o.scene_z_up = a.scene_z_up;
+  o.scene_scale = a.scene_scale;
   if (auto st = viewer::run_viewer(o); !st.ok()) return report_error(st.error().with_context("fvv view"));
   return 0;
 }
@@ -46,6 +55,10 @@ void add_view_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--speed", a->speed, "Playback speed against the capture rate")
       ->check(CLI::Range(0.0625, 16.0))->capture_default_str();
   cmd->add_option("--script", a->script, "Drive the viewer from a script (docs/rendering.md)");
+  cmd->add_option("--add", a->add, "Another session's actor in the same scene: SESSION@X,Y[,HEADING_DEG]");
+  cmd->add_option("--scene", a->scene, "A virtual environment from a Wavefront OBJ");
+  cmd->add_flag("--scene-z-up", a->scene_z_up, "The OBJ is +Z up already (default: +Y up)");
+  cmd->add_option("--scene-scale", a->scene_scale, "Metres per OBJ unit")->check(CLI::PositiveNumber);
   cmd->callback([a, exit_code] { *exit_code = run_view(*a); });
 }
 

@@ -27,6 +27,8 @@ PACKAGES=(
   libgpiod-dev gpiod umockdev libumockdev-dev
   # fvv view's window (GLFW) and the virtual X server its test runs under
   libglfw3-dev xvfb xauth
+  # OBJ scenes for the virtual environment (fvv render --scene)
+  libtinyobjloader-dev
 )
 
 missing=()

@@ -88,6 +88,61 @@ def test_leave_one_out(fvv, session, tmp):
           f"a 4 cm pose error costs more than 2 dB: {bad and bad['results']['eq2']['psnr_db']}")
 
 
+def raw_rgb(png, w, h):
+    r = subprocess.run(["ffmpeg", "-loglevel", "error", "-i", png, "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+                       capture_output=True, timeout=60)
+    data = r.stdout
+    return data if len(data) == w * h * 3 else None
+
+
+# Catches: composite scenes that drop the added actor or put it in the wrong place, an OBJ scene
+# that is not drawn, drawn with the wrong up axis or without its material colour.
+def test_composite(fvv, session, tmp):
+    path = os.path.join(tmp, "still.txt")
+    with open(path, "w") as f:  # one still: the camera 6 m out on -Y, looking at (0.75, 0, 0.9)
+        f.write("0 10  0.75 -6 1.2  0.75 0 0.9 40\n0.1 10  0.75 -6 1.2  0.75 0 0.9 40\n")
+    counts = {}
+    for name, extra in (("one", []), ("two", ["--add", f"{session}@1.5,0,90"])):
+        out = os.path.join(tmp, name)
+        r = run(fvv, "render", session, "--path", path, "--out", out, "--size", "320x240", "--no-floor",
+                "--samples", "1", *extra)
+        if not check(r.returncode == 0, f"render {name}: {r.stderr[-500:]}"):
+            return
+        px = raw_rgb(os.path.join(out, "000000.png"), 320, 240)
+        bg = px[0:3]
+        counts[name] = sum(1 for i in range(0, len(px), 3) if px[i:i + 3] != bg)
+        right = sum(1 for i in range(0, len(px), 3) if px[i:i + 3] != bg and (i // 3) % 320 > 200)
+        counts[name + "_right"] = right
+    # The second actor is turned 90 degrees: seen from its side it covers less than the first.
+    check(1.35 * counts["one"] < counts["two"] < 2.4 * counts["one"],
+          f"a second actor about doubles the covered pixels: {counts}")
+    check(counts["one_right"] == 0 and counts["two_right"] > 0.3 * counts["one"],
+          f"the added actor stands 1.5 m to the right: {counts}")
+    # A red box 1 m on a side, +Y up in the file (OBJ convention), 1.5 m behind the actors.
+    obj = os.path.join(tmp, "box.obj")
+    with open(os.path.join(tmp, "box.mtl"), "w") as f:
+        f.write("newmtl red\nKd 0.9 0.1 0.1\n")
+    v = [(x, y, z) for x in (0.25, 1.25) for y in (0, 1) for z in (-2, -3)]
+    faces = [(1, 2, 4, 3), (5, 7, 8, 6), (1, 5, 6, 2), (3, 4, 8, 7), (1, 3, 7, 5), (2, 6, 8, 4)]
+    with open(obj, "w") as f:
+        f.write("mtllib box.mtl\nusemtl red\n")
+        for p in v:
+            f.write("v %g %g %g\n" % p)
+        for q in faces:
+            f.write("f %d %d %d\nf %d %d %d\n" % (q[0], q[1], q[2], q[0], q[2], q[3]))
+    out = os.path.join(tmp, "scene")
+    r = run(fvv, "render", session, "--path", path, "--out", out, "--size", "320x240", "--no-floor",
+            "--samples", "1", "--scene", obj)
+    if check(r.returncode == 0, f"render with an OBJ scene: {r.stderr[-500:]}"):
+        px = raw_rgb(os.path.join(out, "000000.png"), 320, 240)
+        reds = sum(1 for i in range(0, len(px), 3) if px[i] > 2 * px[i + 1] + 40 and px[i] > 2 * px[i + 2] + 40)
+        check(reds > 800, f"the box is drawn in its material's red: {reds} red pixels")
+    r = run(fvv, "render", session, "--out", os.path.join(tmp, "x"), "--add", f"{session}@one,two")
+    check(r.returncode == 2 and "SESSION@X,Y" in r.stderr, f"a malformed placement: {r.stderr.strip()}")
+    r = run(fvv, "render", session, "--out", os.path.join(tmp, "y"), "--scene", os.path.join(tmp, "none.obj"))
+    check(r.returncode == 1 and "none.obj" in r.stderr, f"a missing scene file: {r.stderr.strip()}")
+
+
 # Catches: a crash or a vague message instead of naming what is missing and what to run.
 def test_bad_input(fvv, session, tmp):
     bare = os.path.join(tmp, "bare")
@@ -135,6 +190,7 @@ def main():
         check(r.returncode == 0, f"silhouettes: {r.stderr[-500:]}")
         if test_package_and_video(a.fvv, session, tmp):
             test_leave_one_out(a.fvv, session, tmp)
+            test_composite(a.fvv, session, tmp)
             test_bad_input(a.fvv, session, tmp)
     return finish("render")
 

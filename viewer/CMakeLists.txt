@@ -2,7 +2,9 @@
 # (a GLFW window, when GLFW is installed). Reads the free-viewpoint package
 # (core/fv_package.h), never processor internals.
 add_library(fvv_viewer STATIC fv_renderer.cpp camera_path.cpp viewer_app.cpp)
-target_link_libraries(fvv_viewer PUBLIC fvv_core PRIVATE fvv_gl fvv_warnings opencv_imgproc opencv_imgcodecs)
+find_package(tinyobjloader REQUIRED)  # OBJ scenes (libtinyobjloader-dev)
+target_link_libraries(fvv_viewer PUBLIC fvv_core
+                      PRIVATE fvv_gl fvv_warnings opencv_imgproc opencv_imgcodecs tinyobjloader::tinyobjloader)
 find_package(glfw3 3.3 QUIET)
 if(glfw3_FOUND)
   target_compile_definitions(fvv_viewer PRIVATE FVV_HAVE_GLFW)

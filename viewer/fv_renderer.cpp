@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
+#include <utility>
 #include <optional>
 
 #include "core/frame_log.h"
@@ -13,6 +15,8 @@
 #include "core/gl/mesh_renderer.h"
 #include "core/gl/objects.h"
 #include "core/gl/program.h"
+
+#include <tiny_obj_loader.h>
 
 namespace fvv::viewer {
 namespace {
@@ -120,6 +124,30 @@ out vec4 color;
 void main() { color = vec4(0.0, 0.0, 0.0, 0.45); }
 )";
 
+// Scene meshes: vertex colours, one directional light (two-sided) plus ambient.
+constexpr std::string_view kSceneVertex = R"(
+layout(location = 0) in vec3 position;
+layout(location = 1) in vec3 normal;
+layout(location = 2) in vec3 albedo;
+out vec3 n;
+out vec3 c;
+void main() {
+  gl_Position = fvv_clip_from_world(fvv_camera, position);
+  n = normal;
+  c = albedo;
+}
+)";
+
+constexpr std::string_view kSceneFragment = R"(#version 450 core
+in vec3 n;
+in vec3 c;
+out vec4 color;
+void main() {
+  vec3 light = normalize(vec3(0.25, 0.15, 1.0));
+  color = vec4(c * (0.35 + 0.65 * abs(dot(normalize(n), light))), 1.0);
+}
+)";
+
 constexpr std::string_view kPointVertex = R"(
 layout(location = 0) in vec3 position;
 void main() {
@@ -135,9 +163,12 @@ void main() { color = vec4(1.0, 0.85, 0.1, 1.0); }
 
 }  // namespace
 
-struct FreeViewpointRenderer::Impl {
+// One free-viewpoint package placed in the scene: its model, weights and camera textures, and
+// its own GPU buffers. A placement moves the package's whole world (the model and the cameras
+// that textured it) rigidly, so projective texturing needs no change.
+struct Actor {
   FvPackage package;
-  CameraRig rig;
+  CameraRig rig;  // as placed
   std::optional<body::BodyModel> model;
   // The contact shadow is drawn from a coarse copy of the model (same shape and pose): a shadow
   // on the floor shows no detail, and every triangle costs setup time on a software rasterizer.
@@ -150,34 +181,66 @@ struct FreeViewpointRenderer::Impl {
   std::unique_ptr<FrameLogReader> weights;
   std::vector<std::unique_ptr<FrameLogReader>> textures;
   int frame = -1;
+  Eigen::Matrix3d place_R = Eigen::Matrix3d::Identity();  // scene_from_package
+  Eigen::Vector3d place_t = Eigen::Vector3d::Zero();
   Eigen::Vector3d root = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3f> positions, normals;
   std::vector<Eigen::Vector3f> joints;
   std::vector<std::uint8_t> weight_rows, weight_interleaved;
-
-  std::unique_ptr<gl::Context> context;
-  gl::Program actor, floor, shadow, points;
-  gl::Buffer position_buffer, normal_buffer, weight_buffer, index_buffer;
-  gl::Buffer floor_buffer, joint_buffer;
-  gl::VertexArray actor_vao, floor_vao, joint_vao;
-  gl::Buffer sources;
-  std::optional<gl::CameraSet> view;
+  gl::Buffer position_buffer, normal_buffer, weight_buffer, index_buffer, joint_buffer, sources;
+  gl::VertexArray actor_vao, joint_vao;
   gl::Texture2DArray texture_array;
+
+  void place(std::vector<Eigen::Vector3f>* points) const {
+    const Eigen::Matrix3f R = place_R.cast<float>();
+    const Eigen::Vector3f t = place_t.cast<float>();
+    for (auto& p : *points) p = R * p + t;
+  }
+};
+
+// A static mesh of the virtual environment (an OBJ scene), Lambert-shaded with vertex colours.
+struct SceneObject {
+  gl::Buffer positions, normals, colors, indices;
+  gl::VertexArray vao;
+  int triangles = 0;
+};
+
+struct FreeViewpointRenderer::Impl {
+  std::vector<std::unique_ptr<Actor>> actors;  // actors[0]: the package opened first
+  std::vector<SceneObject> scene;
+  std::unique_ptr<gl::Context> context;
+  gl::Program actor, floor, shadow, points, lambert;
+  gl::Buffer floor_buffer;
+  gl::VertexArray floor_vao;
+  std::optional<gl::CameraSet> view;
   std::optional<gl::Framebuffer> target, resolved;
+  int frame = -1;
+
+  Status load_actor(const fs::path& folder, const Eigen::Matrix3d& R, const Eigen::Vector3d& t);
+  Status pose_actor(Actor& a, int index);
 };
 
 FreeViewpointRenderer::FreeViewpointRenderer() : impl_(std::make_unique<Impl>()) {}
 FreeViewpointRenderer::~FreeViewpointRenderer() = default;
 
-const FvPackage& FreeViewpointRenderer::package() const { return impl_->package; }
-const CameraRig& FreeViewpointRenderer::cameras() const { return impl_->rig; }
-int FreeViewpointRenderer::frame_count() const { return static_cast<int>(impl_->package.frames.size()); }
+const FvPackage& FreeViewpointRenderer::package() const { return impl_->actors[0]->package; }
+const CameraRig& FreeViewpointRenderer::cameras() const { return impl_->actors[0]->rig; }
+int FreeViewpointRenderer::frame_count() const {
+  return static_cast<int>(impl_->actors[0]->package.frames.size());
+}
 int FreeViewpointRenderer::frame() const { return impl_->frame; }
-Eigen::Vector3d FreeViewpointRenderer::root() const { return impl_->root; }
+Eigen::Vector3d FreeViewpointRenderer::root() const { return impl_->actors[0]->root; }
+int FreeViewpointRenderer::actor_count() const { return static_cast<int>(impl_->actors.size()); }
+Eigen::Vector3d FreeViewpointRenderer::actor_root(int i) const {
+  return impl_->actors.at(static_cast<std::size_t>(i))->root;
+}
 
-Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const fs::path& folder) {
-  std::unique_ptr<FreeViewpointRenderer> r(new FreeViewpointRenderer());
-  Impl& m = *r->impl_;
+Status FreeViewpointRenderer::Impl::load_actor(const fs::path& folder, const Eigen::Matrix3d& R,
+                                               const Eigen::Vector3d& t) {
+  auto actor_ptr = std::make_unique<Actor>();
+  Actor& m = *actor_ptr;
+  m.place_R = R;
+  m.place_t = t;
   FVV_ASSIGN_OR_RETURN(m.package, read_fv_package(folder));
   const int nc = static_cast<int>(m.package.cameras.size());
   if (nc > kMaxCameras) {
@@ -185,6 +248,10 @@ Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const
                       folder.string(), nc, kMaxCameras);
   }
   FVV_ASSIGN_OR_RETURN(m.rig, read_calibration(folder / "calibration.json"));
+  for (Camera& c : m.rig.cameras) {  // the cameras move with the placed package
+    const Eigen::Matrix3d cam_R = c.rotation() * R.transpose();
+    FVV_TRY(c.set_pose(cam_R, c.translation() - cam_R * t));
+  }
   std::vector<Camera> sources;
   for (const auto& id : m.package.cameras) {
     FVV_ASSIGN_OR_RETURN(const Camera* c, m.rig.get(id));
@@ -218,15 +285,7 @@ Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const
   m.shadow_model->set_shape(m.package.shape);
   m.shadow_triangles = m.shadow_model->posed_mesh(m.package.frames.front().params).triangles;
 
-  FVV_ASSIGN_OR_RETURN(m.context, gl::Context::create());
-  FVV_ASSIGN_OR_RETURN(m.actor, gl::Program::create("fv actor", gl::vertex_source_with_camera(kActorVertex),
-                                                    kActorFragment));
-  FVV_ASSIGN_OR_RETURN(m.floor, gl::Program::create("fv floor", gl::vertex_source_with_camera(kFloorVertex),
-                                                    kFloorFragment));
-  FVV_ASSIGN_OR_RETURN(m.shadow, gl::Program::create("fv shadow", gl::vertex_source_with_camera(kShadowVertex),
-                                                     kShadowFragment));
-  FVV_ASSIGN_OR_RETURN(m.points, gl::Program::create("fv joints", gl::vertex_source_with_camera(kPointVertex),
-                                                     kPointFragment));
+  FVV_TRY(context->make_current());
   const std::size_t nv = static_cast<std::size_t>(m.package.vertices);
   FVV_ASSIGN_OR_RETURN(m.position_buffer, gl::Buffer::create(nv * sizeof(Eigen::Vector3f)));
   FVV_ASSIGN_OR_RETURN(m.normal_buffer, gl::Buffer::create(nv * sizeof(Eigen::Vector3f)));
@@ -247,18 +306,9 @@ Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const
   FVV_ASSIGN_OR_RETURN(m.shadow_vao, gl::VertexArray::create());
   m.shadow_vao.attribute(0, m.shadow_position_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
   m.shadow_vao.element_buffer(m.shadow_index_buffer);
-
-  const float s = 12.0f;
-  const std::array<Eigen::Vector3f, 6> quad = {Eigen::Vector3f(-s, -s, 0), Eigen::Vector3f(s, -s, 0),
-                                               Eigen::Vector3f(s, s, 0), Eigen::Vector3f(-s, -s, 0),
-                                               Eigen::Vector3f(s, s, 0), Eigen::Vector3f(-s, s, 0)};
-  FVV_ASSIGN_OR_RETURN(m.floor_buffer, gl::Buffer::create(std::span<const Eigen::Vector3f>(quad)));
-  FVV_ASSIGN_OR_RETURN(m.floor_vao, gl::VertexArray::create());
-  m.floor_vao.attribute(0, m.floor_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
   FVV_ASSIGN_OR_RETURN(m.joint_buffer, gl::Buffer::create(body::kNumJoints * sizeof(Eigen::Vector3f)));
   FVV_ASSIGN_OR_RETURN(m.joint_vao, gl::VertexArray::create());
   m.joint_vao.attribute(0, m.joint_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
-
   // The source cameras' blocks, one std140 array (176 bytes each).
   std::vector<gl::CameraBlock> blocks(kMaxCameras);
   for (int i = 0; i < nc; ++i) {
@@ -267,35 +317,117 @@ Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const
   FVV_ASSIGN_OR_RETURN(m.sources, gl::Buffer::create(std::span<const gl::CameraBlock>(blocks)));
   gl::SamplerOptions sampler;
   FVV_ASSIGN_OR_RETURN(m.texture_array, gl::Texture2DArray::create(tw, th, nc, GL_RGBA8, 1, sampler));
-  m.actor.set(m.actor.uniform_location("source_count"), nc);
+  FVV_TRY(pose_actor(m, 0));
+  actors.push_back(std::move(actor_ptr));
+  return {};
+}
+
+Result<std::unique_ptr<FreeViewpointRenderer>> FreeViewpointRenderer::open(const fs::path& folder) {
+  std::unique_ptr<FreeViewpointRenderer> r(new FreeViewpointRenderer());
+  Impl& m = *r->impl_;
+  FVV_ASSIGN_OR_RETURN(m.context, gl::Context::create());
+  FVV_ASSIGN_OR_RETURN(m.actor, gl::Program::create("fv actor", gl::vertex_source_with_camera(kActorVertex),
+                                                    kActorFragment));
+  FVV_ASSIGN_OR_RETURN(m.floor, gl::Program::create("fv floor", gl::vertex_source_with_camera(kFloorVertex),
+                                                    kFloorFragment));
+  FVV_ASSIGN_OR_RETURN(m.shadow, gl::Program::create("fv shadow", gl::vertex_source_with_camera(kShadowVertex),
+                                                     kShadowFragment));
+  FVV_ASSIGN_OR_RETURN(m.points, gl::Program::create("fv joints", gl::vertex_source_with_camera(kPointVertex),
+                                                     kPointFragment));
+  FVV_ASSIGN_OR_RETURN(m.lambert, gl::Program::create("fv scene", gl::vertex_source_with_camera(kSceneVertex),
+                                                      kSceneFragment));
+  const float s = 12.0f;
+  const std::array<Eigen::Vector3f, 6> quad = {Eigen::Vector3f(-s, -s, 0), Eigen::Vector3f(s, -s, 0),
+                                               Eigen::Vector3f(s, s, 0), Eigen::Vector3f(-s, -s, 0),
+                                               Eigen::Vector3f(s, s, 0), Eigen::Vector3f(-s, s, 0)};
+  FVV_ASSIGN_OR_RETURN(m.floor_buffer, gl::Buffer::create(std::span<const Eigen::Vector3f>(quad)));
+  FVV_ASSIGN_OR_RETURN(m.floor_vao, gl::VertexArray::create());
+  m.floor_vao.attribute(0, m.floor_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
   m.actor.set(m.actor.uniform_location("textures"), 0);
-  FVV_TRY(r->set_frame(0));
+  FVV_TRY(m.load_actor(folder, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero()));
+  m.frame = 0;
   return r;
 }
 
-Status FreeViewpointRenderer::set_frame(int index) {
+Status FreeViewpointRenderer::add_actor(const fs::path& folder, const Placement& placement) {
+  const double h = placement.heading_deg * M_PI / 180.0;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(h, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const Eigen::Vector3d t(placement.x, placement.y, 0);
+  FVV_TRY(impl_->load_actor(folder, R, t));
+  if (impl_->frame >= 0) {
+    Actor& a = *impl_->actors.back();
+    FVV_TRY(impl_->pose_actor(a, impl_->frame % static_cast<int>(a.package.frames.size())));
+  }
+  return {};
+}
+
+Status FreeViewpointRenderer::add_scene(const SceneMesh& mesh) {
+  if (mesh.positions.empty() || mesh.triangles.empty() || mesh.normals.size() != mesh.positions.size() ||
+      mesh.colors.size() != mesh.positions.size()) {
+    return make_error(ErrorCode::kInvalidArgument, "scene mesh: needs positions, one normal and one "
+                      "colour per position, and triangles");
+  }
+  for (const auto& t : mesh.triangles) {
+    for (auto i : t) {
+      if (i >= mesh.positions.size()) {
+        return make_error(ErrorCode::kInvalidArgument, "scene mesh: triangle index {} of {} vertices", i,
+                          mesh.positions.size());
+      }
+    }
+  }
   Impl& m = *impl_;
+  FVV_TRY(m.context->make_current());
+  SceneObject o;
+  FVV_ASSIGN_OR_RETURN(o.positions, gl::Buffer::create(std::span<const Eigen::Vector3f>(mesh.positions)));
+  FVV_ASSIGN_OR_RETURN(o.normals, gl::Buffer::create(std::span<const Eigen::Vector3f>(mesh.normals)));
+  FVV_ASSIGN_OR_RETURN(o.colors, gl::Buffer::create(std::span<const Eigen::Vector3f>(mesh.colors)));
+  FVV_ASSIGN_OR_RETURN(o.indices,
+                       gl::Buffer::create(std::span<const std::array<std::uint32_t, 3>>(mesh.triangles)));
+  FVV_ASSIGN_OR_RETURN(o.vao, gl::VertexArray::create());
+  o.vao.attribute(0, o.positions, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
+  o.vao.attribute(1, o.normals, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
+  o.vao.attribute(2, o.colors, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
+  o.vao.element_buffer(o.indices);
+  o.triangles = static_cast<int>(mesh.triangles.size());
+  m.scene.push_back(std::move(o));
+  return {};
+}
+
+Status FreeViewpointRenderer::set_frame(int index) {
   if (index < 0 || index >= frame_count()) {
     return make_error(ErrorCode::kOutOfRange, "frame {} of {}", index, frame_count());
   }
+  if (index == impl_->frame) return {};
+  FVV_TRY(impl_->context->make_current());
+  for (auto& a : impl_->actors) {
+    // Every other actor loops through its own take.
+    FVV_TRY(impl_->pose_actor(*a, index % static_cast<int>(a->package.frames.size())));
+  }
+  impl_->frame = index;
+  return {};
+}
+
+Status FreeViewpointRenderer::Impl::pose_actor(Actor& m, int index) {
   if (index == m.frame) return {};
-  FVV_TRY(m.context->make_current());
   const FvPackageFrame& f = m.package.frames[static_cast<std::size_t>(index)];
   body::SegmentTransforms transforms;
   m.model->segment_transforms(f.params, &transforms);
   m.model->posed_vertices(transforms, &m.positions);
+  m.place(&m.positions);
   gl::compute_vertex_normals(m.positions, m.triangles, &m.normals);
   FVV_TRY(m.position_buffer.write(0, std::span<const Eigen::Vector3f>(m.positions)));
   FVV_TRY(m.normal_buffer.write(0, std::span<const Eigen::Vector3f>(m.normals)));
   body::SegmentTransforms shadow_transforms;
   m.shadow_model->segment_transforms(f.params, &shadow_transforms);
   m.shadow_model->posed_vertices(shadow_transforms, &m.shadow_positions);
+  m.place(&m.shadow_positions);
   FVV_TRY(m.shadow_position_buffer.write(0, std::span<const Eigen::Vector3f>(m.shadow_positions)));
   body::JointPositions joints;
   m.model->joint_positions(transforms, &joints);
-  m.root = joints[0];
+  m.root = m.place_R * joints[0] + m.place_t;
   m.joints.clear();
   for (const auto& j : joints) m.joints.push_back(j.cast<float>());
+  m.place(&m.joints);
   FVV_TRY(m.joint_buffer.write(0, std::span<const Eigen::Vector3f>(m.joints)));
 
   const int nc = static_cast<int>(m.package.cameras.size());
@@ -358,7 +490,6 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
   m.target->clear_color(0, {settings.background.x(), settings.background.y(), settings.background.z(), 1.0f});
   m.target->clear_depth_stencil(1.0f, 0);
   m.view->bind(0);
-  m.sources.bind_base(GL_UNIFORM_BUFFER, kSourcesBinding);
   glFrontFace(GL_CW);
   glDisable(GL_BLEND);
   glEnable(GL_DEPTH_TEST);
@@ -382,31 +513,48 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
       glEnable(GL_STENCIL_TEST);
       glStencilFunc(GL_EQUAL, 0, 0xff);
       glStencilOp(GL_KEEP, GL_KEEP, GL_INCR);
-      m.shadow_vao.bind();
-      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * m.shadow_triangles.size()), GL_UNSIGNED_INT,
-                     nullptr);
+      for (const auto& a : m.actors) {
+        a->shadow_vao.bind();
+        glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * a->shadow_triangles.size()), GL_UNSIGNED_INT,
+                       nullptr);
+      }
       glDisable(GL_STENCIL_TEST);
       glDepthMask(GL_TRUE);
       glDisable(GL_BLEND);
+    }
+  }
+  if (!m.scene.empty()) {
+    // Two-sided: OBJ files in the wild do not all wind their faces the same way.
+    glDisable(GL_CULL_FACE);
+    m.lambert.use();
+    for (const SceneObject& o : m.scene) {
+      o.vao.bind();
+      glDrawElements(GL_TRIANGLES, 3 * o.triangles, GL_UNSIGNED_INT, nullptr);
     }
   }
   if (settings.actor) {
     glEnable(GL_CULL_FACE);
     glCullFace(GL_BACK);
     m.actor.use();
-    m.actor.set(m.actor.uniform_location("overlay_camera"),
-                settings.weight_overlay_camera < static_cast<int>(m.package.cameras.size())
-                    ? settings.weight_overlay_camera : -1);
-    m.texture_array.bind(0);
-    m.actor_vao.bind();
-    glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * m.triangles.size()), GL_UNSIGNED_INT, nullptr);
+    for (const auto& a : m.actors) {
+      const int nc = static_cast<int>(a->package.cameras.size());
+      m.actor.set(m.actor.uniform_location("source_count"), nc);
+      m.actor.set(m.actor.uniform_location("overlay_camera"),
+                  settings.weight_overlay_camera < nc ? settings.weight_overlay_camera : -1);
+      a->sources.bind_base(GL_UNIFORM_BUFFER, kSourcesBinding);
+      a->texture_array.bind(0);
+      a->actor_vao.bind();
+      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * a->triangles.size()), GL_UNSIGNED_INT, nullptr);
+    }
   }
   if (settings.skeleton) {
     glDisable(GL_DEPTH_TEST);
     glEnable(GL_PROGRAM_POINT_SIZE);
     m.points.use();
-    m.joint_vao.bind();
-    glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(m.joints.size()));
+    for (const auto& a : m.actors) {
+      a->joint_vao.bind();
+      glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(a->joints.size()));
+    }
   }
   FVV_TRY(gl::check_gl_error("free-viewpoint render"));
   if (m.resolved) {
@@ -416,7 +564,109 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
   return m.target->read_rgb8();
 }
 
+namespace {
+
+// "SESSION[@X,Y[,HEADING_DEG]]": a package and where its actor stands.
+Result<std::pair<fs::path, Placement>> parse_placed(const std::string& s) {
+  Placement p;
+  const auto at = s.rfind('@');
+  fs::path folder = s.substr(0, at);
+  if (at != std::string::npos) {
+    const std::string where = s.substr(at + 1);
+    char extra = 0;
+    const int n = std::sscanf(where.c_str(), "%lf,%lf,%lf%c", &p.x, &p.y, &p.heading_deg, &extra);
+    if (n != 2 && n != 3) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "--add {}: expected SESSION@X,Y or SESSION@X,Y,HEADING_DEG (metres, degrees)", s);
+    }
+  }
+  if (!fs::exists(folder / "package.json")) folder /= "texture";
+  return std::pair{folder, p};
+}
+
+}  // namespace
+
+Status add_composite(FreeViewpointRenderer& renderer, const std::vector<std::string>& add,
+                     const fs::path& scene, bool z_up, double scale) {
+  for (const std::string& s : add) {
+    FVV_ASSIGN_OR_RETURN(auto placed, parse_placed(s));
+    FVV_TRY(renderer.add_actor(placed.first, placed.second));
+  }
+  if (!scene.empty()) {
+    FVV_ASSIGN_OR_RETURN(SceneMesh mesh, load_obj_scene(scene, !z_up, scale));
+    FVV_TRY(renderer.add_scene(mesh));
+  }
+  return {};
+}
+
 void FreeViewpointRenderer::release_context() { impl_->context->release_current(); }
+
+Result<SceneMesh> load_obj_scene(const fs::path& path, bool y_up, double scale) {
+  tinyobj::ObjReaderConfig config;
+  config.triangulate = true;
+  config.vertex_color = false;
+  config.mtl_search_path = path.parent_path().string();
+  tinyobj::ObjReader reader;
+  if (!reader.ParseFromFile(path.string(), config)) {
+    return make_error(reader.Error().empty() ? ErrorCode::kNotFound : ErrorCode::kParse, "{}: {}",
+                      path.string(), reader.Error().empty() ? "cannot read the OBJ file" : reader.Error());
+  }
+  if (!(scale > 0 && std::isfinite(scale))) {
+    return make_error(ErrorCode::kInvalidArgument, "scene scale must be > 0 (got {})", scale);
+  }
+  const auto& attrib = reader.GetAttrib();
+  const auto& materials = reader.GetMaterials();
+  SceneMesh out;
+  auto to_world = [&](float x, float y, float z) {
+    // OBJ files from most tools are +Y up; fvv's world is +Z up.
+    return y_up ? Eigen::Vector3f(x, -z, y) : Eigen::Vector3f(x, y, z);
+  };
+  for (const auto& shape : reader.GetShapes()) {
+    const auto& mesh = shape.mesh;
+    std::size_t offset = 0;
+    for (std::size_t f = 0; f < mesh.num_face_vertices.size(); ++f) {
+      const int fv = mesh.num_face_vertices[f];
+      if (fv != 3) {
+        offset += static_cast<std::size_t>(fv);
+        continue;
+      }
+      Eigen::Vector3f albedo(0.7f, 0.7f, 0.7f);
+      const int mat = f < mesh.material_ids.size() ? mesh.material_ids[f] : -1;
+      if (mat >= 0 && static_cast<std::size_t>(mat) < materials.size()) {
+        albedo = {materials[mat].diffuse[0], materials[mat].diffuse[1], materials[mat].diffuse[2]};
+      }
+      std::array<Eigen::Vector3f, 3> p;
+      for (int k = 0; k < 3; ++k) {
+        const tinyobj::index_t idx = mesh.indices[offset + k];
+        if (idx.vertex_index < 0 || 3 * static_cast<std::size_t>(idx.vertex_index) + 2 >= attrib.vertices.size()) {
+          return make_error(ErrorCode::kParse, "{}: shape '{}': a vertex index out of range", path.string(),
+                            shape.name);
+        }
+        const float* v = &attrib.vertices[3 * static_cast<std::size_t>(idx.vertex_index)];
+        p[k] = static_cast<float>(scale) * to_world(v[0], v[1], v[2]);
+      }
+      // Flat normals from the geometry (counter-clockwise from outside, as OBJ files are).
+      Eigen::Vector3f n = (p[1] - p[0]).cross(p[2] - p[0]);
+      if (n.norm() < 1e-12f) {
+        offset += 3;
+        continue;
+      }
+      n.normalize();
+      const auto base = static_cast<std::uint32_t>(out.positions.size());
+      for (int k = 0; k < 3; ++k) {
+        out.positions.push_back(p[k]);
+        out.normals.push_back(n);
+        out.colors.push_back(albedo);
+      }
+      out.triangles.push_back({base, base + 1, base + 2});
+      offset += 3;
+    }
+  }
+  if (out.triangles.empty()) {
+    return make_error(ErrorCode::kParse, "{}: no triangles in the OBJ file", path.string());
+  }
+  return out;
+}
 
 Result<Camera> look_at(const std::string& id, int width, int height, double vertical_fov_deg,
                        const Eigen::Vector3d& eye, const Eigen::Vector3d& target) {

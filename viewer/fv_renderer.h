@@ -8,6 +8,8 @@
 // Threads: one thread; it owns a GL context (headless EGL) and makes it current in open().
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -34,6 +36,35 @@ struct RenderSettings {
   bool skeleton = false;
 };
 
+// Where another package's actor stands in the scene (composite scenes, sections 1 and 8 of the
+// paper): its world turned by heading_deg about +Z and moved by (x, y) metres on the floor.
+struct Placement {
+  double x = 0;
+  double y = 0;
+  double heading_deg = 0;
+};
+
+// A static mesh of the virtual environment: world metres, +Z up, counter-clockwise triangles
+// from outside, one normal and one linear RGB albedo per vertex.
+struct SceneMesh {
+  std::vector<Eigen::Vector3f> positions, normals, colors;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+};
+
+// Reads a Wavefront OBJ (triangulated on reading; material diffuse colours from its MTL files,
+// grey without) into world coordinates: `y_up` turns the usual +Y-up OBJ into fvv's +Z up,
+// `scale` converts its units to metres. kNotFound / kParse naming the file.
+Result<SceneMesh> load_obj_scene(const std::filesystem::path& path, bool y_up = true, double scale = 1.0);
+
+class FreeViewpointRenderer;
+
+// Adds the actors of `add` ("SESSION[@X,Y[,HEADING_DEG]]", a session or its texture/ package and
+// where its actor stands) and the OBJ `scene` (if not empty) to a renderer: the command line's
+// `--add` and `--scene`. kInvalidArgument naming a malformed placement; errors of add_actor and
+// load_obj_scene otherwise.
+Status add_composite(FreeViewpointRenderer& renderer, const std::vector<std::string>& add,
+                     const std::filesystem::path& scene, bool scene_z_up, double scene_scale);
+
 class FreeViewpointRenderer {
  public:
   // Reads the package in `folder` (SESSION/texture), its calibration.json and weight and
@@ -42,6 +73,17 @@ class FreeViewpointRenderer {
   static Result<std::unique_ptr<FreeViewpointRenderer>> open(const std::filesystem::path& folder);
   ~FreeViewpointRenderer();
 
+  // Another free-viewpoint package in the same scene (its own weights, textures and model),
+  // placed by `placement`; it plays in step with the first, looping through its own frames.
+  // Errors as open().
+  Status add_actor(const std::filesystem::path& folder, const Placement& placement);
+  // A static environment mesh drawn with the actors (kInvalidArgument for a malformed mesh).
+  Status add_scene(const SceneMesh& mesh);
+  int actor_count() const;
+  // Actor i's root (pelvis) in the scene in the current frame, metres.
+  Eigen::Vector3d actor_root(int i) const;
+
+  // The first package's (the one open() read).
   const FvPackage& package() const;
   const CameraRig& cameras() const;
   int frame_count() const;

@@ -188,6 +188,7 @@ Status run_viewer(const ViewerOptions& o) {
                       "are unset); for headless output use `fvv render SESSION --out OUT.mp4`");
   }
   FVV_ASSIGN_OR_RETURN(auto renderer, FreeViewpointRenderer::open(o.package));
+  FVV_TRY(add_composite(*renderer, o.add, o.scene, o.scene_z_up, o.scene_scale));
   renderer->release_context();  // GLFW makes its window's context current while creating it
   if (!glfwInit()) {
     return make_error(ErrorCode::kUnsupported, "cannot open the display {} (GLFW failed to start)",

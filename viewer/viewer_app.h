@@ -21,6 +21,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "core/result.h"
 
@@ -32,6 +33,11 @@ struct ViewerOptions {
   int height = 720;
   std::filesystem::path script;   // empty: interactive
   double speed = 1.0;             // playback speed against the capture rate
+  // A composite scene, as `fvv render --add / --scene` (add_composite in fv_renderer.h).
+  std::vector<std::string> add;
+  std::filesystem::path scene;
+  bool scene_z_up = false;
+  double scene_scale = 1.0;
 };
 
 // Whether this build has the window toolkit.
