@@ -130,9 +130,10 @@ def test_camera_disappears(fvv, captured, tmp):
             return
         rep = json.loads(out)
         c0, c1 = rep["cameras"]["gv0"], rep["cameras"]["gv1"]
-        # Free-running cameras count frames on their own clock, so the last few pulses of the
-        # host's trigger may have no frame yet; what matters is no gap while gv1 is gone.
-        check(all(k >= rep["triggers"] - 10 for k in c0["missing_pulses"]),
+        # Free-running cameras count frames on their own clock, so the first and the last few
+        # pulses of the host's trigger may have no frame (the camera's first frame can come a
+        # pulse or two after the take starts); what matters is no gap while gv1 is gone.
+        check(all(k < 10 or k >= rep["triggers"] - 10 for k in c0["missing_pulses"]),
               f"gv0 records on while gv1 is gone (missing {c0['missing_pulses'][:10]})")
         check(c0["disconnects"] == 0, "gv0 never disconnected")
         check(c1["disconnects"] >= 1, f"gv1's disappearance is reported ({c1['disconnects']} disconnects)")
