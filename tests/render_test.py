@@ -10,7 +10,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import check, finish, write_true_shape  # noqa: E402
 
 
 def run(*args, timeout=300):
@@ -182,10 +182,7 @@ def main():
         r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "12", "--close-views", "0")
         if not check(r.returncode == 0, f"sim render: {r.stderr[-800:]}"):
             return finish("render")
-        with open(os.path.join(session, "truth", "actor.json")) as f:
-            actor = json.load(f)
-        with open(os.path.join(session, "shape.json"), "w") as f:
-            json.dump({"bone_scale": actor["bone_scale"], "bezier": actor["bezier"]}, f)
+        write_true_shape(session)
         r = run(a.fvv, "silhouettes", session, "--no-contact-sheet")
         check(r.returncode == 0, f"silhouettes: {r.stderr[-500:]}")
         if test_package_and_video(a.fvv, session, tmp):

@@ -1,4 +1,6 @@
 """Shared by the script tests (tests/*_test.py): collected failures and a common ending."""
+import json
+import os
 import sys
 
 FAILURES = []
@@ -19,3 +21,12 @@ def finish(name):
         return 1
     print(f"all {name} cases passed", file=sys.stderr)
     return 0
+
+
+def write_true_shape(session):
+    """Writes SESSION/shape.json from the simulator's truth/actor.json (the actor's true shape),
+    for tests of the texture and rendering stages that bypass tracking."""
+    with open(os.path.join(session, "truth", "actor.json")) as f:
+        actor = json.load(f)
+    with open(os.path.join(session, "shape.json"), "w") as f:
+        json.dump({"bone_scale": actor["bone_scale"], "bezier": actor["bezier"]}, f)

@@ -12,7 +12,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import check, finish, write_true_shape  # noqa: E402
 
 
 def run(*args, env=None, timeout=300):
@@ -86,10 +86,7 @@ def main():
         r = run(a.fvv, "sim", "render", "--motion", "builtin", "--out", session, "--frames", "6", "--close-views", "0")
         if not check(r.returncode == 0, f"sim render: {r.stderr[-500:]}"):
             return finish("view")
-        with open(os.path.join(session, "truth", "actor.json")) as f:
-            actor = json.load(f)
-        with open(os.path.join(session, "shape.json"), "w") as f:
-            json.dump({"bone_scale": actor["bone_scale"], "bezier": actor["bezier"]}, f)
+        write_true_shape(session)
         r = run(a.fvv, "texture", session, "--poses", os.path.join(session, "truth", "poses.jsonl"),
                 "--masks", "truth")
         if check(r.returncode == 0, f"texture: {r.stderr[-500:]}"):
