@@ -21,6 +21,7 @@ struct SilhouetteArgs {
   std::string session;
   bool json = false;
   bool no_shadows = false;
+  bool no_matting = false;
   bool mog2 = false;
   bool no_gains = false;
   bool no_contact_sheet = false;
@@ -39,6 +40,7 @@ int run_silhouettes(SilhouetteArgs a) {
   silhouettes::SessionOptions so;
   so.options = a.options;
   so.options.shadows = !a.no_shadows;
+  so.options.boundary_matting = !a.no_matting;
   so.options.apply_color_gains = !a.no_gains;
   so.mog2_baseline = a.mog2;
   so.threads = a.threads;
@@ -65,6 +67,7 @@ int run_silhouettes(SilhouetteArgs a) {
   doc["seconds"] = result->seconds;
   doc["frames_per_second"] = result->seconds > 0 ? result->frames / result->seconds : 0.0;
   doc["shadow_test"] = so.options.shadows;
+  doc["boundary_matting"] = so.options.boundary_matting;
   std::fprintf(stderr, "  %-10s %7s %8s %10s %10s %10s\n", "camera", "frames", "fg %",
                "IoU mean", "IoU min", "MOG2 IoU");
   double iou_sum = 0, mog2_sum = 0;
@@ -126,6 +129,12 @@ void add_silhouettes_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--close-radius", a->options.close_radius,
                   "Closing radius in pixels (fills pin holes; 0: none)")->capture_default_str();
   cmd->add_flag("--no-shadows", a->no_shadows, "Turn the shadow test off");
+  cmd->add_flag("--no-matting", a->no_matting,
+                "Keep the outline as classified (no boundary matting: alpha >= --matting-threshold)");
+  cmd->add_option("--matting-threshold", a->options.matting_threshold,
+                  "Boundary matting: an outline pixel is foreground when the actor covers this "
+                  "fraction of it")
+      ->capture_default_str();
   cmd->add_flag("--no-color-gains", a->no_gains, "Do not apply calibration.json's colour gains");
   cmd->add_flag("--mog2", a->mog2, "Also run OpenCV's MOG2 as a baseline (compared with truth/)");
   cmd->add_flag("--no-contact-sheet", a->no_contact_sheet, "Do not write contact_sheet.png");

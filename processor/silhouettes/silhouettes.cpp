@@ -44,6 +44,16 @@ Result<cv::Mat> read_rgb(const FrameLogReader& log, std::size_t i,
   return rgb;
 }
 
+// sRGB 8-bit value -> linear light in 0..1.
+const std::array<float, 256>& linear_lut() {
+  static const std::array<float, 256> lut = [] {
+    std::array<float, 256> t{};
+    for (int v = 0; v < 256; ++v) t[v] = static_cast<float>(srgb_decode(v / 255.0));
+    return t;
+  }();
+  return lut;
+}
+
 cv::Mat ellipse(int radius) {
   return cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * radius + 1, 2 * radius + 1});
 }
@@ -91,6 +101,10 @@ Status Options::check() const {
                       "morphology radii must be in 0..20 (got open {}, close {})", open_radius,
                       close_radius);
   }
+  if (!(matting_threshold > 0 && matting_threshold < 1)) {
+    return make_error(ErrorCode::kInvalidArgument, "matting_threshold must be in (0, 1) (got {})",
+                      matting_threshold);
+  }
   if (!(min_blob_fraction >= 0 && min_blob_fraction < 1) ||
       !(max_hole_fraction >= 0 && max_hole_fraction < 1)) {
     return make_error(ErrorCode::kInvalidArgument, "blob and hole fractions must be in [0, 1)");
@@ -121,7 +135,7 @@ void apply_gain_tables(const std::array<std::array<std::uint8_t, 256>, 3>& table
   }
 }
 
-Result<BackgroundModel> BackgroundModel::fit(std::span<const cv::Mat> frames) {
+Result<BackgroundModel> BackgroundModel::fit(std::span<const cv::Mat> frames, double min_sigma_dn) {
   if (frames.empty()) {
     return make_error(ErrorCode::kInvalidArgument, "background model: no background frames");
   }
@@ -149,6 +163,28 @@ Result<BackgroundModel> BackgroundModel::fit(std::span<const cv::Mat> frames) {
   cv::sqrt(var, sigma);
   mean.convertTo(m.mean_, CV_32FC3);
   sigma.convertTo(m.sigma_, CV_32FC3);
+  // The mean of the decoded frames (compositing is linear in light, not in sRGB values).
+  const auto& lut = linear_lut();
+  cv::Mat lin_sum(size, CV_32FC3, cv::Scalar::all(0));
+  for (const cv::Mat& f : frames) {
+    for (int y = 0; y < size.height; ++y) {
+      const std::uint8_t* p = f.ptr<std::uint8_t>(y);
+      float* q = lin_sum.ptr<float>(y);
+      for (int x = 0; x < 3 * size.width; ++x) q[x] += lut[p[x]];
+    }
+  }
+  m.mean_linear_ = lin_sum / n;
+  m.sigma_linear_.create(size, CV_32FC3);
+  for (int y = 0; y < size.height; ++y) {
+    const float* mu = m.mean_.ptr<float>(y);
+    const float* sd = m.sigma_.ptr<float>(y);
+    float* q = m.sigma_linear_.ptr<float>(y);
+    for (int x = 0; x < 3 * size.width; ++x) {
+      const double s = std::max<double>(sd[x], min_sigma_dn);
+      q[x] = static_cast<float>(0.5 * (srgb_decode(std::min(255.0, mu[x] + s) / 255.0) -
+                                       srgb_decode(std::max(0.0, mu[x] - s) / 255.0)));
+    }
+  }
   return m;
 }
 
@@ -237,9 +273,111 @@ void clean_up(cv::Mat& mask, const Options& o) {
   }
 }
 
+void refine_boundary(cv::Mat& mask, const cv::Mat& rgb, const BackgroundModel& model,
+                     const Options& o) {
+  CV_Assert(mask.type() == CV_8UC1 && rgb.type() == CV_8UC3 && mask.size() == rgb.size() &&
+            mask.size() == model.mean_linear().size());
+  const std::vector<cv::Point> nz = [&] {
+    std::vector<cv::Point> v;
+    cv::findNonZero(mask, v);
+    return v;
+  }();
+  if (nz.empty()) return;
+  // Everything below happens inside the mask's bounding box grown by the windows' reach.
+  constexpr int kWindow = 7;  // F and the shadow scale: means over 7x7 neighbourhoods
+  const int margin = kWindow / 2 + 3;
+  const cv::Rect box = (cv::boundingRect(nz) + cv::Size(2 * margin, 2 * margin) -
+                        cv::Point(margin, margin)) & cv::Rect(0, 0, mask.cols, mask.rows);
+  const cv::Mat m = mask(box);
+  const cv::Mat square = cv::getStructuringElement(cv::MORPH_RECT, {3, 3});
+  cv::Mat interior, near, far;
+  cv::erode(m, interior, square, {-1, -1}, 1, cv::BORDER_REPLICATE);
+  cv::dilate(m, near, square, {-1, -1}, 1, cv::BORDER_REPLICATE);
+  cv::dilate(m, far, square, {-1, -1}, 2, cv::BORDER_REPLICATE);  // pure background: outside this
+
+  const auto& lut = linear_lut();
+  cv::Mat lin(box.size(), CV_32FC3), in_col(box.size(), CV_32FC3), in_n(box.size(), CV_32F);
+  cv::Mat ratio(box.size(), CV_32FC3), out_n(box.size(), CV_32F);
+  for (int y = 0; y < box.height; ++y) {
+    const std::uint8_t* p = rgb.ptr<std::uint8_t>(y + box.y) + 3 * box.x;
+    const float* b = model.mean_linear().ptr<float>(y + box.y) + 3 * box.x;
+    const std::uint8_t* in = interior.ptr<std::uint8_t>(y);
+    const std::uint8_t* fa = far.ptr<std::uint8_t>(y);
+    float* l = lin.ptr<float>(y);
+    float* ic = in_col.ptr<float>(y);
+    float* r = ratio.ptr<float>(y);
+    float* inn = in_n.ptr<float>(y);
+    float* on = out_n.ptr<float>(y);
+    for (int x = 0; x < box.width; ++x) {
+      const bool is_in = in[x] != 0, is_out = fa[x] == 0;
+      inn[x] = is_in ? 1.0f : 0.0f;
+      on[x] = is_out ? 1.0f : 0.0f;
+      for (int c = 0; c < 3; ++c) {
+        const float v = lut[p[3 * x + c]];
+        l[3 * x + c] = v;
+        ic[3 * x + c] = is_in ? v : 0.0f;
+        r[3 * x + c] = is_out && b[3 * x + c] > 1e-4f ? v / b[3 * x + c] : 0.0f;
+      }
+    }
+  }
+  // F from the nearest interior pixels (3x3, else 5x5: the shading changes towards a limb's
+  // edge, so far interior pixels are brighter or darker than the edge's own colour); the shadow
+  // scale from the 7x7 neighbourhood's pure-background pixels.
+  cv::Mat in_col3, in_n3;
+  cv::boxFilter(in_col, in_col3, -1, {3, 3}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  cv::boxFilter(in_n, in_n3, -1, {3, 3}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  cv::boxFilter(in_col, in_col, -1, {5, 5}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  cv::boxFilter(in_n, in_n, -1, {5, 5}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  for (int y = 0; y < box.height; ++y) {
+    const float* n3 = in_n3.ptr<float>(y);
+    const float* c3 = in_col3.ptr<float>(y);
+    float* n5 = in_n.ptr<float>(y);
+    float* c5 = in_col.ptr<float>(y);
+    for (int x = 0; x < box.width; ++x) {
+      if (n3[x] < 0.5f) continue;
+      n5[x] = n3[x];
+      for (int c = 0; c < 3; ++c) c5[3 * x + c] = c3[3 * x + c];
+    }
+  }
+  const cv::Size win(kWindow, kWindow);
+  cv::boxFilter(ratio, ratio, -1, win, {-1, -1}, false, cv::BORDER_CONSTANT);
+  cv::boxFilter(out_n, out_n, -1, win, {-1, -1}, false, cv::BORDER_CONSTANT);
+
+  const float threshold = static_cast<float>(o.matting_threshold);
+  // F and B must differ by this many noise deviations along F - B, else alpha is mostly noise.
+  constexpr float kMinContrast = 3.0f;
+  for (int y = 0; y < box.height; ++y) {
+    const std::uint8_t* ne = near.ptr<std::uint8_t>(y);
+    const std::uint8_t* in = interior.ptr<std::uint8_t>(y);
+    const float* l = lin.ptr<float>(y);
+    const float* b = model.mean_linear().ptr<float>(y + box.y) + 3 * box.x;
+    const float* sd = model.sigma_linear().ptr<float>(y + box.y) + 3 * box.x;
+    const float* ic = in_col.ptr<float>(y);
+    const float* r = ratio.ptr<float>(y);
+    const float* inn = in_n.ptr<float>(y);
+    const float* on = out_n.ptr<float>(y);
+    std::uint8_t* q = mask.ptr<std::uint8_t>(y + box.y) + box.x;
+    for (int x = 0; x < box.width; ++x) {
+      if (!ne[x] || in[x] || inn[x] < 0.5f) continue;  // not in the band, or no interior near
+      float ib = 0, ff = 0, noise = 0;
+      for (int c = 0; c < 3; ++c) {
+        const float f = ic[3 * x + c] / inn[x];
+        const float bg = b[3 * x + c] * (on[x] >= 0.5f ? r[3 * x + c] / on[x] : 1.0f);
+        ib += (l[3 * x + c] - bg) * (f - bg);
+        ff += (f - bg) * (f - bg);
+        noise += (f - bg) * (f - bg) * sd[3 * x + c] * sd[3 * x + c];
+      }
+      // The noise of I projected on F - B has variance noise / ff; contrast is |F - B|.
+      if (ff * ff < kMinContrast * kMinContrast * noise) continue;
+      q[x] = ib >= threshold * ff ? 255 : 0;
+    }
+  }
+}
+
 BitMask extract(const BackgroundModel& model, const cv::Mat& rgb, const Options& options) {
   cv::Mat raw = model.classify(rgb, options);
   clean_up(raw, options);
+  if (options.boundary_matting) refine_boundary(raw, rgb, model, options);
   auto mask = BitMask::from_mat(raw);
   return std::move(*mask);  // a CV_8UC1 of a frame's size always converts
 }
@@ -285,7 +423,7 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
                       "camera '{}': {} holds no intact frames: the background model needs at "
                       "least one", job.camera_id, (*bg_log)->path().string());
   }
-  auto model = BackgroundModel::fit(bg);
+  auto model = BackgroundModel::fit(bg, so.options.min_sigma_dn);
   if (!model.ok()) return model.error().with_context("camera '" + job.camera_id + "'");
 
   auto take = session.open_log(job.camera_id, LogKind::kTake);

@@ -51,6 +51,11 @@ struct Options {
   double min_blob_fraction = 4e-4;  // of the image area
   double max_hole_fraction = 6e-4;  // of the image area
   bool apply_color_gains = true;
+  // Boundary matting (beyond the paper): after clean-up, every pixel within one pixel of the
+  // outline is decided again by how much of it the actor covers (see refine_boundary).
+  bool boundary_matting = true;
+  double matting_threshold = 0.4;  // foreground at alpha >= this (docs/silhouettes.md: 0.5 is
+                                   // the geometry; edge shading biases F, 0.4 measured best)
 
   // kInvalidArgument naming the option (e.g. lower >= upper, a negative radius).
   Status check() const;
@@ -67,12 +72,16 @@ class BackgroundModel {
  public:
   // From one or more CV_8UC3 frames of one size. kInvalidArgument for none, a wrong type or
   // sizes that differ.
-  static Result<BackgroundModel> fit(std::span<const cv::Mat> frames);
+  static Result<BackgroundModel> fit(std::span<const cv::Mat> frames, double min_sigma_dn = 2.0);
 
   int width() const { return mean_.cols; }
   int height() const { return mean_.rows; }
   const cv::Mat& mean() const { return mean_; }    // CV_32FC3
   const cv::Mat& sigma() const { return sigma_; }  // CV_32FC3, before the noise floor
+  const cv::Mat& mean_linear() const { return mean_linear_; }  // CV_32FC3, linear light 0..1
+  // The deviation in linear light (through the sRGB curve's slope at the mean), with the noise
+  // floor `min_sigma_dn` of fit()'s caller applied: CV_32FC3.
+  const cv::Mat& sigma_linear() const { return sigma_linear_; }
 
   // The raw per-pixel classification of one CV_8UC3 frame (255 foreground, 0 background) before
   // clean-up. The frame must have the model's size and type (a bug otherwise: aborts).
@@ -81,12 +90,26 @@ class BackgroundModel {
  private:
   cv::Mat mean_;
   cv::Mat sigma_;
+  cv::Mat mean_linear_;
+  cv::Mat sigma_linear_;
 };
 
 // Opening, closing, small blobs and holes (see the top of this header). In place, CV_8UC1.
 void clean_up(cv::Mat& mask, const Options& options);
 
-// classify + clean_up into a bit mask.
+// Boundary matting. The outline's pixels are part actor, part studio: the camera integrates over
+// the pixel, so I = alpha F + (1 - alpha) B in linear light. With B the background model's mean
+// (scaled by the brightness of the neighbouring pure-background pixels, so that a shadow beside
+// the actor is part of B) and F the mean colour of the nearby interior pixels, alpha is the
+// projection of I - B onto F - B; a pixel of the band (the outline and the ring outside it) is
+// foreground when alpha >= `matting_threshold` (for a straight edge: when the pixel centre is
+// covered, the rasterization convention of the tracker's energy). Pixels without an interior
+// neighbourhood (a limb under 3 pixels wide) or where F and B are too alike keep their
+// classification. `mask` is CV_8UC1 (0/255) after clean_up, `rgb` the frame it came from.
+void refine_boundary(cv::Mat& mask, const cv::Mat& rgb, const BackgroundModel& model,
+                     const Options& options);
+
+// classify + clean_up (+ refine_boundary) into a bit mask.
 BitMask extract(const BackgroundModel& model, const cv::Mat& rgb, const Options& options);
 
 // Intersection over union of two masks of one size (1 when both are empty).

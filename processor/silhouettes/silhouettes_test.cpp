@@ -103,6 +103,52 @@ TEST_F(Scene, ShadowsAreBackgroundAndDarkObjectsOfAnotherHueAreNot) {
   EXPECT_TRUE(extract(model, frame, o).get(90, 97));
 }
 
+// The outline of an anti-aliased disc: the camera integrates over each pixel (here 9x9 samples,
+// composited in linear light and encoded to sRGB as the simulator does), the truth is whether the
+// pixel centre is inside. Classification alone calls every partly covered pixel of enough contrast
+// foreground (a ring too many); matting decides them by coverage.
+TEST(BoundaryMatting, DecidesOutlinePixelsByCoverage) {
+  const cv::Size size(160, 120);
+  const auto bg = noisy_backgrounds(size, 5, 1);
+  const BackgroundModel model = *BackgroundModel::fit(bg);
+  cv::Mat frame = noisy_backgrounds(size, 1, 7)[0];
+  const double cx = 80.37, cy = 60.81, r = 25.3;
+  const double f_lin[3] = {0.50, 0.08, 0.05};  // a red shirt
+  auto decode = [](double v) { return v <= 0.04045 ? v / 12.92 : std::pow((v + 0.055) / 1.055, 2.4); };
+  auto encode = [](double v) { return v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1 / 2.4) - 0.055; };
+  BitMask truth(size.width, size.height);
+  for (int y = 0; y < size.height; ++y) {
+    for (int x = 0; x < size.width; ++x) {
+      int inside = 0;
+      for (int sy = 0; sy < 9; ++sy) {
+        for (int sx = 0; sx < 9; ++sx) {
+          const double u = x + (sx + 0.5) / 9 - 0.5 - cx, v = y + (sy + 0.5) / 9 - 0.5 - cy;
+          inside += u * u + v * v < r * r;
+        }
+      }
+      const double dx = x - cx, dy = y - cy;
+      truth.set(x, y, dx * dx + dy * dy < r * r);
+      const double a = inside / 81.0;
+      auto& p = frame.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c) {
+        const double lin = a * f_lin[c] + (1 - a) * decode(p[c] / 255.0);
+        p[c] = cv::saturate_cast<std::uint8_t>(255.0 * encode(lin));
+      }
+    }
+  }
+  Options o;
+  o.matting_threshold = 0.5;
+  o.boundary_matting = false;
+  const std::size_t plain = xor_count(extract(model, frame, o), truth);
+  o.boundary_matting = true;
+  const std::size_t matted = xor_count(extract(model, frame, o), truth);
+  // About 160 outline pixels; a ring of partly covered ones is ~80 wrong without matting.
+  EXPECT_GT(plain, 40u);
+  // Catches alpha blended in sRGB values (biased towards the brighter colour), F taken from the
+  // background side, or a band that misses the ring outside the classified mask.
+  EXPECT_LE(matted, 8u) << "plain " << plain;
+}
+
 TEST(CleanUp, RemovesSpecksFillsPinHolesKeepsRealHoles) {
   cv::Mat m(120, 160, CV_8UC1, cv::Scalar(0));
   cv::rectangle(m, {20, 20, 80, 80}, cv::Scalar(255), cv::FILLED);
