@@ -1,5 +1,5 @@
 // fvv calibrate intrinsics|points|rig: camera calibration (processor/calib, docs/calibration.md).
-//   intrinsics: one camera from chessboard images (Zhang or Tsai);
+//   intrinsics: one camera from chessboard or ChArUco images (Zhang or Tsai);
 //   points:     one camera from 3-D/2-D correspondences in a CSV (Tsai or Zhang);
 //   rig:        every camera of a session in one world frame from its calibration/ views.
 // The camera(s) go to a calibration.json file; the quality report is a table on stderr and, with
@@ -13,7 +13,6 @@
 #include <string>
 #include <vector>
 
-#include <opencv2/imgcodecs.hpp>
 #include <unistd.h>
 
 #include "core/calibration_io.h"
@@ -21,6 +20,7 @@
 #include "processor/calib/calibrate.h"
 #include "processor/calib/chessboard.h"
 #include "processor/calib/rig.h"
+#include "processor/calib/target.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 
@@ -113,7 +113,7 @@ int finish_single(const CalibArgs& a, const Result<calib::CalibrationReport>& r)
 }
 
 int run_intrinsics(const CalibArgs& a) {
-  auto pattern = calib::parse_pattern(a.pattern);
+  auto pattern = calib::parse_target(a.pattern);
   if (!pattern.ok()) return report_error(pattern.error());
   auto method = calib::parse_method(a.method);
   if (!method.ok()) return report_error(method.error().with_context("--method"));
@@ -130,61 +130,13 @@ int run_intrinsics(const CalibArgs& a) {
   }
   calib::DetectOptions detect;
   detect.subpix_half_window = a.subpix;
-  std::vector<calib::PointView> views;
-  std::vector<std::string> not_found;
-  int width = 0, height = 0;
-  const auto object = calib::chessboard_object_points(*pattern);
-  for (const auto& f : files) {
-    cv::Mat grey = cv::imread(f, cv::IMREAD_GRAYSCALE);
-    if (grey.empty()) {
-      return report_error(make_error(ErrorCode::kParse, "{}: not an image OpenCV can read", f));
-    }
-    if (width == 0) {
-      width = grey.cols;
-      height = grey.rows;
-    } else if (grey.cols != width || grey.rows != height) {
-      return report_error(make_error(ErrorCode::kInvalidArgument,
-                                     "{}: image size {}x{} differs from {}x{} of {}: one camera, one size",
-                                     f, grey.cols, grey.rows, width, height, files.front()));
-    }
-    auto corners = calib::find_chessboard(grey, *pattern, detect);
-    if (!corners) {
-      not_found.push_back(f);
-      continue;
-    }
-    views.push_back({f, object, *corners});
-  }
-  if (views.empty()) {
-    return report_error(make_error(
-        ErrorCode::kNotFound,
-        "the {}x{} chessboard was never found in {} images (COLSxROWS counts inner corners; check "
-        "the pattern and the focus)", pattern->cols, pattern->rows, files.size()));
-  }
-  const size_t need = *method == calib::Method::kZhang ? 3 : 1;
-  if (views.size() < need) {
-    return report_error(make_error(ErrorCode::kInvalidArgument,
-                                   "too few views: the chessboard was found in {} of {} images; {} needs "
-                                   "at least {}", views.size(), files.size(), a.method, need));
-  }
   calib::CalibrateOptions o;
   o.method = *method;
-  o.width = width;
-  o.height = height;
   o.camera_id = a.id;
   o.reject_factor = a.reject_factor;
   o.zhang_k3 = !a.no_k3;
   o.tsai_sx = a.sx;
-  auto r = calib::calibrate_camera(views, o);
-  if (r.ok()) {
-    for (const auto& f : not_found) {
-      calib::ViewQuality q;
-      q.name = f;
-      q.rejected = true;
-      q.reason = "chessboard not found";
-      r->views.push_back(q);
-    }
-  }
-  return finish_single(a, r);
+  return finish_single(a, calib::calibrate_intrinsics(files, *pattern, detect, o));
 }
 
 int run_points(const CalibArgs& a) {
@@ -353,14 +305,19 @@ void add_calibrate_command(CLI::App& app, int* exit_code) {
   auto a = std::make_shared<CalibArgs>();
   auto* cal = app.add_subcommand("calibrate", "Camera calibration (Tsai or OpenCV/Zhang), one world frame");
   cal->require_subcommand(1);
-  auto* intr = cal->add_subcommand("intrinsics", "One camera from chessboard images");
+  auto* intr = cal->add_subcommand("intrinsics", "One camera from chessboard or ChArUco images");
   intr->add_option("--images", a->images, "Image files, a glob pattern (quote it)")->required();
-  intr->add_option("--pattern", a->pattern, "chessboard:COLSxROWS:SQUARE_MM (inner corners)")->required();
+  intr->add_option("--pattern", a->pattern,
+                   "chessboard:COLSxROWS:SQUARE_MM (inner corners) or "
+                   "charuco:SQUARESxSQUARES:SQUARE_MM:MARKER_MM[:DICT] (squares; DICT an OpenCV "
+                   "predefined dictionary, default DICT_5X5_100)")
+      ->required();
   intr->add_option("--reject-factor", a->reject_factor,
                    "Reject views with RMS above this many times the median (0: keep all)")
       ->capture_default_str();
   intr->add_option("--subpix-window", a->subpix,
-                   "cornerSubPix half window in pixels (0: from the board's size in the image)")
+                   "Chessboard: cornerSubPix half window in pixels (0: from the board's size in the image; "
+                   "ChArUco corners always size their windows from the markers)")
       ->capture_default_str();
   add_common(intr, a.get());
   intr->callback([a, exit_code] { *exit_code = run_intrinsics(*a); });

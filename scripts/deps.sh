@@ -20,6 +20,9 @@ PACKAGES=(
   ffmpeg
   # fvv calibrate: Ceres' automatic differentiation (Jet)
   libceres-dev
+  # fvv calibrate intrinsics --pattern charuco: OpenCV contrib's aruco module (libopencv-dev
+  # pulls it in on Debian 12; named because fvv links opencv_aruco)
+  libopencv-contrib-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
   # hardware trigger backends (GPIO through libgpiod, its gpiodetect/gpioinfo tools) and the

@@ -17,7 +17,7 @@ Cases (each check names the fault it catches):
     held-out corners within millimetres of the TRUE board corners (catches a scale, a chaining or
     a triangulation fault that the adjusted boards alone would hide), and find colour gains that match the true ones up to
     one factor per channel within 2 %.
-  - Bad input: a glob that matches nothing, a board never found, too few views, a malformed CSV
+  - Bad input: malformed ChArUco specs (each names its wrong part), a glob that matches nothing, a board never found, too few views, a malformed CSV
     (its line number), a wrong image size, a degenerate point set, a folder that is no session,
     a rig whose two cameras never see the board at once (both named):
     each a one-line `fvv: error:` naming the problem, exit status non-zero.
@@ -224,6 +224,17 @@ def bad_input(fvv, tmp):
     expect_error(fvv, ["calibrate", "intrinsics", "--images", os.path.join(tmp, "*.png"),
                        "--pattern", "chessboard:9x6", "--out", os.path.join(tmp, "x.json")],
                  "--pattern", "pattern without a square size")
+    # ChArUco specs: each malformed part is named before any image is read (a bad spec must not
+    # reach the detector, where it would only show as "never found").
+    for spec, needle in [("charuco:9x7:30", "missing fields"),
+                         ("charuco:9x7:30:30", "must be smaller than its square"),
+                         ("charuco:9x7:30:22:DICT_9X9_9", "unknown dictionary 'DICT_9X9_9'"),
+                         ("charuco:15x15:30:22:DICT_4X4_50", "needs 112 markers but DICT_4X4_50 has only 50"),
+                         ("charuco:3x3:30:22", "only 4 inner corners")]:
+        expect_error(fvv, ["calibrate", "intrinsics", "--images", os.path.join(tmp, "*.png"),
+                           "--pattern", spec, "--out", os.path.join(tmp, "x.json")], needle, f"pattern {spec}")
+    expect_error(fvv, ["calibrate", "rig", tmp, "--board", "charuco:9x7:30:22"], "fvv calibrate intrinsics only",
+                 "rig --board charuco says where ChArUco boards are taken")
     csv = os.path.join(tmp, "bad.csv")
     with open(csv, "w") as f:
         f.write("# X,Y,Z,u,v\n1,2,3,4,5\n1,2,3,4\n")

@@ -20,7 +20,9 @@ Result<ChessboardPattern> parse_pattern(std::string_view spec) {
   const auto c1 = spec.find(':');
   if (c1 == std::string_view::npos) return bad("missing ':'");
   const std::string_view kind = spec.substr(0, c1);
-  if (kind == "charuco") return bad("ChArUco boards are not supported yet; use a chessboard");
+  if (kind == "charuco") {
+    return bad("ChArUco boards are taken by fvv calibrate intrinsics only; use a chessboard here");
+  }
   if (kind != "chessboard") return bad("unknown target type '" + std::string(kind) + "'");
   const auto c2 = spec.find(':', c1 + 1);
   if (c2 == std::string_view::npos) return bad("missing ':SQUARE_MM'");

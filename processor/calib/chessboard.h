@@ -23,7 +23,8 @@ struct ChessboardPattern {
 };
 
 // "chessboard:COLSxROWS:SQUARE_MM", e.g. "chessboard:9x6:25". kInvalidArgument naming the part
-// that is wrong (ChArUco is not supported: the message says so).
+// that is wrong (a ChArUco spec too: the message says where ChArUco boards are taken; target.h
+// parses both kinds).
 Result<ChessboardPattern> parse_pattern(std::string_view spec);
 
 struct DetectOptions {
