@@ -48,10 +48,14 @@ cv::Ptr<cv::aruco::CharucoBoard> make_board(const CharucoPattern& p) {
 
 // cornerSubPix on every ChArUco corner, each with the largest square window that stays clear
 // of the markers: a marker's corner is the nearest other feature, diagonally (s - m) / 2 away
-// along each axis, so the half window is 0.8 of that axis distance (2..11 pixels).
+// along each axis, so the half window is 0.8 of that axis distance (2..11 pixels). A corner that
+// moves by more than its half window or leaves the image (the refinement ran off on clutter or
+// the border) is dropped, with its id.
 void refine_corners(const cv::Mat& grey, const std::vector<std::vector<cv::Point2f>>& markers,
-                    std::vector<cv::Point2f>* corners) {
-  for (auto& c : *corners) {
+                    std::vector<cv::Point2f>* corners, std::vector<int>* ids) {
+  size_t keep = 0;
+  for (size_t k = 0; k < corners->size(); ++k) {
+    const cv::Point2f c = (*corners)[k];
     double nearest = 1e9;
     for (const auto& m : markers) {
       for (const auto& q : m) nearest = std::min(nearest, static_cast<double>(cv::norm(q - c)));
@@ -60,8 +64,17 @@ void refine_corners(const cv::Mat& grey, const std::vector<std::vector<cv::Point
     std::vector<cv::Point2f> one = {c};
     cv::cornerSubPix(grey, one, cv::Size(half, half), cv::Size(-1, -1),
                      cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 40, 0.001));
-    c = one[0];
+    const cv::Point2f r = one[0];
+    if (!(cv::norm(r - c) <= half) || !(r.x >= -0.5f && r.y >= -0.5f && r.x < grey.cols - 0.5f &&
+                                        r.y < grey.rows - 0.5f)) {
+      continue;
+    }
+    (*corners)[keep] = r;
+    (*ids)[keep] = (*ids)[k];
+    ++keep;
   }
+  corners->resize(keep);
+  ids->resize(keep);
 }
 
 }  // namespace
@@ -163,7 +176,7 @@ CharucoDetection find_charuco(const cv::Mat& grey, const CharucoPattern& pattern
     // Local homographies between neighbouring markers (no camera model yet), then cornerSubPix
     // inside OpenCV with windows that stay clear of the markers.
     cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, grey, board, corners, ids);
-    refine_corners(grey, marker_corners, &corners);
+    refine_corners(grey, marker_corners, &corners, &ids);
     std::vector<size_t> order(ids.size());
     std::iota(order.begin(), order.end(), 0);
     std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return ids[a] < ids[b]; });

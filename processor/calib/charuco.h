@@ -44,7 +44,8 @@ struct CharucoPattern {
 Result<CharucoPattern> parse_charuco_pattern(std::string_view spec);
 
 // The ChArUco corners found in one 8-bit grey image: ids ascending, pixel positions ((0, 0) the
-// centre of the top-left pixel, as OpenCV's), refined to sub-pixel accuracy.
+// centre of the top-left pixel, as OpenCV's), refined to sub-pixel accuracy (docs/calibration.md,
+// "ChArUco boards"); a corner whose refinement runs away is left out.
 struct CharucoDetection {
   int markers = 0;                        // board markers detected (0: the board is not there)
   std::vector<int> ids;                   // corner ids
