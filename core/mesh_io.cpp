@@ -118,8 +118,15 @@ Status write_obj(const Mesh& mesh, const std::filesystem::path& path) {
 }
 
 Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fps,
-                  const std::filesystem::path& path) {
+                  const std::filesystem::path& path,
+                  std::span<const std::array<float, 3>> vertex_colors) {
   if (poses.empty()) return make_error(ErrorCode::kInvalidArgument, "no poses to write");
+  if (!vertex_colors.empty() &&
+      vertex_colors.size() != static_cast<std::size_t>(model.num_vertices())) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "{} vertex colours for a model of {} vertices (a package of another model?)",
+                      vertex_colors.size(), model.num_vertices());
+  }
   if (poses.size() > 1 && !(fps > 0)) {
     return make_error(ErrorCode::kInvalidArgument, "animation needs fps > 0, got {}", fps);
   }
@@ -146,9 +153,18 @@ Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fp
   m.nodes.push_back(root);
   const int node_base = 1;
 
+  std::size_t vertex_base = 0;
   for (int s = 0; s < kNumSegments; ++s) {
     const Mesh& mesh = model.segment_mesh(s);
     const auto normals = vertex_normals(mesh.vertices, mesh.triangles);
+    int colors = -1;
+    if (!vertex_colors.empty()) {
+      const auto* first = vertex_colors.data() + vertex_base;
+      const int view = add_view(&m, first, mesh.vertices.size() * 12, TINYGLTF_TARGET_ARRAY_BUFFER);
+      colors = add_accessor(&m, view, TINYGLTF_COMPONENT_TYPE_FLOAT, mesh.vertices.size(),
+                            TINYGLTF_TYPE_VEC3);
+    }
+    vertex_base += mesh.vertices.size();
     std::vector<double> lo(3, 1e30), hi(3, -1e30);
     for (const auto& v : mesh.vertices) {
       for (int i = 0; i < 3; ++i) {
@@ -171,7 +187,7 @@ Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fp
 
     tinygltf::Material mat;
     mat.name = std::string(segment_name(s));
-    const auto c = segment_color(s);
+    const auto c = colors >= 0 ? std::array<float, 3>{1, 1, 1} : segment_color(s);
     mat.pbrMetallicRoughness.baseColorFactor = {c[0], c[1], c[2], 1.0};
     mat.pbrMetallicRoughness.metallicFactor = 0.0;
     mat.pbrMetallicRoughness.roughnessFactor = 0.8;
@@ -180,6 +196,7 @@ Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fp
     tinygltf::Primitive prim;
     prim.attributes["POSITION"] = pos;
     prim.attributes["NORMAL"] = nrm;
+    if (colors >= 0) prim.attributes["COLOR_0"] = colors;
     prim.indices = idx;
     prim.material = s;
     prim.mode = TINYGLTF_MODE_TRIANGLES;
@@ -255,7 +272,8 @@ Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fp
   return {};
 }
 
-cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int height) {
+cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int height,
+                       std::span<const std::array<float, 3>> vertex_colors) {
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(236, 236, 236));
   const Mesh mesh = model.posed_mesh(pose);
   const Eigen::Vector3f light = Eigen::Vector3f(0.3f, -0.6f, 0.75f).normalized();
@@ -301,10 +319,23 @@ cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int 
                                     .cross(mesh.vertices[t[2]] - mesh.vertices[t[0]])
                                     .normalized();
       const float shade = 0.35f + 0.65f * std::max(0.0f, n.dot(light));
-      const auto c = segment_color(mesh.vertex_segment[t[0]]);
-      cv::fillConvexPoly(img, pts, 3,
-                         cv::Scalar(255 * c[2] * shade, 255 * c[1] * shade, 255 * c[0] * shade),
-                         cv::LINE_AA);
+      cv::Scalar bgr;
+      if (vertex_colors.size() == mesh.vertices.size()) {
+        // Linear light in, sRGB out (the display's encoding).
+        auto encode = [](float v) {
+          v = std::clamp(v, 0.0f, 1.0f);
+          return 255.0f * (v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1 / 2.4f) - 0.055f);
+        };
+        std::array<float, 3> c{0, 0, 0};
+        for (int k = 0; k < 3; ++k) {
+          for (int ch = 0; ch < 3; ++ch) c[ch] += vertex_colors[t[k]][ch] / 3.0f;
+        }
+        bgr = cv::Scalar(encode(c[2] * shade), encode(c[1] * shade), encode(c[0] * shade));
+      } else {
+        const auto c = segment_color(mesh.vertex_segment[t[0]]);
+        bgr = cv::Scalar(255 * c[2] * shade, 255 * c[1] * shade, 255 * c[0] * shade);
+      }
+      cv::fillConvexPoly(img, pts, 3, bgr, cv::LINE_AA);
     }
   }
   return img;

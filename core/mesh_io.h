@@ -21,14 +21,22 @@ Status write_obj(const Mesh& mesh, const std::filesystem::path& path);
 // its rigid segment mesh, under a root node that turns fvv's +Z-up world into glTF's +Y up.
 // With more than one pose the poses become an animation at `fps` (node rotations, pelvis
 // translation). Binary (.glb) when the path ends in .glb, else .gltf with an embedded buffer.
+// With `vertex_colors` (linear RGB per model vertex, segment meshes one after the other, e.g.
+// baked from a free-viewpoint package) each mesh carries them as COLOR_0 under a white material;
+// otherwise every segment has its display colour. kInvalidArgument when the count differs from
+// the model's vertices.
 Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fps,
-                  const std::filesystem::path& path);
+                  const std::filesystem::path& path,
+                  std::span<const std::array<float, 3>> vertex_colors = {});
 
 // A display colour per segment (linear RGB in [0, 1]): skin, shirt, trousers, shoes.
 std::array<float, 3> segment_color(int segment);
 
 // Renders front and side orthographic views of the posed model, flat shaded, side by side on a
 // light background (width x height pixels, BGR 8-bit). For looking, not for measuring.
-cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int height);
+// With `vertex_colors` (linear RGB per model vertex, as write_gltf takes them) the triangles
+// carry those instead of the segments' display colours.
+cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int height,
+                       std::span<const std::array<float, 3>> vertex_colors = {});
 
 }  // namespace fvv::body

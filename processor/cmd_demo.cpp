@@ -349,8 +349,9 @@ int run_demo(const DemoOptions& o) {
   const fs::path sheet = out / "contact_sheet.png";
   if (auto st = novel_view_sheet(take, sheet); !st.ok()) return report_error(st.error());
   const fs::path glb = out / "demo.glb";
-  if (run({self_executable().string(), "model", "export", "--animate", (take / "poses.jsonl").string(),
-           "--shape", (take / "shape.json").string(), "--fps", "15", "--gltf", glb.string()},
+  // The tracked motion with colours baked from the package (glTF holds one colour per vertex).
+  if (run({self_executable().string(), "model", "export", "--package", (take / "texture").string(),
+           "--gltf", glb.string()},
           SpawnOptions::logged((logs / "gltf.log").string())) != 0) {
     return report_error(make_error(ErrorCode::kInternal, "glTF export failed; log {}", (logs / "gltf.log").string()));
   }

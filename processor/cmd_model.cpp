@@ -1,8 +1,11 @@
 // fvv model info|export: the generic body model.
 #include <cstdio>
 #include <filesystem>
+#include <array>
 #include <memory>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -13,6 +16,7 @@
 #include "core/poses_io.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/texture/bake.h"
 
 namespace fvv::cli {
 namespace {
@@ -26,6 +30,8 @@ struct ModelOptions {
   std::string obj, gltf, preview;
   std::string animate;  // "builtin" or a poses.jsonl file: an animated glTF
   std::string shape;    // shape.json (fvv track writes one) for the model
+  std::string package;  // SESSION/texture: colours (and, unless given, shape, poses, fps)
+  int bake_frames = 60;
   double fps = 15;
 };
 
@@ -85,6 +91,27 @@ int run_export(const ModelOptions& o) {
                                    "nothing to export: give --obj, --gltf and/or --preview"));
   }
   BodyModel model = BodyModel::generic({o.resolution});
+  std::optional<FvPackage> package;
+  std::vector<std::array<float, 3>> colors;
+  if (!o.package.empty()) {
+    if (o.gltf.empty() && o.preview.empty()) {
+      return report_error(make_error(ErrorCode::kInvalidArgument,
+                                     "--package colours a glTF or a preview: give --gltf OUT.glb "
+                                     "and/or --preview OUT.png"));
+    }
+    auto p = read_fv_package(o.package);
+    if (!p.ok()) return report_error(p.error().with_context("--package"));
+    package = std::move(*p);
+    model = package->model();
+    ProgressBar bar("baking colours", "frames");
+    auto baked = texture::bake_vertex_colors(o.package, o.bake_frames,
+                                             [&bar](int done, int total) { bar.update(done, total); });
+    if (!baked.ok()) return report_error(baked.error().with_context("--package"));
+    colors = std::move(baked->colors);
+    std::fprintf(stderr, "baked vertex colours from %d frames of %s: %zu of %zu vertices seen, "
+                 "%zu filled from neighbours\n", baked->frames_used, o.package.c_str(),
+                 baked->vertices_seen, colors.size(), baked->vertices_filled);
+  }
   if (!o.shape.empty()) {
     auto shape = read_shape_json(o.shape);
     if (!shape.ok()) return report_error(shape.error());
@@ -113,15 +140,19 @@ int run_export(const ModelOptions& o) {
       poses.clear();
       for (const auto& r : *records) poses.push_back(r.params);
       fps = o.fps;
+    } else if (package) {  // the package's own motion at its capture rate
+      poses.clear();
+      for (const auto& f : package->frames) poses.push_back(f.params);
+      fps = package->fps > 0 ? package->fps : o.fps;
     }
-    if (auto st = body::write_gltf(model, poses, fps, o.gltf); !st.ok()) {
+    if (auto st = body::write_gltf(model, poses, fps, o.gltf, colors); !st.ok()) {
       return report_error(st.error());
     }
     std::fprintf(stderr, "wrote %s (%zu frame%s)\n", o.gltf.c_str(), poses.size(),
                  poses.size() == 1 ? "" : "s");
   }
   if (!o.preview.empty()) {
-    const cv::Mat img = body::render_preview(model, *pose, 800, 600);
+    const cv::Mat img = body::render_preview(model, *pose, 800, 600, colors);
     bool ok = false;
     try {
       ok = cv::imwrite(o.preview, img);
@@ -160,6 +191,14 @@ void add_model_command(CLI::App& app, int* exit_code) {
   exp->add_option("--animate", opts->animate,
                   "An animated glTF: 'builtin' (the built-in walk) or a poses.jsonl (fvv track's)");
   exp->add_option("--shape", opts->shape, "The model's shape from a shape.json (fvv track's)");
+  exp->add_option("--package", opts->package,
+                  "Colour the glTF from a free-viewpoint package (SESSION/texture, fvv texture's): "
+                  "per-vertex colours baked from its camera textures and weights; its shape, and its "
+                  "poses at its rate as the animation unless --animate is given");
+  exp->add_option("--bake-frames", opts->bake_frames,
+                  "Package frames averaged into the colours (spread over the take)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
   exp->add_option("--fps", opts->fps, "Frame rate of the animation")->check(CLI::Range(1.0, 240.0))
       ->capture_default_str();
   exp->callback([opts, exit_code] { *exit_code = run_export(*opts); });

@@ -50,7 +50,16 @@ def test_demo(fvv, tmp):
         head = f.read(24)
     check(struct.unpack(">II", head[16:24]) == (1920, 720), "contact sheet: 4 input over 4 novel views")
     with open(doc["files"]["gltf"], "rb") as f:
-        check(f.read(4) == b"glTF", "an animated glTF of the tracked model")
+        glb = f.read()
+    check(glb[:4] == b"glTF", "an animated glTF of the tracked model")
+    # Catches an untextured export: every segment's mesh carries the baked colours (COLOR_0), and
+    # the tracked frames are its animation.
+    n = struct.unpack("<I", glb[12:16])[0]
+    gltf = json.loads(glb[20:20 + n])
+    prims = [p for m in gltf.get("meshes", []) for p in m["primitives"]]
+    check(len(prims) == 16 and all("COLOR_0" in p["attributes"] for p in prims),
+          "the glTF's 16 segment meshes carry vertex colours baked from the package")
+    check(len(gltf.get("animations", [])) == 1, "the glTF is animated")
 
 
 def main():

@@ -1,0 +1,156 @@
+// Per-vertex colours from the free-viewpoint package (bake.h).
+#include "processor/texture/bake.h"
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+
+#include "core/calibration_io.h"
+#include "core/frame_log.h"
+#include "core/image.h"
+
+namespace fvv::texture {
+namespace {
+
+float srgb_to_linear(float v) {
+  return v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f);
+}
+
+// Bilinear sample of an RGB8 image at a pixel position ((0, 0) the centre of the top-left
+// pixel), in linear light; false outside the image or where a tap is black (outside the
+// prepared texture's foreground).
+bool sample(const Image& img, const std::array<float, 256>& lut, double u, double v,
+            std::array<float, 3>* out) {
+  const int x0 = static_cast<int>(std::floor(u)), y0 = static_cast<int>(std::floor(v));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= img.width || y0 + 1 >= img.height) return false;
+  const float fx = static_cast<float>(u - x0), fy = static_cast<float>(v - y0);
+  std::array<float, 3> acc{0, 0, 0};
+  for (int dy = 0; dy < 2; ++dy) {
+    for (int dx = 0; dx < 2; ++dx) {
+      const std::uint8_t* p = img.data.data() + static_cast<std::size_t>(y0 + dy) * img.stride +
+                              static_cast<std::size_t>(x0 + dx) * 3;
+      if (p[0] == 0 && p[1] == 0 && p[2] == 0) return false;
+      const float w = (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy);
+      for (int c = 0; c < 3; ++c) acc[c] += w * lut[p[c]];
+    }
+  }
+  *out = acc;
+  return true;
+}
+
+}  // namespace
+
+Result<BakeResult> bake_vertex_colors(const std::filesystem::path& folder, int max_frames,
+                                      const std::function<void(int, int)>& progress) {
+  FVV_ASSIGN_OR_RETURN(FvPackage package, read_fv_package(folder));
+  FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(folder / "calibration.json"));
+  const int nc = static_cast<int>(package.cameras.size());
+  std::vector<const Camera*> cameras;
+  std::vector<std::unique_ptr<FrameLogReader>> textures;
+  for (const auto& id : package.cameras) {
+    FVV_ASSIGN_OR_RETURN(const Camera* cam, rig.get(id));
+    cameras.push_back(cam);
+    FVV_ASSIGN_OR_RETURN(auto log, FrameLogReader::open(folder / (id + ".frames")));
+    textures.push_back(std::move(log));
+  }
+  FVV_ASSIGN_OR_RETURN(auto weights, FrameLogReader::open(folder / "weights.frames"));
+  if (package.frames.empty()) {
+    return make_error(ErrorCode::kInvalidArgument, "{}: the package has no frames",
+                      (folder / "package.json").string());
+  }
+  std::array<float, 256> lut{};
+  for (int i = 0; i < 256; ++i) lut[i] = srgb_to_linear(static_cast<float>(i) / 255.0f);
+
+  const body::BodyModel model = package.model();
+  const std::size_t nv = static_cast<std::size_t>(package.vertices);
+  std::vector<std::array<double, 3>> sum(nv, {0, 0, 0});
+  std::vector<double> weight_sum(nv, 0);
+  const int total = static_cast<int>(package.frames.size());
+  const int used = std::clamp(max_frames, 1, total);
+  std::vector<Eigen::Vector3f> positions;
+  std::vector<std::uint8_t> rows;
+  BakeResult out;
+  for (int k = 0; k < used; ++k) {
+    const FvPackageFrame& f = package.frames[static_cast<std::size_t>(
+        used == total ? k : (static_cast<long>(k) * (total - 1)) / std::max(1, used - 1))];
+    auto wi = weights->find_by_trigger(f.trigger);
+    if (!wi) {
+      return make_error(ErrorCode::kCorrupt, "{}: no weights for trigger {}",
+                        weights->path().string(), f.trigger);
+    }
+    FVV_TRY(weights->read_bytes(*wi, &rows));
+    if (rows.size() < nv * static_cast<std::size_t>(nc)) {
+      return make_error(ErrorCode::kCorrupt, "{}: weights of trigger {} hold {} bytes, expected {}",
+                        weights->path().string(), f.trigger, rows.size(), nv * nc);
+    }
+    body::SegmentTransforms transforms;
+    model.segment_transforms(f.params, &transforms);
+    model.posed_vertices(transforms, &positions);
+    for (int c = 0; c < nc; ++c) {
+      auto ti = textures[c]->find_by_trigger(f.trigger);
+      if (!ti) {
+        return make_error(ErrorCode::kCorrupt, "{}: no texture for trigger {}",
+                          textures[c]->path().string(), f.trigger);
+      }
+      FVV_ASSIGN_OR_RETURN(Image tex, textures[c]->read(*ti));
+      if (tex.format != PixelFormat::kRgb8) {
+        return make_error(ErrorCode::kCorrupt, "{}: textures must be rgb8",
+                          textures[c]->path().string());
+      }
+      const std::uint8_t* w = rows.data() + static_cast<std::size_t>(c) * nv;
+      for (std::size_t v = 0; v < nv; ++v) {
+        if (w[v] == 0) continue;
+        auto px = cameras[c]->project(positions[v].cast<double>());
+        std::array<float, 3> rgb;
+        if (!px || !sample(tex, lut, px->x(), px->y(), &rgb)) continue;
+        const double wt = w[v] / 255.0;
+        for (int ch = 0; ch < 3; ++ch) sum[v][ch] += wt * rgb[ch];
+        weight_sum[v] += wt;
+      }
+    }
+    ++out.frames_used;
+    if (progress) progress(k + 1, used);
+  }
+
+  // Unseen vertices (under an arm all take long, the soles): mean of seen neighbours, repeated
+  // outward over the mesh's edges.
+  const body::Mesh mesh = model.posed_mesh(package.frames[0].params);
+  std::vector<std::vector<std::uint32_t>> neighbours(nv);
+  for (const auto& t : mesh.triangles) {
+    for (int i = 0; i < 3; ++i) {
+      neighbours[t[i]].push_back(t[(i + 1) % 3]);
+      neighbours[t[i]].push_back(t[(i + 2) % 3]);
+    }
+  }
+  out.colors.assign(nv, {0.5f, 0.5f, 0.5f});
+  std::vector<std::uint8_t> known(nv, 0);
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (weight_sum[v] <= 0) continue;
+    for (int ch = 0; ch < 3; ++ch) out.colors[v][ch] = static_cast<float>(sum[v][ch] / weight_sum[v]);
+    known[v] = 1;
+    ++out.vertices_seen;
+  }
+  for (bool changed = true; changed;) {
+    changed = false;
+    std::vector<std::size_t> filled;
+    for (std::size_t v = 0; v < nv; ++v) {
+      if (known[v]) continue;
+      std::array<float, 3> acc{0, 0, 0};
+      int n = 0;
+      for (std::uint32_t u : neighbours[v]) {
+        if (known[u] != 1) continue;
+        for (int ch = 0; ch < 3; ++ch) acc[ch] += out.colors[u][ch];
+        ++n;
+      }
+      if (n == 0) continue;
+      for (int ch = 0; ch < 3; ++ch) out.colors[v][ch] = acc[ch] / static_cast<float>(n);
+      filled.push_back(v);
+    }
+    for (std::size_t v : filled) known[v] = 1;
+    out.vertices_filled += filled.size();
+    changed = !filled.empty();
+  }
+  return out;
+}
+
+}  // namespace fvv::texture
