@@ -29,54 +29,67 @@ constexpr GLuint kSourcesBinding = 1;
 // the view (binding 0) and of the source cameras (binding 1).
 constexpr std::string_view kActorVertex = R"(
 layout(location = 0) in vec3 position;
-layout(location = 1) in vec3 normal;
 layout(location = 4) in vec4 weights_a;
 layout(location = 5) in vec4 weights_b;
 layout(std140, binding = 1) uniform Sources { FvvCamera src[8]; };
 uniform int source_count;
-out vec2 uv[8];
+// Two cameras' texture coordinates per vec4: an interpolated output costs the rasterizer's setup
+// and every fragment a whole vec4 slot (llvmpipe), so 8 vec2 outputs would cost 8 slots, not 4.
+out vec4 uv01;
+out vec4 uv23;
+out vec4 uv45;
+out vec4 uv67;
 out vec4 wa;
 out vec4 wb;
-out vec3 world_normal;
+vec2 source_uv(int i) {
+  if (i >= source_count) return vec2(0.0);
+  vec4 c = fvv_clip_from_world(src[i], position);
+  return (c.xy / c.w + 1.0) * 0.5;
+}
 void main() {
   gl_Position = fvv_clip_from_world(fvv_camera, position);
   // Every camera is projected at every vertex, even where its weight is 0: a triangle whose
   // other vertices weigh that camera interpolates these coordinates too.
-  for (int i = 0; i < 8; ++i) {
-    if (i < source_count) {
-      vec4 c = fvv_clip_from_world(src[i], position);
-      uv[i] = (c.xy / c.w + 1.0) * 0.5;
-    } else {
-      uv[i] = vec2(0.0);
-    }
-  }
+  uv01 = vec4(source_uv(0), source_uv(1));
+  uv23 = vec4(source_uv(2), source_uv(3));
+  uv45 = vec4(source_uv(4), source_uv(5));
+  uv67 = vec4(source_uv(6), source_uv(7));
   wa = weights_a;
   wb = weights_b;
-  world_normal = normal;
 }
 )";
 
 constexpr std::string_view kActorFragment = R"(#version 450 core
-in vec2 uv[8];
+in vec4 uv01;
+in vec4 uv23;
+in vec4 uv45;
+in vec4 uv67;
 in vec4 wa;
 in vec4 wb;
-in vec3 world_normal;
 uniform sampler2DArray textures;
-uniform int source_count;
 uniform int overlay_camera;
 out vec4 color;
-void main() {
-  float w[8] = float[8](wa.x, wa.y, wa.z, wa.w, wb.x, wb.y, wb.z, wb.w);
-  vec3 acc = vec3(0.0);
-  float sum = 0.0;
-  for (int i = 0; i < source_count; ++i) {
-    if (w[i] > 0.002) {
-      acc += w[i] * texture(textures, vec3(uv[i], float(i))).rgb;
-      sum += w[i];
-    }
+vec3 acc = vec3(0.0);
+float sum = 0.0;
+void add(float w, vec2 uv, float layer) {
+  if (w > 0.002) {
+    acc += w * texture(textures, vec3(uv, layer)).rgb;
+    sum += w;
   }
+}
+void main() {
+  // Weights of cameras beyond source_count are 0 (the weight buffer is zero-filled).
+  add(wa.x, uv01.xy, 0.0);
+  add(wa.y, uv01.zw, 1.0);
+  add(wa.z, uv23.xy, 2.0);
+  add(wa.w, uv23.zw, 3.0);
+  add(wb.x, uv45.xy, 4.0);
+  add(wb.y, uv45.zw, 5.0);
+  add(wb.z, uv67.xy, 6.0);
+  add(wb.w, uv67.zw, 7.0);
   vec3 rgb = sum > 0.0 ? acc / sum : vec3(0.45);
   if (overlay_camera >= 0) {
+    float w[8] = float[8](wa.x, wa.y, wa.z, wa.w, wb.x, wb.y, wb.z, wb.w);
     float v = w[overlay_camera];
     rgb = mix(rgb, vec3(v, 0.2 * (1.0 - v), 1.0 - v), 0.7);
   }
@@ -184,10 +197,10 @@ struct Actor {
   Eigen::Matrix3d place_R = Eigen::Matrix3d::Identity();  // scene_from_package
   Eigen::Vector3d place_t = Eigen::Vector3d::Zero();
   Eigen::Vector3d root = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector3f> positions, normals;
+  std::vector<Eigen::Vector3f> positions;
   std::vector<Eigen::Vector3f> joints;
   std::vector<std::uint8_t> weight_rows, weight_interleaved;
-  gl::Buffer position_buffer, normal_buffer, weight_buffer, index_buffer, joint_buffer, sources;
+  gl::Buffer position_buffer, weight_buffer, index_buffer, joint_buffer, sources;
   gl::VertexArray actor_vao, joint_vao;
   gl::Texture2DArray texture_array;
 
@@ -288,13 +301,11 @@ Status FreeViewpointRenderer::Impl::load_actor(const fs::path& folder, const Eig
   FVV_TRY(context->make_current());
   const std::size_t nv = static_cast<std::size_t>(m.package.vertices);
   FVV_ASSIGN_OR_RETURN(m.position_buffer, gl::Buffer::create(nv * sizeof(Eigen::Vector3f)));
-  FVV_ASSIGN_OR_RETURN(m.normal_buffer, gl::Buffer::create(nv * sizeof(Eigen::Vector3f)));
   FVV_ASSIGN_OR_RETURN(m.weight_buffer, gl::Buffer::create(nv * kMaxCameras));
   FVV_ASSIGN_OR_RETURN(m.index_buffer,
                        gl::Buffer::create(std::span<const std::array<std::uint32_t, 3>>(m.triangles)));
   FVV_ASSIGN_OR_RETURN(m.actor_vao, gl::VertexArray::create());
   m.actor_vao.attribute(0, m.position_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
-  m.actor_vao.attribute(1, m.normal_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
   m.actor_vao.attribute(4, m.weight_buffer, 4, GL_UNSIGNED_BYTE, true, kMaxCameras, 0);
   m.actor_vao.attribute(5, m.weight_buffer, 4, GL_UNSIGNED_BYTE, true, kMaxCameras, 4);
   m.actor_vao.element_buffer(m.index_buffer);
@@ -414,9 +425,7 @@ Status FreeViewpointRenderer::Impl::pose_actor(Actor& m, int index) {
   m.model->segment_transforms(f.params, &transforms);
   m.model->posed_vertices(transforms, &m.positions);
   m.place(&m.positions);
-  gl::compute_vertex_normals(m.positions, m.triangles, &m.normals);
   FVV_TRY(m.position_buffer.write(0, std::span<const Eigen::Vector3f>(m.positions)));
-  FVV_TRY(m.normal_buffer.write(0, std::span<const Eigen::Vector3f>(m.normals)));
   body::SegmentTransforms shadow_transforms;
   m.shadow_model->segment_transforms(f.params, &shadow_transforms);
   m.shadow_model->posed_vertices(shadow_transforms, &m.shadow_positions);
