@@ -142,6 +142,7 @@ Status TrackOptions::check() const {
 }
 
 struct Tracker::Impl {
+  static constexpr std::size_t kReachKeep = 3;  // reach_search: candidates refined
   struct Worker {
     std::unique_ptr<BodyModel> model;
     std::array<std::unique_ptr<CpuEnergy>, 3> energy;  // pyramid levels 0, 1, 2
@@ -268,7 +269,7 @@ struct Tracker::Impl {
   // after a restart there is no motion history), each next one half as wide around the best so
   // far; then a downhill pattern search at full resolution. Arms move faster than legs, and a
   // wide leg grid lets a leg jump onto the other leg's silhouette where they cross in a walk.
-  void fit_limb(Pose* pose, int limb, std::span<const double> range) {
+  std::int64_t fit_limb(Pose* pose, int limb, std::span<const double> range) {
     const bool arm = limb == body::limb::kLArm || limb == body::limb::kRArm;
     const double tip = arm ? 0.12 : 0.08, swivel = arm ? 0.6 : 0.5;
     const int rounds = arm ? 4 : 3;
@@ -297,7 +298,58 @@ struct Tracker::Impl {
       for (double& x : r) x *= 0.5;
     }
     const std::array<int, 4> params{p0, p0 + 1, p0 + 2, p0 + 3};
-    pattern(pose, params, {r[0], r[1], r[2], r[3]}, 0, 2, 8, -1, limb);
+    return pattern(pose, params, {r[0], r[1], r[2], r[3]}, 0, 2, 8, -1, limb);
+  }
+
+  // Re-initializes a lost limb (one whose middle joint or tip has left the silhouettes, where
+  // every grid candidate near it is invalid too, so that fit_limb cannot move it): a grid over
+  // the limb's whole reach at level 1 -- tip directions spread evenly over the sphere, three
+  // distances, six swivels -- valid poses only, then fit_limb from the best few. Keeps the
+  // result only if it lowers the full-resolution energy; returns whether it did.
+  bool reach_search(Pose* pose, int limb) {
+    const BodyModel& m = *workers[0].model;
+    const int p0 = BodyModel::limb_param_offset(limb);
+    const double a = m.limb_upper_length(limb), b = m.limb_lower_length(limb);
+    const double lo = std::abs(a - b) + 0.03, hi = 0.99 * (a + b);
+    constexpr int kDirections = 64;
+    const double golden = M_PI * (3.0 - std::sqrt(5.0));
+    std::vector<Pose> grid;
+    for (int i = 0; i < kDirections; ++i) {
+      const double z = 1.0 - (2.0 * i + 1.0) / kDirections, rho = std::sqrt(1.0 - z * z);
+      const Eigen::Vector3d dir(rho * std::cos(golden * i), rho * std::sin(golden * i), z);
+      for (double f : {0.3, 0.65, 1.0}) {
+        for (int k = 0; k < 6; ++k) {
+          Pose q = *pose;
+          const Eigen::Vector3d tip = (lo + f * (hi - lo)) * dir;
+          for (int c = 0; c < 3; ++c) q[p0 + c] = tip[c];
+          q[p0 + 3] = -M_PI + k * M_PI / 3;
+          if (valid_limb(q, limb)) grid.push_back(q);
+        }
+      }
+    }
+    if (grid.empty()) return false;
+    const auto e = evaluate(grid, 1);
+    std::vector<std::size_t> order(grid.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    const std::size_t keep = std::min<std::size_t>(kReachKeep, order.size());
+    std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(keep),
+                      order.end(), [&](std::size_t x, std::size_t y) {
+                        return e[x] < e[y] || (e[x] == e[y] && x < y);
+                      });
+    std::vector<double> small(4);
+    for (int k = 0; k < 4; ++k) small[k] = min_step(p0 + k);
+    std::int64_t best = evaluate(*pose, 0);
+    bool improved = false;
+    for (std::size_t i = 0; i < keep; ++i) {
+      Pose q = grid[order[i]];
+      const std::int64_t eq = fit_limb(&q, limb, small);
+      if (eq < best) {
+        best = eq;
+        *pose = q;
+        improved = true;
+      }
+    }
+    return improved;
   }
 
   // The whole hierarchy from `start`, search ranges `range` (per parameter).
@@ -319,9 +371,22 @@ struct Tracker::Impl {
     }
     const std::array<int, 4> ends{param::kLHand, param::kRHand, param::kLFoot, param::kRFoot};
     pattern(pose, ends, steps_of(ends, 1.0), 0, 2);
-    // A last pass over root and trunk with the limbs in place.
-    pattern(pose, root, steps_of(root, 0.25), 0, 1);
-    return pattern(pose, trunk, steps_of(trunk, 0.25), 0, 1);
+    return refine_root_trunk(pose, range);
+  }
+
+  // A last pass over root and trunk with the limbs in place; the energy at level 0.
+  std::int64_t refine_root_trunk(Pose* pose, std::span<const double> range) {
+    std::vector<double> steps;
+    for (int p = 0; p < 6; ++p) steps.push_back(0.25 * range[p]);
+    const std::array<int, 6> root{0, 1, 2, 3, 4, 5};
+    pattern(pose, root, steps, 0, 1);
+    std::array<int, 9> trunk;
+    steps.clear();
+    for (int i = 0; i < 9; ++i) {
+      trunk[i] = param::kLowerTrunk + i;
+      steps.push_back(0.25 * range[trunk[i]]);
+    }
+    return pattern(pose, trunk, steps, 0, 1);
   }
 
   std::vector<double> ranges(double scale) const {
@@ -568,6 +633,13 @@ Result<FrameFit> Tracker::track(std::span<const BitMask> masks) {
       fit.energy = e_retry;
     }
   }
+  // A limb whose middle joint or tip lies outside a silhouette is lost: no valid step leads out
+  // of there, so search its whole reach, then let root and trunk settle around it.
+  bool moved = false;
+  for (int limb = 0; limb < body::kNumLimbs; ++limb) {
+    if (!m.valid_limb(fit.pose, limb)) moved = m.reach_search(&fit.pose, limb) || moved;
+  }
+  if (moved) fit.energy = m.refine_root_trunk(&fit.pose, m.ranges(1.0));
   fit.evaluations = m.evaluations - evals_before;
   m.push_history(fit.pose);
   m.recent.push_back(fit.energy);
