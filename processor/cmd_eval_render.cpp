@@ -40,6 +40,7 @@ struct EvalRenderArgs {
   double alpha = 5.0;
   int frames = 8;
   bool json = false;
+  bool no_reclaim = false;
 };
 
 struct Scores {
@@ -124,6 +125,7 @@ int run_eval_render(const EvalRenderArgs& a) {
     o.alpha = a.alpha;
     o.leave_out = a.leave_out;
     o.masks = a.masks;
+    o.model_reclaims_shadow = !a.no_reclaim;
     o.poses = work / "poses.jsonl";
     o.shape = session->folder() / "shape.json";
     o.out = work / name;
@@ -237,6 +239,8 @@ void add_eval_render_command(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--alpha", a->alpha, "Equation (2)'s exponent")->capture_default_str();
   cmd->add_option("--poses", a->poses, "Poses file (default SESSION/poses.jsonl)");
+  cmd->add_flag("--no-reclaim", a->no_reclaim,
+                "Texture with the silhouettes as they are (see fvv texture --no-reclaim)");
   cmd->add_option("--masks", a->masks, "Silhouettes the textures are cut with: silhouettes or truth "
                                        "(simulated sessions); the comparison is always inside the "
                                        "true silhouette when the session has one")->capture_default_str();

@@ -71,6 +71,9 @@ void add_texture_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--masks", a->options.masks, "silhouettes or truth (simulated sessions)")
       ->capture_default_str();
   cmd->add_option("--leave-out", a->options.leave_out, "A camera that gets no weight");
+  cmd->add_flag("--no-reclaim", [a](std::int64_t) { a->options.model_reclaims_shadow = false; },
+                "Cut the textures with the silhouettes as they are (by default pixels the shadow "
+                "test gave to the studio are the actor's inside the posed model)");
   cmd->add_option("--poses", a->poses, "Poses file (default SESSION/poses.jsonl)");
   cmd->add_option("--shape", a->shape, "Shape file (default SESSION/shape.json)");
   cmd->add_option("--out", a->out, "Package folder (default SESSION/texture)");

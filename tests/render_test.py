@@ -86,6 +86,15 @@ def test_leave_one_out(fvv, session, tmp):
                       "--masks", "truth", "--frames", "4", "--weightings", "eq2")
     check(r.returncode == 0 and bad and bad["results"]["eq2"]["psnr_db"] < res["eq2"]["psnr_db"] - 2,
           f"a 4 cm pose error costs more than 2 dB: {bad and bad['results']['eq2']['psnr_db']}")
+    # Catches textures cut with the shadow test's losses: the soles in the contact shadow are
+    # given back inside the posed model (fvv texture's default), which is worth > 0.3 dB here.
+    psnr = {}
+    for extra in ([], ["--no-reclaim"]):
+        r, d = fvv_json(fvv, "eval", "render", session, "--leave-out", "cam3", "--poses", poses,
+                        "--frames", "4", "--weightings", "eq2", *extra)
+        psnr[bool(extra)] = d["results"]["eq2"]["psnr_db"] if r.returncode == 0 and d else None
+    check(None not in psnr.values() and psnr[False] > psnr[True] + 0.3,
+          f"extracted silhouettes: reclaiming shadow-test pixels inside the model helps: {psnr}")
 
 
 def raw_rgb(png, w, h):

@@ -388,6 +388,33 @@ double iou(const BitMask& a, const BitMask& b) {
   return either == 0 ? 1.0 : static_cast<double>(both) / static_cast<double>(either);
 }
 
+Result<BackgroundModel> fit_session_background(const Session& session, const std::string& camera_id,
+                                               const std::array<double, 3>* gains,
+                                               double min_sigma_dn) {
+  std::optional<std::array<std::array<std::uint8_t, 256>, 3>> tables;
+  if (gains) tables = gain_tables(*gains);
+  auto bg_log = session.open_log(camera_id, LogKind::kBackground);
+  if (!bg_log.ok()) {
+    return bg_log.error().with_context(fmt::format(
+        "camera '{}': no background frames (the background model needs SESSION/background/{}"
+        ".frames: record the empty studio before the take)", camera_id, camera_id));
+  }
+  std::vector<cv::Mat> bg;
+  for (std::size_t i = 0; i < (*bg_log)->frame_count(); ++i) {
+    auto f = read_rgb(**bg_log, i, tables ? &*tables : nullptr);
+    if (!f.ok()) return f.error();
+    bg.push_back(std::move(*f));
+  }
+  if (bg.empty()) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "camera '{}': {} holds no intact frames: the background model needs at "
+                      "least one", camera_id, (*bg_log)->path().string());
+  }
+  auto model = BackgroundModel::fit(bg, min_sigma_dn);
+  if (!model.ok()) return model.error().with_context("camera '" + camera_id + "'");
+  return model;
+}
+
 namespace {
 
 struct CameraJob {
@@ -406,25 +433,19 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
   const auto tables = gain_tables(job.gains);
   const auto* t = job.have_gains ? &tables : nullptr;
 
-  auto bg_log = session.open_log(job.camera_id, LogKind::kBackground);
-  if (!bg_log.ok()) {
-    return bg_log.error().with_context(fmt::format(
-        "camera '{}': no background frames (the background model needs SESSION/background/{}"
-        ".frames: record the empty studio before the take)", job.camera_id, job.camera_id));
-  }
+  auto model = fit_session_background(session, job.camera_id, job.have_gains ? &job.gains : nullptr,
+                                      so.options.min_sigma_dn);
+  if (!model.ok()) return model.error();
   std::vector<cv::Mat> bg;
-  for (std::size_t i = 0; i < (*bg_log)->frame_count(); ++i) {
-    auto f = read_rgb(**bg_log, i, t);
-    if (!f.ok()) return f.error();
-    bg.push_back(std::move(*f));
+  if (so.mog2_baseline) {  // MOG2 learns from the same frames
+    auto bg_log = session.open_log(job.camera_id, LogKind::kBackground);
+    if (!bg_log.ok()) return bg_log.error();
+    for (std::size_t i = 0; i < (*bg_log)->frame_count(); ++i) {
+      auto f = read_rgb(**bg_log, i, t);
+      if (!f.ok()) return f.error();
+      bg.push_back(std::move(*f));
+    }
   }
-  if (bg.empty()) {
-    return make_error(ErrorCode::kInvalidArgument,
-                      "camera '{}': {} holds no intact frames: the background model needs at "
-                      "least one", job.camera_id, (*bg_log)->path().string());
-  }
-  auto model = BackgroundModel::fit(bg, so.options.min_sigma_dn);
-  if (!model.ok()) return model.error().with_context("camera '" + job.camera_id + "'");
 
   auto take = session.open_log(job.camera_id, LogKind::kTake);
   if (!take.ok()) return take.error().with_context("camera '" + job.camera_id + "'");

@@ -94,6 +94,13 @@ class BackgroundModel {
   cv::Mat sigma_linear_;
 };
 
+// The background model of one camera of a session: SESSION/background/<id>.frames with the
+// camera's colour gains applied (none when `gains` is null). Errors name the camera and file: no
+// background log (record the empty studio before the take), a log without intact frames.
+Result<BackgroundModel> fit_session_background(const Session& session, const std::string& camera_id,
+                                               const std::array<double, 3>* gains,
+                                               double min_sigma_dn = 2.0);
+
 // Opening, closing, small blobs and holes (see the top of this header). In place, CV_8UC1.
 void clean_up(cv::Mat& mask, const Options& options);
 

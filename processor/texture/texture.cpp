@@ -322,6 +322,20 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
     tex_logs.push_back(std::move(w));
   }
 
+  // Background models for reclaiming shadow-test pixels inside the model (see Options).
+  std::vector<std::optional<silhouettes::BackgroundModel>> backgrounds(static_cast<std::size_t>(nc));
+  silhouettes::Options no_shadow_test;
+  no_shadow_test.shadows = false;
+  if (o.model_reclaims_shadow && o.masks == "silhouettes") {
+    for (int c = 0; c < nc; ++c) {
+      const auto& g = cameras[c].color_gains();
+      const std::array<double, 3> gain{g[0], g[1], g[2]};
+      auto bg = silhouettes::fit_session_background(session, ids[c], &gain, no_shadow_test.min_sigma_dn);
+      if (bg.ok()) backgrounds[c] = std::move(*bg);
+    }
+  }
+  std::vector<cv::Mat> depths(static_cast<std::size_t>(nc));
+
   Summary summary;
   summary.vertices = package.vertices;
   summary.cameras = nc;
@@ -348,6 +362,7 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
       FVV_ASSIGN_OR_RETURN(cv::Mat depth, renderer.render_depth(gpu, camera_set, c));
       visibility(cameras[c], depth, mesh.vertices, normals, o.displacement_px, o.depth_tolerance_m,
                  &visible[c]);
+      depths[c] = depth.clone();
     }
     for (int v = 0; v < package.vertices; ++v) {
       for (int c = 0; c < nc; ++c) {
@@ -385,7 +400,16 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
       cv::Mat rgb = as_mat(rgb_image).clone();
       silhouettes::apply_gain_tables(gains[c], rgb);
       FVV_ASSIGN_OR_RETURN(BitMask mask, masks[c]->read_mask(*mi));
-      cv::Mat tex = prepare_texture(rgb, mask.to_mat(), o.erode_px, o.grow_px);
+      cv::Mat cut = mask.to_mat();
+      if (backgrounds[c] && !depths[c].empty() && backgrounds[c]->width() == rgb.cols &&
+          backgrounds[c]->height() == rgb.rows) {
+        cv::Mat model_mask = depths[c] > 0, changed = backgrounds[c]->classify(rgb, no_shadow_test);
+        // Grown by the pixel prepare_texture erodes: a sole is a 2-3 pixel strip at the model's
+        // edge (docs/rendering.md: eroded 26.8 dB, as is 27.7, grown 28.0 on the built-in walk).
+        cv::dilate(model_mask, model_mask, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+        cut |= model_mask & changed;
+      }
+      cv::Mat tex = prepare_texture(rgb, cut, o.erode_px, o.grow_px);
       FVV_ASSIGN_OR_RETURN(Image out_image, image_from_mat(tex, PixelFormat::kRgb8));
       FrameRecordMeta tm = takes[c]->meta(*ti);
       FVV_TRY(tex_logs[c]->append(tm, out_image));

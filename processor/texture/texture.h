@@ -41,6 +41,11 @@ struct Options {
   double depth_tolerance_m = 0.03;
   std::string leave_out;          // a camera that gets no weight (for fvv eval render)
   std::string masks = "silhouettes";  // "silhouettes" (SESSION/silhouettes/) or "truth"
+  // With the silhouette stage's masks: pixels that differ from the background but that its
+  // shadow test gave to the studio (a neutral sole in the contact shadow looks like one) are
+  // the actor's where the posed model covers them (its projection grown by a pixel). Needs
+  // SESSION/background/; without it the silhouettes are used as they are.
+  bool model_reclaims_shadow = true;
   std::filesystem::path poses;    // default SESSION/poses.jsonl
   std::filesystem::path shape;    // default SESSION/shape.json
   std::filesystem::path out;      // default SESSION/texture
