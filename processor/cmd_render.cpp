@@ -3,6 +3,7 @@
 // through ffmpeg or as numbered PNGs.
 #include <algorithm>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -144,21 +145,31 @@ int run_render(const RenderArgs& a) {
                samples.size(), size->first, size->second, fps, a.path.c_str());
   ProgressBar bar("render", "frames");
   const auto t0 = std::chrono::steady_clock::now();
-  double render_s = 0;
+  double render_s = 0, render_cpu_s = 0;
+  // CPU time of the whole process (llvmpipe's threads included) spent in the render calls: on a
+  // software renderer it says what a frame costs even when other jobs share the machine.
+  auto cpu_now = [] {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+  };
+  Image image;  // reused: the loop allocates nothing per frame
+  cv::Mat bgr;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const auto& s = samples[i];
     auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target);
     if (!view.ok()) return report_error(view.error());
     const auto r0 = std::chrono::steady_clock::now();
+    const double c0 = cpu_now();
     if (auto st = renderer.set_frame(s.frame); !st.ok()) return report_error(st.error());
-    auto image = renderer.render(*view, settings);
+    const Status rendered = renderer.render_into(*view, settings, &image);
     render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
-    if (!image.ok()) return report_error(image.error());
+    render_cpu_s += cpu_now() - c0;
+    if (!rendered.ok()) return report_error(rendered.error());
     if (video) {
-      if (auto st = video->write(*image); !st.ok()) return report_error(st.error());
+      if (auto st = video->write(image); !st.ok()) return report_error(st.error());
     } else {
-      cv::Mat bgr;
-      cv::cvtColor(as_mat(*image), bgr, cv::COLOR_RGB2BGR);
+      cv::cvtColor(as_mat(image), bgr, cv::COLOR_RGB2BGR);
       const fs::path p = fs::path(a.out) / fmt::format("{:06d}.png", i);
       if (!cv::imwrite(p.string(), bgr)) {
         return report_error(make_error(ErrorCode::kIo, "{}: cannot write", p.string()));
@@ -175,7 +186,8 @@ int run_render(const RenderArgs& a) {
   if (a.json) {
     print_json({{"out", a.out}, {"frames", samples.size()}, {"width", size->first},
                 {"height", size->second}, {"fps", fps}, {"seconds", total},
-                {"render_frames_per_second", samples.size() / std::max(render_s, 1e-9)}});
+                {"render_frames_per_second", samples.size() / std::max(render_s, 1e-9)},
+                {"render_cpu_ms_per_frame", 1e3 * render_cpu_s / std::max<double>(1, samples.size())}});
   }
   return 0;
 }

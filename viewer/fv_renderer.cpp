@@ -23,16 +23,20 @@ namespace {
 
 namespace fs = std::filesystem;
 constexpr int kMaxCameras = 8;
-constexpr GLuint kSourcesBinding = 1;
 
-// The actor: world position, normal and eight camera weights per vertex; the camera blocks of
-// the view (binding 0) and of the source cameras (binding 1).
+// The actor: world position, eight camera weights and eight cameras' texture coordinates per
+// vertex; the camera block of the view (binding 0).
 constexpr std::string_view kActorVertex = R"(
 layout(location = 0) in vec3 position;
 layout(location = 4) in vec4 weights_a;
 layout(location = 5) in vec4 weights_b;
-layout(std140, binding = 1) uniform Sources { FvvCamera src[8]; };
-uniform int source_count;
+// Each source camera's texture coordinates at the vertex, two cameras per vec4, projected on the
+// CPU once per take frame (Camera::project_batch, the lens model included): llvmpipe runs the
+// vertex stage on one thread, and 8 distorted projections per vertex were most of it.
+layout(location = 6) in vec4 source_uv01;
+layout(location = 7) in vec4 source_uv23;
+layout(location = 8) in vec4 source_uv45;
+layout(location = 9) in vec4 source_uv67;
 // Two cameras' texture coordinates per vec4: an interpolated output costs the rasterizer's setup
 // and every fragment a whole vec4 slot (llvmpipe), so 8 vec2 outputs would cost 8 slots, not 4.
 out vec4 uv01;
@@ -41,19 +45,12 @@ out vec4 uv45;
 out vec4 uv67;
 out vec4 wa;
 out vec4 wb;
-vec2 source_uv(int i) {
-  if (i >= source_count) return vec2(0.0);
-  vec4 c = fvv_clip_from_world(src[i], position);
-  return (c.xy / c.w + 1.0) * 0.5;
-}
 void main() {
   gl_Position = fvv_clip_from_world(fvv_camera, position);
-  // Every camera is projected at every vertex, even where its weight is 0: a triangle whose
-  // other vertices weigh that camera interpolates these coordinates too.
-  uv01 = vec4(source_uv(0), source_uv(1));
-  uv23 = vec4(source_uv(2), source_uv(3));
-  uv45 = vec4(source_uv(4), source_uv(5));
-  uv67 = vec4(source_uv(6), source_uv(7));
+  uv01 = source_uv01;
+  uv23 = source_uv23;
+  uv45 = source_uv45;
+  uv67 = source_uv67;
   wa = weights_a;
   wb = weights_b;
 }
@@ -195,12 +192,14 @@ struct Actor {
   std::vector<std::unique_ptr<FrameLogReader>> textures;
   int frame = -1;
   Eigen::Matrix3d place_R = Eigen::Matrix3d::Identity();  // scene_from_package
+  std::vector<Camera> source_cameras;  // the package's cameras in its order, placed
   Eigen::Vector3d place_t = Eigen::Vector3d::Zero();
   Eigen::Vector3d root = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3f> positions;
+  std::vector<Eigen::Vector2f> pixels, uvs;  // uvs: 8 per vertex, vertex-major
   std::vector<Eigen::Vector3f> joints;
   std::vector<std::uint8_t> weight_rows, weight_interleaved;
-  gl::Buffer position_buffer, weight_buffer, index_buffer, joint_buffer, sources;
+  gl::Buffer position_buffer, uv_buffer, weight_buffer, index_buffer, joint_buffer;
   gl::VertexArray actor_vao, joint_vao;
   gl::Texture2DArray texture_array;
 
@@ -265,7 +264,7 @@ Status FreeViewpointRenderer::Impl::load_actor(const fs::path& folder, const Eig
     const Eigen::Matrix3d cam_R = c.rotation() * R.transpose();
     FVV_TRY(c.set_pose(cam_R, c.translation() - cam_R * t));
   }
-  std::vector<Camera> sources;
+  std::vector<Camera>& sources = m.source_cameras;
   for (const auto& id : m.package.cameras) {
     FVV_ASSIGN_OR_RETURN(const Camera* c, m.rig.get(id));
     sources.push_back(*c);
@@ -306,6 +305,11 @@ Status FreeViewpointRenderer::Impl::load_actor(const fs::path& folder, const Eig
                        gl::Buffer::create(std::span<const std::array<std::uint32_t, 3>>(m.triangles)));
   FVV_ASSIGN_OR_RETURN(m.actor_vao, gl::VertexArray::create());
   m.actor_vao.attribute(0, m.position_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
+  FVV_ASSIGN_OR_RETURN(m.uv_buffer, gl::Buffer::create(nv * kMaxCameras * sizeof(Eigen::Vector2f)));
+  for (int k = 0; k < kMaxCameras / 2; ++k) {
+    m.actor_vao.attribute(6 + k, m.uv_buffer, 4, GL_FLOAT, false, kMaxCameras * sizeof(Eigen::Vector2f),
+                          2 * k * sizeof(Eigen::Vector2f));
+  }
   m.actor_vao.attribute(4, m.weight_buffer, 4, GL_UNSIGNED_BYTE, true, kMaxCameras, 0);
   m.actor_vao.attribute(5, m.weight_buffer, 4, GL_UNSIGNED_BYTE, true, kMaxCameras, 4);
   m.actor_vao.element_buffer(m.index_buffer);
@@ -320,12 +324,6 @@ Status FreeViewpointRenderer::Impl::load_actor(const fs::path& folder, const Eig
   FVV_ASSIGN_OR_RETURN(m.joint_buffer, gl::Buffer::create(body::kNumJoints * sizeof(Eigen::Vector3f)));
   FVV_ASSIGN_OR_RETURN(m.joint_vao, gl::VertexArray::create());
   m.joint_vao.attribute(0, m.joint_buffer, 3, GL_FLOAT, false, sizeof(Eigen::Vector3f));
-  // The source cameras' blocks, one std140 array (176 bytes each).
-  std::vector<gl::CameraBlock> blocks(kMaxCameras);
-  for (int i = 0; i < nc; ++i) {
-    FVV_ASSIGN_OR_RETURN(blocks[i], gl::camera_block(sources[i], 0.05, 50.0));
-  }
-  FVV_ASSIGN_OR_RETURN(m.sources, gl::Buffer::create(std::span<const gl::CameraBlock>(blocks)));
   gl::SamplerOptions sampler;
   FVV_ASSIGN_OR_RETURN(m.texture_array, gl::Texture2DArray::create(tw, th, nc, GL_RGBA8, 1, sampler));
   FVV_TRY(pose_actor(m, 0));
@@ -426,6 +424,26 @@ Status FreeViewpointRenderer::Impl::pose_actor(Actor& m, int index) {
   m.model->posed_vertices(transforms, &m.positions);
   m.place(&m.positions);
   FVV_TRY(m.position_buffer.write(0, std::span<const Eigen::Vector3f>(m.positions)));
+  {
+    // Texture coordinates of every vertex in every source camera: the pixel centre convention
+    // of the camera's clip matrix, (u + 0.5) / width. A vertex behind a camera gets (-1, -1); it
+    // has no weight there, and no visible triangle interpolates towards it.
+    const std::size_t n = m.positions.size();
+    m.uvs.assign(n * kMaxCameras, Eigen::Vector2f(-1, -1));
+    m.pixels.resize(n);
+    for (std::size_t c = 0; c < m.source_cameras.size(); ++c) {
+      const Camera& cam = m.source_cameras[c];
+      cam.project_batch(m.positions, m.pixels);
+      const float sx = 1.0f / static_cast<float>(cam.width()), sy = 1.0f / static_cast<float>(cam.height());
+      for (std::size_t v = 0; v < n; ++v) {
+        const Eigen::Vector2f& p = m.pixels[v];
+        if (std::isfinite(p.x()) && std::isfinite(p.y())) {
+          m.uvs[v * kMaxCameras + c] = {(p.x() + 0.5f) * sx, (p.y() + 0.5f) * sy};
+        }
+      }
+    }
+    FVV_TRY(m.uv_buffer.write(0, std::span<const Eigen::Vector2f>(m.uvs)));
+  }
   body::SegmentTransforms shadow_transforms;
   m.shadow_model->segment_transforms(f.params, &shadow_transforms);
   m.shadow_model->posed_vertices(shadow_transforms, &m.shadow_positions);
@@ -468,6 +486,13 @@ Status FreeViewpointRenderer::Impl::pose_actor(Actor& m, int index) {
 }
 
 Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSettings& settings) {
+  Image image;
+  FVV_TRY(render_into(view, settings, &image));
+  return image;
+}
+
+Status FreeViewpointRenderer::render_into(const Camera& view, const RenderSettings& settings,
+                                          Image* out) {
   Impl& m = *impl_;
   FVV_TRY(m.context->make_current());
   if (!m.view) {
@@ -547,10 +572,8 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
     m.actor.use();
     for (const auto& a : m.actors) {
       const int nc = static_cast<int>(a->package.cameras.size());
-      m.actor.set(m.actor.uniform_location("source_count"), nc);
       m.actor.set(m.actor.uniform_location("overlay_camera"),
                   settings.weight_overlay_camera < nc ? settings.weight_overlay_camera : -1);
-      a->sources.bind_base(GL_UNIFORM_BUFFER, kSourcesBinding);
       a->texture_array.bind(0);
       a->actor_vao.bind();
       glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(3 * a->triangles.size()), GL_UNSIGNED_INT, nullptr);
@@ -568,9 +591,9 @@ Result<Image> FreeViewpointRenderer::render(const Camera& view, const RenderSett
   FVV_TRY(gl::check_gl_error("free-viewpoint render"));
   if (m.resolved) {
     FVV_TRY(m.target->resolve_to(*m.resolved));
-    return m.resolved->read_rgb8();
+    return m.resolved->read_rgb8_into(out);
   }
-  return m.target->read_rgb8();
+  return m.target->read_rgb8_into(out);
 }
 
 namespace {

@@ -97,6 +97,8 @@ class FreeViewpointRenderer {
   // Renders the current frame through `view` (any fvv::Camera; its distortion is applied per
   // vertex) at the view's size. rgb8, top row first.
   Result<Image> render(const Camera& view, const RenderSettings& settings);
+  // The same into `out`, reusing its buffer when it has the view's size (for render loops).
+  Status render_into(const Camera& view, const RenderSettings& settings, Image* out);
   // Releases the renderer's GL context from this thread (render() makes it current again), so
   // that a window's context can be made current in between (one current context per thread).
   void release_context();

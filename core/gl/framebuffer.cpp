@@ -242,6 +242,12 @@ Status Framebuffer::read_pixels(int attachment, const PixelBox& box, GLenum form
 }
 
 Result<Image> Framebuffer::read_rgb8(int attachment) const {
+  Image image;
+  FVV_TRY(read_rgb8_into(&image, attachment));
+  return image;
+}
+
+Status Framebuffer::read_rgb8_into(Image* out, int attachment) const {
   FVV_TRY(check_attachment(attachment, "read_rgb8"));
   if (color_format(attachment) != ColorFormat::kRgba8) {
     return make_error(ErrorCode::kInvalidArgument,
@@ -253,11 +259,14 @@ Result<Image> Framebuffer::read_rgb8(int attachment) const {
   rgba.resize(static_cast<std::size_t>(width_) * static_cast<std::size_t>(height_) * 4);
   FVV_TRY(read_pixels(attachment, {0, 0, width_, height_}, GL_RGBA, GL_UNSIGNED_BYTE,
                       std::as_writable_bytes(std::span(rgba))));
-  FVV_ASSIGN_OR_RETURN(Image image, Image::create(width_, height_, PixelFormat::kRgb8));
+  if (out->width != width_ || out->height != height_ || out->format != PixelFormat::kRgb8 ||
+      out->stride != 3 * width_ || out->data.size() != static_cast<std::size_t>(3 * width_) * height_) {
+    FVV_ASSIGN_OR_RETURN(*out, Image::create(width_, height_, PixelFormat::kRgb8));
+  }
   const cv::Mat src(height_, width_, CV_8UC4, rgba.data());
-  cv::Mat dst = as_mat(image);
+  cv::Mat dst = as_mat(*out);
   cv::cvtColor(src, dst, cv::COLOR_RGBA2RGB);
-  return image;
+  return {};
 }
 
 Result<Image> Framebuffer::read_mono8(int attachment) const {

@@ -90,6 +90,10 @@ class Framebuffer {
   //                      (kInvalidArgument unless depth is kDepth24Stencil8).
   // read_mask/read_stencil_mask reuse `out`'s storage when it already has the right size.
   Result<Image> read_rgb8(int attachment = 0) const;
+  // The same into `out`, whose buffer is reused when it already is an rgb8 image of this size
+  // (a render loop then allocates nothing per frame: a fresh 1280x720 image cost a 2.7 MB memset
+  // and its page faults every frame).
+  Status read_rgb8_into(Image* out, int attachment = 0) const;
   Result<Image> read_mono8(int attachment = 0) const;
   Result<cv::Mat> read_mat(int attachment = 0) const;
   Status read_mask(int attachment, BitMask* out) const;
