@@ -59,6 +59,28 @@ def test_controls(fvv, session, tmp):
           "the same script gives the same pictures")
 
 
+# Catches: a silhouette overlay that is misregistered (rows flipped, another camera's mask, the
+# wrong frame: thousands of XOR pixels where the true poses leave only the outline) or that does
+# nothing, and a free view that pretends to have one.
+def test_silhouette_overlay(fvv, session, tmp):
+    r = run(fvv, "silhouettes", session, "--no-contact-sheet")
+    if not check(r.returncode == 0, f"silhouettes: {r.stderr[-500:]}"):
+        return
+    plain, over = os.path.join(tmp, "cam2.png"), os.path.join(tmp, "cam2_o.png")
+    script = os.path.join(tmp, "overlay.script")
+    with open(script, "w") as f:
+        f.write(f"key space\nkey o\nwait 1\nkey 3\nkey o\nscreenshot {plain}\nkey o\nscreenshot {over}\nquit\n")
+    r = run("xvfb-run", "-a", "-s", "-screen 0 1024x768x24", fvv, "view", session, "--script", script,
+            "--size", "400x300")
+    if not check(r.returncode == 0, f"fvv view with the overlay: {r.stderr[-800:]}"):
+        return
+    check("look through a camera" in r.stderr, f"the free view says where the overlay is: {r.stderr[-400:]}")
+    xor = [int(line.split()[1]) for line in r.stderr.splitlines() if line.strip().startswith("XOR ")]
+    check(len(xor) == 1 and 0 < xor[0] < 800,
+          f"cam2's silhouette against the true poses' model differs on the outline only: {xor}")
+    check(os.path.exists(over) and digest(over) != digest(plain), "the overlay changes the picture")
+
+
 # Catches: a crash or a vague message with no display and with a malformed script.
 def test_bad_input(fvv, session, tmp):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
@@ -91,6 +113,7 @@ def main():
                 "--masks", "truth")
         if check(r.returncode == 0, f"texture: {r.stderr[-500:]}"):
             test_controls(a.fvv, session, tmp)
+            test_silhouette_overlay(a.fvv, session, tmp)
             test_bad_input(a.fvv, session, tmp)
     return finish("view")
 

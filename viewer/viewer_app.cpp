@@ -5,7 +5,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
+#include <memory>
 #include <optional>
 #include <sstream>
 #include <vector>
@@ -13,6 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/frame_log.h"
 #include "core/image.h"
 #include "viewer/fv_renderer.h"
 
@@ -81,6 +84,7 @@ struct ViewState {
   int weight_overlay = -1;
   bool skeleton = false;
   bool floor = true;
+  bool silhouettes = false;    // in a camera's view: the model against that camera's silhouette
   bool quit = false;
   bool screenshot = false;
 
@@ -104,6 +108,9 @@ struct ViewState {
 
 struct App {
   FreeViewpointRenderer* renderer = nullptr;
+  std::filesystem::path session;  // the package's session folder (its silhouettes/)
+  std::vector<std::unique_ptr<FrameLogReader>> silhouette_logs;  // per rig camera, opened on use
+  std::string overlay_note;       // what the silhouette overlay shows, for the readout
   ViewState s;
   int frames = 0;
   double fps = 15;
@@ -123,6 +130,7 @@ struct App {
       s.weight_overlay = s.weight_overlay + 1 >= n ? -1 : s.weight_overlay + 1;
     }
     else if (k == "k") s.skeleton = !s.skeleton;
+    else if (k == "o") s.silhouettes = !s.silhouettes;
     else if (k == "g") s.floor = !s.floor;
     else if (k == "s") s.screenshot = true;
     else if (k == "q" || k == "escape") s.quit = true;
@@ -159,6 +167,63 @@ std::string key_name(int key) {
   return "";
 }
 
+// The silhouette overlay of a camera view: pixels the model covers and the camera's silhouette
+// does not are tinted red, silhouette pixels the model misses blue — the XOR the tracker
+// minimizes, counted in the readout.
+Status overlay_silhouette(App& a, const Camera& camera, int camera_index, const RenderSettings& rs,
+                          Image* image) {
+  namespace fs = std::filesystem;
+  a.overlay_note.clear();
+  if (a.silhouette_logs.size() != a.renderer->cameras().cameras.size()) {
+    a.silhouette_logs.resize(a.renderer->cameras().cameras.size());
+  }
+  auto& log = a.silhouette_logs[static_cast<std::size_t>(camera_index)];
+  if (!log) {
+    const fs::path path = a.session / "silhouettes" / (camera.id() + ".frames");
+    auto r = FrameLogReader::open(path);
+    if (!r.ok()) {
+      a.overlay_note = "no silhouettes (" + path.string() + ")";
+      return {};
+    }
+    log = std::move(*r);
+  }
+  const auto& frame = a.renderer->package().frames[static_cast<std::size_t>(a.renderer->frame())];
+  const auto i = log->find_by_trigger(frame.trigger);
+  if (!i) {
+    a.overlay_note = "no silhouette for this frame";
+    return {};
+  }
+  FVV_ASSIGN_OR_RETURN(BitMask mask, log->read_mask(*i));
+  if (mask.width() != image->width || mask.height() != image->height) {
+    a.overlay_note = "silhouettes of another size";
+    return {};
+  }
+  // The model's coverage: the same view with nothing but the actor, on a colour no texture has.
+  RenderSettings only = rs;
+  only.floor = false;
+  only.skeleton = false;
+  only.weight_overlay_camera = -1;
+  only.background = {1.0f, 0.0f, 1.0f};
+  FVV_ASSIGN_OR_RETURN(Image actor, a.renderer->render(camera, only));
+  std::size_t extra = 0, missed = 0;
+  for (int y = 0; y < image->height; ++y) {
+    const std::uint8_t* m = actor.data.data() + static_cast<std::size_t>(y) * actor.stride;
+    std::uint8_t* p = image->data.data() + static_cast<std::size_t>(y) * image->stride;
+    for (int x = 0; x < image->width; ++x, m += 3, p += 3) {
+      const bool model = !(m[0] == 255 && m[1] == 0 && m[2] == 255);
+      const bool sil = mask.get(x, y);
+      if (model == sil) continue;
+      const std::uint8_t tint[3] = {static_cast<std::uint8_t>(model ? 255 : 40), 40,
+                                    static_cast<std::uint8_t>(model ? 40 : 255)};
+      for (int c = 0; c < 3; ++c) p[c] = static_cast<std::uint8_t>((p[c] + 2 * tint[c]) / 3);
+      ++(model ? extra : missed);
+    }
+  }
+  a.overlay_note = fmt::format("XOR {} px (model only {}, silhouette only {})", extra + missed,
+                               extra, missed);
+  return {};
+}
+
 Result<Image> draw(App& a, int w, int h) {
   FVV_TRY(a.renderer->set_frame(std::clamp(static_cast<int>(std::lround(a.s.frame)), 0, a.frames - 1)));
   RenderSettings rs;
@@ -166,10 +231,14 @@ Result<Image> draw(App& a, int w, int h) {
   rs.skeleton = a.s.skeleton;
   rs.weight_overlay_camera = a.s.weight_overlay;
   rs.samples = 1;
+  a.overlay_note.clear();
   if (a.s.camera >= 0) {
     const Camera& c = a.renderer->cameras().cameras[static_cast<std::size_t>(a.s.camera)];
-    return a.renderer->render(c, rs);
+    FVV_ASSIGN_OR_RETURN(Image image, a.renderer->render(c, rs));
+    if (a.s.silhouettes) FVV_TRY(overlay_silhouette(a, c, a.s.camera, rs, &image));
+    return image;
   }
+  if (a.s.silhouettes) a.overlay_note = "silhouettes: look through a camera (1-8)";
   FVV_ASSIGN_OR_RETURN(Camera view, look_at("view", w, h, a.s.fov, a.s.eye(), a.s.target));
   return a.renderer->render(view, rs);
 }
@@ -200,6 +269,7 @@ Status run_viewer(const ViewerOptions& o) {
   if (!window) return make_error(ErrorCode::kUnsupported, "cannot create a window on this display");
   App a;
   a.renderer = renderer.get();
+  a.session = o.package.parent_path();
   a.frames = renderer->frame_count();
   a.fps = renderer->package().fps;
   a.s.speed = o.speed;
@@ -230,7 +300,8 @@ Status run_viewer(const ViewerOptions& o) {
     std::fprintf(stderr,
                  "fvv view: %s, %d frames at %.0f fps\n  left drag orbit, right drag pan, wheel zoom; "
                  "space play/pause, left/right step, up/down speed, 1-8 camera views, 0 free view, "
-                 "f freeze-and-rotate, w weights, k skeleton, g floor, s screenshot, q quit\n",
+                 "f freeze-and-rotate, w weights, k skeleton, o silhouettes (camera views), g floor, "
+                 "s screenshot, q quit\n",
                  renderer->package().session.c_str(), a.frames, a.fps);
   }
 
@@ -239,6 +310,7 @@ Status run_viewer(const ViewerOptions& o) {
   auto last = std::chrono::steady_clock::now();
   double fps_smooth = 0;
   int shots = 0;
+  std::string last_note;
   while (!a.s.quit && !glfwWindowShouldClose(window)) {
     std::string screenshot_path;
     if (!script.empty()) {
@@ -306,6 +378,15 @@ Status run_viewer(const ViewerOptions& o) {
         fps_smooth);
     cv::putText(shown, text, {10, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.55, {0, 0, 0}, 3, cv::LINE_AA);
     cv::putText(shown, text, {10, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.55, {255, 255, 255}, 1, cv::LINE_AA);
+    if (!a.overlay_note.empty()) {
+      cv::putText(shown, a.overlay_note, {10, 48}, cv::FONT_HERSHEY_SIMPLEX, 0.55, {0, 0, 0}, 3, cv::LINE_AA);
+      cv::putText(shown, a.overlay_note, {10, 48}, cv::FONT_HERSHEY_SIMPLEX, 0.55, {255, 255, 255}, 1,
+                  cv::LINE_AA);
+    }
+    if (!script.empty() && !a.overlay_note.empty() && a.overlay_note != last_note) {
+      std::fprintf(stderr, "  %s\n", a.overlay_note.c_str());  // for scripts and their tests
+      last_note = a.overlay_note;
+    }
     renderer->release_context();
     glfwMakeContextCurrent(window);
     glViewport(0, 0, w, h);

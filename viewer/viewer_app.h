@@ -8,10 +8,12 @@
 //   space: play/pause   left/right: step one frame   up/down: speed x2 / /2   home: first frame
 //   1..8: look through camera 1..8   0: back to the free camera   f: freeze-and-rotate
 //   w: weight overlay (cycles cameras)   k: skeleton   g: floor   s: screenshot   q, esc: quit
+//   o: silhouettes — in a camera's view, the model against that camera's silhouette (SESSION/
+//      silhouettes/): model-only pixels red, silhouette-only blue, the XOR count in the readout
 //
 // A script (--script FILE) drives the same controls without a person, for tests and recordings:
 // one command per line, `#` comments:
-//   key NAME            a key press (space, left, right, up, down, home, 0-9, f, w, k, g, s, q)
+//   key NAME            a key press (space, left, right, up, down, home, 0-9, f, w, k, o, g, s, q)
 //   drag DX DY [right]  a mouse drag in pixels (left button, or right = pan)
 //   scroll N            wheel steps (positive zooms in)
 //   wait N              let N frames be drawn
