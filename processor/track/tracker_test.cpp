@@ -112,6 +112,51 @@ TEST(TrackerTest, TracksTheSimulatedTake) {
   EXPECT_TRUE(fs::exists(t->folder / "err.png"));
 }
 
+// Catches: a limb that has left the silhouettes staying there. Every limb-grid and compass step
+// around such a limb is invalid too (its elbow or wrist outside a silhouette), so only the
+// unchanged pose passes: before the reach search (Tracker::track's re-initialization of lost
+// limbs) a lost arm stayed frozen for the rest of the take. Here the tracker is initialized on
+// the initialization frame, its right arm then put straight out to the side, away from the body,
+// and the next frame must bring the wrist back to the truth.
+TEST(TrackerTest, LostArmIsReinitialized) {
+  REQUIRE_TAKE(t);
+  auto rig = read_calibration(t->folder / "calibration.json");
+  ASSERT_TRUE(rig.ok());
+  auto source = SilhouetteSource::open(t->folder, rig->cameras, MaskSource::kTruth);
+  ASSERT_TRUE(source.ok()) << source.error().message;
+  TrackOptions o;
+  o.shape_rounds = 1;
+  auto tracker = Tracker::create(rig->cameras, o);
+  ASSERT_TRUE(tracker.ok());
+  std::vector<BitMask> masks;
+  const int f = t->plan.init_frame;
+  ASSERT_TRUE(source->read(static_cast<std::size_t>(f), &masks).ok());
+  const body::BodyModel generic = body::BodyModel::generic({o.lod});
+  auto init = (*tracker)->initialize(masks, generic.initialization_pose());
+  ASSERT_TRUE(init.ok()) << init.error().message;
+  const body::BodyModel& model = (*tracker)->model();
+  const int arm = body::limb::kRArm, p0 = body::BodyModel::limb_param_offset(arm);
+  body::Pose lost = init->pose;
+  lost[p0] = 0.9 * (model.limb_upper_length(arm) + model.limb_lower_length(arm));  // +x: right
+  lost[p0 + 1] = 0;
+  lost[p0 + 2] = 0;
+  (*tracker)->reset_history(lost);
+  ASSERT_TRUE(source->read(static_cast<std::size_t>(f + 1), &masks).ok());
+  auto next = (*tracker)->track(masks);
+  ASSERT_TRUE(next.ok()) << next.error().message;
+  body::BodyModel actor = body::BodyModel::generic({o.lod});
+  actor.set_shape(t->plan.actor_shape);
+  body::JointPositions truth, before, after;
+  actor.joint_positions(t->plan.poses[static_cast<std::size_t>(f + 1)], &truth);
+  model.joint_positions(lost, &before);
+  model.joint_positions(next->pose, &after);
+  const int w = body::joint::kRWrist;
+  std::printf("right wrist off the truth: %.0f mm put out, %.0f mm after the next frame\n",
+              1000 * (before[w] - truth[w]).norm(), 1000 * (after[w] - truth[w]).norm());
+  EXPECT_GT((before[w] - truth[w]).norm(), 0.3);  // the arm was really lost
+  EXPECT_LT((after[w] - truth[w]).norm(), 0.06);
+}
+
 // Catches: a session without an initialization frame crashing or guessing silently.
 TEST(TrackerTest, MissingInitializationFrameIsAClearError) {
   REQUIRE_TAKE(t);
