@@ -150,34 +150,47 @@ Result<TakePlan> plan(body::BodyModel actor, std::vector<Pose> motion_poses,
     b.t = centre - R * Eigen::Vector3d(0.5 * bw, 0.5 * bh, 0);
     out.boards.push_back(b);
   }
-  // Close views: the board 1.55-2.15 m in front of a camera, off its axis by up to a quarter of the
-  // field of view, tilted up to 35 degrees about each in-plane axis, so that over its three views it covers the image
-  // out to the corners at several angles.
+  // Close views: the board 1.1-1.9 m in front of a camera, off its axis by up to 0.8 of the half
+  // field of view, tilted up to 46 degrees about each in-plane axis, drawn again (up to 200 times)
+  // until the whole pattern and half its white margin lie inside the image: every view is found,
+  // and over its views the pattern reaches out to the image's corners at many angles (the
+  // principal point, distortion and tangential terms are pinned down by such views).
   for (int i = 0; i < o.close_views; ++i) {
     const Camera& cam = out.rig.cameras[i % out.rig.cameras.size()];
-    const double dist = 1.85 + 0.3 * u(rng);
     const Eigen::Vector3d axis = cam.optical_axis();
     const Eigen::Vector3d right = axis.cross(Eigen::Vector3d::UnitZ()).normalized();
     const Eigen::Vector3d up = right.cross(axis).normalized();
     const double half_w = std::atan(0.5 * cam.width() / cam.intrinsics().fx);
     const double half_h = std::atan(0.5 * cam.height() / cam.intrinsics().fy);
-    const Eigen::Vector3d centre = cam.center() + dist * axis +
-                                   dist * std::tan(0.35 * half_w * u(rng)) * right +
-                                   dist * std::tan(0.35 * half_h * u(rng)) * up;
-    Eigen::Vector3d n = (cam.center() - centre).normalized();
-    Eigen::Vector3d x = Eigen::Vector3d::UnitZ().cross(n).normalized();
-    Eigen::Vector3d y = n.cross(x);
-    const Eigen::Matrix3d tilt =
-        Eigen::AngleAxisd(0.6 * u(rng), x).toRotationMatrix() *
-        Eigen::AngleAxisd(0.6 * u(rng), y).toRotationMatrix() *
-        Eigen::AngleAxisd(0.5 * u(rng), n).toRotationMatrix();
-    Eigen::Matrix3d R;
-    R << x, -y, n;  // as the views in the middle of the volume
-    R = tilt * R;
     BoardPose b;
-    b.R = R;
     b.square_m = o.board_square_m;
-    b.t = centre - R * Eigen::Vector3d(0.5 * bw, 0.5 * bh, 0);
+    for (int attempt = 0; attempt < 200; ++attempt) {
+      const double dist = 1.5 + 0.4 * u(rng);
+      const Eigen::Vector3d centre = cam.center() + dist * axis +
+                                     dist * std::tan(0.8 * half_w * u(rng)) * right +
+                                     dist * std::tan(0.8 * half_h * u(rng)) * up;
+      const Eigen::Vector3d n = (cam.center() - centre).normalized();
+      const Eigen::Vector3d x = Eigen::Vector3d::UnitZ().cross(n).normalized();
+      const Eigen::Vector3d y = n.cross(x);
+      const Eigen::Matrix3d tilt = Eigen::AngleAxisd(0.8 * u(rng), x).toRotationMatrix() *
+                                   Eigen::AngleAxisd(0.8 * u(rng), y).toRotationMatrix() *
+                                   Eigen::AngleAxisd(0.5 * u(rng), n).toRotationMatrix();
+      Eigen::Matrix3d R;
+      R << x, -y, n;  // as the views in the middle of the volume
+      b.R = tilt * R;
+      b.t = centre - b.R * Eigen::Vector3d(0.5 * bw, 0.5 * bh, 0);
+      // The pattern's outer squares and half the one-square margin, 2 px inside the image.
+      bool inside = true;
+      const double m = 1.5 * o.board_square_m;
+      for (const double bx : {-m, bw + m}) {
+        for (const double by : {-m, bh + m}) {
+          const auto px = cam.project(b.R * Eigen::Vector3d(bx, by, 0) + b.t);
+          inside = inside && px && px->x() > 2 && px->y() > 2 && px->x() < cam.width() - 3 &&
+                   px->y() < cam.height() - 3;
+        }
+      }
+      if (inside) break;
+    }
     out.boards.push_back(b);
   }
   // The large board flat on the floor, centred on the origin, columns along +X.

@@ -35,7 +35,7 @@ struct TakeOptions {
   // to each camera in turn, strongly tilted and off-centre so that they fill its image
   // (intrinsics: focal length, principal point and distortion are only pinned down by such views).
   int board_views = 24;
-  int close_views = 72;
+  int close_views = 144;
   int board_cols = 8, board_rows = 6;  // squares; inner corners (cols-1) x (rows-1)
   double board_square_m = 0.13;        // the hand-held board
   double floor_square_m = 0.25;        // the same pattern, printed large, laid on the floor

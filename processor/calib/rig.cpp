@@ -12,6 +12,7 @@
 
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/frame_log.h"
 #include "core/image.h"
@@ -53,6 +54,11 @@ struct Observation {
   Rigid cam_from_board;  // from the camera's own calibration
   bool used = true;
   double rms_px = 0;
+  // Per corner: left out as an outlier (step 5: of the adjustment, or for a held-out corner of
+  // the triangulation check), and its reprojection error after the last adjustment.
+  std::vector<char> corner_rejected;
+  std::vector<double> residual_px;
+  int corners_used = 0;  // in the adjustment (held-out and rejected corners excluded)
 };
 
 // Relabels the corners of a cols x rows board so that corner (i, j) becomes (cols-1-i, j)
@@ -129,6 +135,19 @@ struct WorldCornerResidual {
   }
 };
 
+// A zero-mean Gaussian prior on the tangential terms p1, p2 (dist[2], dist[3]): residuals
+// w p with w = (corner sd, px) / (prior sd), so that it weighs against the corners' squared pixel
+// residuals as the MAP estimate does.
+struct TangentialPrior {
+  double w;
+  template <typename T>
+  bool operator()(const T* dist, T* r) const {
+    r[0] = T(w) * dist[2];
+    r[1] = T(w) * dist[3];
+    return true;
+  }
+};
+
 bool held_out(const RigCalibrationOptions& o, int i, int j) {
   return o.hold_out_every > 0 && (i + 2 * j) % o.hold_out_every == 0;
 }
@@ -136,6 +155,65 @@ bool held_out(const RigCalibrationOptions& o, int i, int j) {
 double srgb_to_linear(double v8) {
   const double s = v8 / 255.0;
   return s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
+}
+
+// Refines the detector's corners for the rig (docs/calibration.md, "Corner refinement"):
+// cornerSubPix on the mean linear-light intensity of R, G and B (the sRGB curve makes an edge's
+// profile lopsided, which moves the gradient-orthogonality fixed point), each corner in its own
+// window, as large as it can be without reaching the grid lines through its neighbours (the
+// window is axis-aligned and the grid is not: the distance that counts is along the square's
+// diagonal), on a copy of the image blurred by up to 1 px where the window allows it (on sharp
+// renders and sensors cornerSubPix snaps towards pixel centres; blur makes the edge profile smooth
+// across pixels and moves no symmetric corner). On the simulator this takes the median corner
+// error from 0.057 to 0.026 px and a foreshortened floor board's from 0.30 to 0.05 px RMS.
+void refine_corners(const cv::Mat& rgb, const ChessboardPattern& pat, std::vector<Eigen::Vector2d>* corners) {
+  static const std::array<float, 256> kLinear = [] {
+    std::array<float, 256> t{};
+    for (int i = 0; i < 256; ++i) t[i] = static_cast<float>(255.0 / 3 * srgb_to_linear(i));
+    return t;
+  }();
+  cv::Mat linear(rgb.size(), CV_32F);
+  for (int y = 0; y < rgb.rows; ++y) {
+    const uint8_t* p = rgb.ptr<uint8_t>(y);
+    float* q = linear.ptr<float>(y);
+    for (int x = 0; x < rgb.cols; ++x) q[x] = kLinear[p[3 * x]] + kLinear[p[3 * x + 1]] + kLinear[p[3 * x + 2]];
+  }
+  // Blur levels (Gaussian sigma, px) and the smallest window reach (px, see below) for each.
+  constexpr std::array<double, 4> kSigma{0, 0.5, 0.7, 1.0};
+  constexpr std::array<double, 4> kMinReach{0, 4, 6, 8};
+  std::array<cv::Mat, 4> blurred;
+  blurred[0] = linear;
+  for (size_t k = 1; k < kSigma.size(); ++k) cv::GaussianBlur(linear, blurred[k], cv::Size(0, 0), kSigma[k]);
+  const auto initial = *corners;
+  const int cols = pat.cols, rows = pat.rows;
+  for (int j = 0; j < rows; ++j) {
+    for (int i = 0; i < cols; ++i) {
+      const Eigen::Vector2d q = initial[j * cols + i];
+      auto at = [&](int ii, int jj) { return initial[jj * cols + ii]; };
+      // Steps to the neighbours along the row and the column (mirrored at the board's edge).
+      const Eigen::Vector2d a = i + 1 < cols ? at(i + 1, j) - q : q - at(i - 1, j);
+      const Eigen::Vector2d a_back = i > 0 ? q - at(i - 1, j) : a;
+      const Eigen::Vector2d b = j + 1 < rows ? at(i, j + 1) - q : q - at(i, j - 1);
+      const Eigen::Vector2d b_back = j > 0 ? q - at(i, j - 1) : b;
+      // reach: the largest half window whose square stays off the four neighbouring grid lines.
+      double reach = 1e9;
+      auto line = [&](const Eigen::Vector2d& offset, const Eigen::Vector2d& direction) {
+        const Eigen::Vector2d n = Eigen::Vector2d(-direction.y(), direction.x()).normalized();
+        reach = std::min(reach, std::abs(n.dot(offset)) / (std::abs(n.x()) + std::abs(n.y())));
+      };
+      line(a, b);
+      line(-a_back, b_back);
+      line(b, a);
+      line(-b_back, a_back);
+      const int half = std::clamp(static_cast<int>(std::floor(0.8 * reach - 1.0)), 2, 20);
+      size_t level = 0;
+      while (level + 1 < kSigma.size() && reach >= kMinReach[level + 1]) ++level;
+      std::vector<cv::Point2f> one{cv::Point2f(static_cast<float>(q.x()), static_cast<float>(q.y()))};
+      cv::cornerSubPix(blurred[level], one, cv::Size(half, half), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 100, 1e-5));
+      (*corners)[j * cols + i] = {one[0].x, one[0].y};
+    }
+  }
 }
 
 }  // namespace
@@ -148,8 +226,13 @@ Status RigCalibrationOptions::check() const {
   if (hold_out_every < 0 || hold_out_every == 1) {
     return make_error(ErrorCode::kInvalidArgument, "hold-out {}: must be 0 (none) or >= 2", hold_out_every);
   }
-  if (!(huber_px > 0) || !(reject_factor >= 1)) {
-    return make_error(ErrorCode::kInvalidArgument, "Huber scale and reject factor must be positive");
+  if (!(tangential_sd >= 0) || !(corner_sd_px > 0)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "tangential prior sd {} and corner sd {} px: must be >= 0 and > 0", tangential_sd,
+                      corner_sd_px);
+  }
+  if (!(huber_px > 0) || !(reject_factor >= 1) || !(reject_corner_factor >= 1) || !(reject_corner_min_px >= 0)) {
+    return make_error(ErrorCode::kInvalidArgument, "Huber scale and reject factors must be positive (factors >= 1)");
   }
   return {};
 }
@@ -195,6 +278,14 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
       }
       // The floor board has larger squares but the same corner count: one detector for both.
       auto corners = find_chessboard(as_mat(*grey), o.board, detect);
+      if (corners) {
+        auto rgb = convert(*img, PixelFormat::kRgb8);
+        if (!rgb.ok()) {
+          status[c] = rgb.error();
+          return;
+        }
+        refine_corners(as_mat(*rgb), o.board, &*corners);
+      }
       std::lock_guard lock(mutex);
       if (corners) {
         found[c][static_cast<int>(f)] = std::move(*corners);
@@ -285,6 +376,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
       ob.frame = frames[k];
       ob.floor = frames[k] == report.floor_frame;
       ob.corners = views[k].image;
+      ob.corner_rejected.assign(ob.corners.size(), 0);
       ob.cam_from_board = {r.views[k].R, r.views[k].t};
       // 3. Printed face towards the camera (the camera on the board's +z side) ...
       const ChessboardPattern& pat = ob.floor ? o.floor_board : o.board;
@@ -403,14 +495,25 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
   std::map<int, std::array<double, 6>> bp;  // world_from_board per held frame
   for (const auto& [f, T] : rig_from_board) bp[f] = to_params(world_from_rig * T);
 
+  // Builds and solves the adjustment over the used observations and corners; returns the solved
+  // problem (its blocks are cp and bp) and sets report.boards_used.
   auto build_and_solve = [&](lm::Summary* summary) {
-    lm::Problem problem;
+    auto owned = std::make_unique<lm::Problem>();
+    lm::Problem& problem = *owned;
     for (auto& c : cp) {
       problem.add_block(c.intr.data(), 4);
       problem.add_block(c.dist.data(), 5);
       problem.add_block(c.pose.data(), 6);
       if (!o.k3) problem.set_constant_entries(c.dist.data(), {4});
-      if (!o.tangential) problem.set_constant_entries(c.dist.data(), {2, 3});
+      if (!o.tangential) {
+        if (o.tangential_sd > 0) {
+          problem.add_term(std::make_unique<lm::AutoDiffTerm<TangentialPrior, 2, 5>>(
+                               TangentialPrior{o.corner_sd_px / o.tangential_sd}),
+                           {c.dist.data()});
+        } else {
+          problem.set_constant_entries(c.dist.data(), {2, 3});
+        }
+      }
     }
     std::set<int> boards;
     for (const auto& ob : obs) {
@@ -425,6 +528,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
         for (int i = 0; i < pat.cols; ++i) {
           const Eigen::Vector2d& uv = ob.corners[j * pat.cols + i];
           const Eigen::Vector3d p(i * pat.square_m, j * pat.square_m, 0);
+          if (ob.corner_rejected[j * pat.cols + i]) continue;
           if (ob.floor) {
             const Eigen::Vector3d xw = world_from_floor.R * p + world_from_floor.t;
             problem.add_term(std::make_unique<lm::AutoDiffTerm<WorldCornerResidual, 2, 4, 5, 6>>(
@@ -442,22 +546,28 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
     lo.max_iterations = 100;
     lo.huber_px = o.huber_px;
     *summary = problem.solve(lo);
-    // Uncertainties of intrinsics and poses.
+    report.boards_used = static_cast<int>(boards.size());
+    return owned;
+  };
+  // Uncertainties of intrinsics and poses from the final adjustment (one decomposition for all).
+  auto uncertainties = [&](const lm::Problem& problem) {
+    std::vector<std::pair<double*, int>> e;
     for (int c = 0; c < n_cam; ++c) {
-      std::vector<std::pair<double*, int>> e;
       for (int k = 0; k < 4; ++k) e.push_back({cp[c].intr.data(), k});
       for (int k = 0; k < 6; ++k) e.push_back({cp[c].pose.data(), k});
-      const Eigen::MatrixXd C = problem.covariance(e);
-      RigCameraReport& cr = report.cameras[c];
-      cr.sd_fx = std::sqrt(std::max(0.0, C(0, 0)));
-      cr.sd_fy = std::sqrt(std::max(0.0, C(1, 1)));
-      cr.sd_cx = std::sqrt(std::max(0.0, C(2, 2)));
-      cr.sd_cy = std::sqrt(std::max(0.0, C(3, 3)));
-      cr.sd_rotation_deg = std::sqrt(std::max(0.0, C(4, 4) + C(5, 5) + C(6, 6))) * 180 / M_PI;
-      // The centre -R^T t: its covariance is R^T C_t R (plus the rotation's share, small).
-      cr.sd_translation_mm = 1e3 * std::sqrt(std::max(0.0, C(7, 7) + C(8, 8) + C(9, 9)));
     }
-    return static_cast<int>(boards.size());
+    const Eigen::MatrixXd C = problem.covariance(e);
+    for (int c = 0; c < n_cam; ++c) {
+      auto v = [&](int k) { return std::max(0.0, C(10 * c + k, 10 * c + k)); };
+      RigCameraReport& cr = report.cameras[c];
+      cr.sd_fx = std::sqrt(v(0));
+      cr.sd_fy = std::sqrt(v(1));
+      cr.sd_cx = std::sqrt(v(2));
+      cr.sd_cy = std::sqrt(v(3));
+      cr.sd_rotation_deg = std::sqrt(v(4) + v(5) + v(6)) * 180 / M_PI;
+      // The centre -R^T t: its covariance is R^T C_t R (plus the rotation's share, small).
+      cr.sd_translation_mm = 1e3 * std::sqrt(v(7) + v(8) + v(9));
+    }
   };
   // Per-observation reprojection (used corners only) through the current parameters.
   auto score = [&]() {
@@ -466,9 +576,10 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
       const ChessboardPattern& pat = ob.floor ? o.floor_board : o.board;
       double sum = 0;
       int n = 0;
+      ob.residual_px.assign(ob.corners.size(), 0.0);
       for (int j = 0; j < pat.rows; ++j) {
         for (int i = 0; i < pat.cols; ++i) {
-          if (!ob.floor && held_out(o, i, j)) continue;
+          const bool hold = !ob.floor && held_out(o, i, j);  // scored, but not in the RMS
           const Eigen::Vector3d p(i * pat.square_m, j * pat.square_m, 0);
           double r[2];
           if (ob.floor) {
@@ -479,15 +590,18 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
             BoardCornerResidual{p, ob.corners[j * pat.cols + i]}(c.intr.data(), c.dist.data(),
                                                                  c.pose.data(), bp[ob.frame].data(), r);
           }
+          ob.residual_px[j * pat.cols + i] = std::hypot(r[0], r[1]);
+          if (hold || ob.corner_rejected[j * pat.cols + i]) continue;
           sum += r[0] * r[0] + r[1] * r[1];
           ++n;
         }
       }
       ob.rms_px = std::sqrt(sum / std::max(n, 1));
+      ob.corners_used = n;
     }
   };
   lm::Summary summary;
-  report.boards_used = build_and_solve(&summary);
+  std::unique_ptr<lm::Problem> solved = build_and_solve(&summary);
   report.iterations = summary.iterations;
   score();
   {
@@ -507,11 +621,46 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
       }
     }
     if (any) {
-      report.boards_used = build_and_solve(&summary);
+      solved = build_and_solve(&summary);
       report.iterations += summary.iterations;
       score();
     }
   }
+  // Single corners far off (a board partly hidden, a corner the detector misplaced) are left out
+  // and the adjustment repeated once: with Huber's loss alone they still pull at the cameras.
+  {
+    std::vector<double> res;
+    for (const auto& ob : obs) {
+      if (!ob.used) continue;
+      const ChessboardPattern& pat = ob.floor ? o.floor_board : o.board;
+      for (size_t k = 0; k < ob.corners.size(); ++k) {
+        const bool hold = !ob.floor && held_out(o, static_cast<int>(k) % pat.cols, static_cast<int>(k) / pat.cols);
+        if (!hold && !ob.corner_rejected[k]) res.push_back(ob.residual_px[k]);
+      }
+    }
+    if (!res.empty()) {
+      std::nth_element(res.begin(), res.begin() + res.size() / 2, res.end());
+      const double limit = std::max(o.reject_corner_factor * res[res.size() / 2], o.reject_corner_min_px);
+      bool any = false;
+      for (auto& ob : obs) {
+        if (!ob.used) continue;
+        const ChessboardPattern& pat = ob.floor ? o.floor_board : o.board;
+        for (size_t k = 0; k < ob.corners.size(); ++k) {
+          if (ob.corner_rejected[k] || ob.residual_px[k] <= limit) continue;
+          ob.corner_rejected[k] = 1;  // a held-out corner: left out of the triangulation (step 6)
+          if (!ob.floor && held_out(o, static_cast<int>(k) % pat.cols, static_cast<int>(k) / pat.cols)) continue;
+          ++report.cameras[ob.camera].corners_rejected;
+          any = true;
+        }
+      }
+      if (any) {
+        solved = build_and_solve(&summary);
+        report.iterations += summary.iterations;
+        score();
+      }
+    }
+  }
+  uncertainties(*solved);
 
   // The cameras.
   double all_sum = 0;
@@ -523,13 +672,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
     for (const auto& ob : obs) {
       if (ob.camera != c || !ob.used) continue;
       ++cr.views_used;
-      const int corners = static_cast<int>(ob.corners.size()) -
-                          (ob.floor ? 0 : [&] {
-                            int h = 0;
-                            for (int j = 0; j < o.board.rows; ++j)
-                              for (int i = 0; i < o.board.cols; ++i) h += held_out(o, i, j);
-                            return h;
-                          }());
+      const int corners = ob.corners_used;
       sum += ob.rms_px * ob.rms_px * corners;
       n += corners;
       mx = std::max(mx, ob.rms_px);
@@ -567,6 +710,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
           Eigen::Vector3d b = Eigen::Vector3d::Zero();
           int n = 0;
           for (const Observation* ob : seen) {
+            if (ob->corner_rejected[j * o.board.cols + i]) continue;
             const auto ray = report.rig.cameras[ob->camera].back_project(ob->corners[j * o.board.cols + i]);
             if (!ray) continue;
             const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - ray->direction * ray->direction.transpose();

@@ -7,7 +7,8 @@
 // frame: +Z up out of its face, X along its rows of corners, origin at its centre, on the floor
 // under the board's thickness); then a white reference column (a matte white cylinder standing at
 // the origin) for colour. Steps:
-//  1. detect the board in every frame of every camera (frames matched by trigger index);
+//  1. detect the board in every frame of every camera (frames matched by trigger index), the
+//     corners refined on linear light in per-corner windows (docs/calibration.md);
 //  2. per camera, Zhang's calibration from its own views (processor/calib/calibrate.h);
 //  3. the corner order of each view made consistent (the 8x6-square pattern looks the same
 //     turned by 180 degrees): printed face towards the camera, rows running up the image for the
@@ -17,7 +18,8 @@
 //     floor board fixing the world frame;
 //  5. a joint bundle adjustment (lm.h, Huber loss) of every camera's intrinsics, distortion and
 //     pose and every held board's pose, the floor board fixed; views that stay far off are
-//     rejected with the reason and the adjustment repeated once;
+//     rejected with the reason and the adjustment repeated once, then single corners far off
+//     (a hidden or misplaced corner) are left out and it is repeated once more;
 //  6. held-out corners (not used in step 5) triangulated from every camera that saw them and
 //     compared with the adjusted board: the triangulation error in millimetres;
 //  7. colour gains from the white column: the mean linear RGB of its lit front in each camera,
@@ -52,10 +54,23 @@ struct RigCalibrationOptions {
   // adjustment exceeds reject_factor x the median observation RMS and reject_min_px.
   double reject_factor = 5.0;
   double reject_min_px = 1.0;
+  // A single corner is left out when its reprojection error after the adjustment exceeds
+  // reject_corner_factor x the median corner error and reject_corner_min_px.
+  double reject_corner_factor = 6.0;
+  double reject_corner_min_px = 0.25;
   bool k3 = false;  // estimate k3 (off: fixed at 0)
-  // Estimate the tangential terms p1, p2 (off: fixed at 0). With a handful of views per camera
-  // they trade off against the principal point and so against the camera's rotation.
+  // The tangential terms p1, p2 trade off against the principal point and so against the
+  // camera's rotation: fixed at 0 on lenses that have them (the simulator's, |p| ~ 2e-4) they
+  // tilt the cameras by up to 0.14 degrees, estimated freely they scatter them as much. By
+  // default they are estimated in the bundle adjustment under a zero-mean prior of standard
+  // deviation tangential_sd (normalized units: 3e-4 is at most ~0.1 px at a 320x240 image's
+  // corner, the decentering of a good machine-vision lens); 0 fixes them at 0. `tangential`
+  // estimates them freely from the single-camera calibration on.
   bool tangential = false;
+  double tangential_sd = 3e-4;
+  // The corners' measurement error (px, per axis) that weighs the prior against them: what the
+  // refinement reaches on the simulator's renders (docs/calibration.md).
+  double corner_sd_px = 0.025;
   Status check() const;
 };
 
@@ -69,6 +84,7 @@ struct RigCameraReport {
   int views_found = 0;  // calibration frames in which the board was found
   int views_used = 0;   // of those, used in the bundle adjustment
   int corners = 0;      // corner observations in the adjustment
+  int corners_rejected = 0;  // single corners left out as outliers (see reject_corner_factor)
   double rms_px = 0;    // reprojection RMS in the adjustment (held-out corners excluded)
   double max_px = 0;
   double zhang_rms_px = 0;  // of the single-camera calibration (step 2)
