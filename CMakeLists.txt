@@ -70,6 +70,12 @@ add_subdirectory(viewer)
 add_subdirectory(processor)
 if(FVV_BUILD_TESTS)
   add_subdirectory(tests)
+  # The executables of the tests labelled `unit`: the sanitizer build (scripts/test.sh) builds only
+  # these. A new unit-test executable goes here too; scripts/test.sh fails when the release and
+  # debug builds list different numbers of unit tests.
+  add_custom_target(unit_tests)
+  add_dependencies(unit_tests core_tests gl_tests sim_tests trigger_tests daemon_tests calib_tests
+                   silhouettes_tests track_tests texture_tests)
 endif()
 if(FVV_BUILD_BENCH)
   add_subdirectory(bench)

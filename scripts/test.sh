@@ -10,5 +10,15 @@ if command -v npm >/dev/null; then
   npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
 fi
 ctest --preset release -j "$jobs"
-bash scripts/build.sh debug
+# Only the unit tests' executables under the sanitizers (the CLI, daemon and benchmarks are not
+# run there); a unit-test executable missing from the unit_tests target would be skipped silently,
+# so the two builds must list the same unit tests.
+bash scripts/build.sh debug unit_tests
+n_release=$(ctest --preset release -L unit -N | grep -c "Test *#")
+n_debug=$(ctest --preset debug -L unit -N | grep -c "Test *#")
+if [[ $n_release != "$n_debug" ]]; then
+  echo "scripts/test.sh: the release build has $n_release unit tests, the debug build $n_debug:" \
+       "add the missing executable to unit_tests in CMakeLists.txt" >&2
+  exit 1
+fi
 ctest --preset debug -j "$jobs" -L unit
