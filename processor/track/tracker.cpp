@@ -635,8 +635,11 @@ Result<FrameFit> Tracker::track(std::span<const BitMask> masks) {
   }
   // A limb whose middle joint or tip lies outside a silhouette is lost: no valid step leads out
   // of there, so search its whole reach, then let root and trunk settle around it.
+  // Arms only: a leg outside a silhouette is mostly the silhouette stage's doing (feet and
+  // shadows are where its masks fail), and a leg re-initialized there folds up into the thigh's
+  // silhouette and never unfolds; a frozen leg comes back when the foot reappears.
   bool moved = false;
-  for (int limb = 0; limb < body::kNumLimbs; ++limb) {
+  for (int limb : {body::limb::kLArm, body::limb::kRArm}) {
     if (!m.valid_limb(fit.pose, limb)) moved = m.reach_search(&fit.pose, limb) || moved;
   }
   if (moved) fit.energy = m.refine_root_trunk(&fit.pose, m.ranges(1.0));

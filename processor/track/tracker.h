@@ -9,7 +9,8 @@
 //   4. hands and feet (1-D search),
 // with search ranges adapted to the last two frames' motion. A frame whose energy jumps above
 // `lost_factor` times the recent median is "lost": the hierarchy is re-run from the previous
-// pose with ranges widened and a root grid search, and the better result kept.
+// pose with ranges widened and a root grid search, and the better result kept. An arm whose elbow
+// or wrist is still outside a silhouette is re-initialized by a grid over its whole reach.
 //
 // Parallelism: two evaluation threads, each with its own copy of the model and energies; the
 // candidates of every search step are split between them and reduced in candidate order, so
