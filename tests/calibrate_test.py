@@ -37,14 +37,15 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from testlib import check, finish  # noqa: E402
 
 OPENCV_B = {"fx": 536.07343, "fy": 536.01635, "cx": 342.37038, "cy": 235.53685, "rms": 0.408695}
-# The default simulated take (24 held-board views at 320x240) constrains focal lengths and
-# principal points only loosely (docs/calibration.md): these bounds are what it reaches with
-# margin, far below what a wrong corner order, floor convention or chaining produces (metres,
-# tens of degrees).
-SIM_MAX_CENTER_MM = 30.0
-SIM_MAX_ROTATION_DEG = 1.0
-SIM_MAX_HELD_OUT_MM = 10.0  # worst corner (measured 3.96 mm; RMS 1.91 mm)
-SIM_MAX_HELD_OUT_RMS_MM = 4.0
+# The issue's target on the default simulated take is 5 mm and 0.1 degree (docs/calibration.md:
+# worst 1.4-1.8 mm and 0.037-0.099 degree over seeds 1-5). The rotation bound has a little margin
+# over the target (seed 1's cam7 reaches 0.099); both catch a regression to the first take's
+# 18 mm / 0.36 degrees, the tangential terms fixed at 0 (0.13-0.14 degrees), and a wrong corner
+# order, floor convention or chaining (metres, tens of degrees).
+SIM_MAX_CENTER_MM = 5.0
+SIM_MAX_ROTATION_DEG = 0.12
+SIM_MAX_HELD_OUT_MM = 6.0  # worst corner (measured 3.6 mm; RMS 0.62-0.80 mm over seeds 1-5)
+SIM_MAX_HELD_OUT_RMS_MM = 1.5
 
 
 def run(fvv, args, expect_ok=True):

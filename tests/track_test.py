@@ -53,7 +53,8 @@ def main():
     tmp = tempfile.mkdtemp(prefix="fvv_track_test_")
     try:
         session = os.path.join(tmp, "walk")
-        r = run([a.fvv, "sim", "render", "--motion", clip, "--out", session, "--frames", "10"])
+        r = run([a.fvv, "sim", "render", "--motion", clip, "--out", session, "--frames", "10",
+                  "--close-views", "0"])
         if r.returncode != 0:
             if "EGL" in r.stderr or "display" in r.stderr:
                 print("skip: no headless GL to render the session: " + r.stderr.strip())
