@@ -6,7 +6,9 @@ poses and shape (the full ~21,000-triangle model), then times `fvv render --path
 640x480 and 1280x720, with and without 4x multisampling and the floor. Reported: frames per
 second of the render loop as `fvv render` measures it (pose update, weight and 8 texture uploads
 when the take frame changes, drawing, readback; not the PNG/MP4 encoding), and a frozen-time
-variant (freeze-and-rotate path: no uploads while time stands still).
+variant (freeze-and-rotate path: no uploads while time stands still). The CPU time per frame of
+the same loop (all of the process's threads, llvmpipe's included) says what a frame costs even
+on a machine shared with other jobs, where the frame rate does not.
 
   python3 bench/render_table.py --fvv build/release/processor/fvv
 """
@@ -36,8 +38,8 @@ def main():
                        capture_output=True)
         pkg = json.load(open(os.path.join(s, "texture", "package.json")))
         print(f"model: {pkg['model']['vertices']} vertices, {len(pkg['cameras'])} camera textures")
-        print("| size | MSAA | floor + shadow | path | frames | render frames/s |")
-        print("|---|---|---|---|---|---|")
+        print("| size | MSAA | floor + shadow | path | frames | render frames/s | CPU ms per frame (all threads) |")
+        print("|---|---|---|---|---|---|---|")
         for size in ("640x480", "1280x720"):
             for samples in (1, 4):
                 for floor in (True, False):
@@ -53,7 +55,7 @@ def main():
                         r = subprocess.run(args, check=True, capture_output=True, text=True)
                         d = json.loads(r.stdout)
                         print(f"| {size} | {samples}x | {'yes' if floor else 'no'} | {path} | {d['frames']} | "
-                              f"{d['render_frames_per_second']:.1f} |", flush=True)
+                              f"{d['render_frames_per_second']:.1f} | {d['render_cpu_ms_per_frame']:.1f} |", flush=True)
     return 0
 
 
