@@ -11,6 +11,8 @@
 // TinyGLTF is built as a library by Debian (libtinygltf.so); no implementation macros here.
 #include <tiny_gltf.h>
 
+#include "core/srgb.h"
+
 namespace fvv::body {
 namespace {
 
@@ -322,10 +324,7 @@ cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int 
       cv::Scalar bgr;
       if (vertex_colors.size() == mesh.vertices.size()) {
         // Linear light in, sRGB out (the display's encoding).
-        auto encode = [](float v) {
-          v = std::clamp(v, 0.0f, 1.0f);
-          return 255.0f * (v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1 / 2.4f) - 0.055f);
-        };
+        auto encode = [](float v) { return 255.0 * srgb_encode(std::clamp(v, 0.0f, 1.0f)); };
         std::array<float, 3> c{0, 0, 0};
         for (int k = 0; k < 3; ++k) {
           for (int ch = 0; ch < 3; ++ch) c[ch] += vertex_colors[t[k]][ch] / 3.0f;

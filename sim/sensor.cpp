@@ -5,6 +5,8 @@
 #include <cmath>
 #include <random>
 
+#include "core/srgb.h"
+
 namespace fvv::sim {
 
 SensorResponse SensorResponse::from_seed(uint64_t seed, int camera_index) {
@@ -28,9 +30,7 @@ const std::array<float, 4097>& srgb_table() {
   static const std::array<float, 4097> table = [] {
     std::array<float, 4097> t{};
     for (int i = 0; i <= 4096; ++i) {
-      const double x = i / 4096.0;
-      const double s = x <= 0.0031308 ? 12.92 * x : 1.055 * std::pow(x, 1 / 2.4) - 0.055;
-      t[i] = static_cast<float>(255.0 * s);
+      t[i] = static_cast<float>(255.0 * srgb_encode(i / 4096.0));
     }
     return t;
   }();

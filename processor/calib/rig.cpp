@@ -16,6 +16,7 @@
 
 #include "core/frame_log.h"
 #include "core/image.h"
+#include "core/srgb.h"
 #include "processor/calib/calibrate.h"
 #include "processor/calib/lm.h"
 
@@ -152,11 +153,6 @@ bool held_out(const RigCalibrationOptions& o, int i, int j) {
   return o.hold_out_every > 0 && (i + 2 * j) % o.hold_out_every == 0;
 }
 
-double srgb_to_linear(double v8) {
-  const double s = v8 / 255.0;
-  return s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
-}
-
 // Refines the detector's corners for the rig (docs/calibration.md, "Corner refinement"):
 // cornerSubPix on the mean linear-light intensity of R, G and B (the sRGB curve makes an edge's
 // profile lopsided, which moves the gradient-orthogonality fixed point), each corner in its own
@@ -169,7 +165,7 @@ double srgb_to_linear(double v8) {
 void refine_corners(const cv::Mat& rgb, const ChessboardPattern& pat, std::vector<Eigen::Vector2d>* corners) {
   static const std::array<float, 256> kLinear = [] {
     std::array<float, 256> t{};
-    for (int i = 0; i < 256; ++i) t[i] = static_cast<float>(255.0 / 3 * srgb_to_linear(i));
+    for (int i = 0; i < 256; ++i) t[i] = static_cast<float>(255.0 / 3 * srgb_decode(i / 255.0));
     return t;
   }();
   cv::Mat linear(rgb.size(), CV_32F);
@@ -768,7 +764,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
             for (int du = -1; du <= 1; ++du) {
               const uint8_t* p = rgb.row(v + dv) + 3 * (u + du);
               clipped |= std::max({p[0], p[1], p[2]}) >= 250 || std::min({p[0], p[1], p[2]}) <= 5;
-              sum += Eigen::Vector3d(srgb_to_linear(p[0]), srgb_to_linear(p[1]), srgb_to_linear(p[2]));
+              sum += Eigen::Vector3d(srgb_decode(p[0] / 255.0), srgb_decode(p[1] / 255.0), srgb_decode(p[2] / 255.0));
             }
           }
           if (clipped) continue;

@@ -14,16 +14,10 @@
 #include "core/calibration_io.h"
 #include "core/frame_log.h"
 #include "core/image.h"
+#include "core/srgb.h"
 
 namespace fvv::silhouettes {
 namespace {
-
-double srgb_decode(double v) {
-  return v <= 0.04045 ? v / 12.92 : std::pow((v + 0.055) / 1.055, 2.4);
-}
-double srgb_encode(double v) {
-  return v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
-}
 
 // A frame of any 8-bit log format as CV_8UC3 (R, G, B): mono is replicated, Bayer demosaiced.
 Result<cv::Mat> to_rgb(const Image& image) {
@@ -42,16 +36,6 @@ Result<cv::Mat> read_rgb(const FrameLogReader& log, std::size_t i,
   if (!rgb.ok()) return rgb.error().with_context(log.path().string());
   if (tables) apply_gain_tables(*tables, *rgb);
   return rgb;
-}
-
-// sRGB 8-bit value -> linear light in 0..1.
-const std::array<float, 256>& linear_lut() {
-  static const std::array<float, 256> lut = [] {
-    std::array<float, 256> t{};
-    for (int v = 0; v < 256; ++v) t[v] = static_cast<float>(srgb_decode(v / 255.0));
-    return t;
-  }();
-  return lut;
 }
 
 cv::Mat ellipse(int radius) {
@@ -164,7 +148,7 @@ Result<BackgroundModel> BackgroundModel::fit(std::span<const cv::Mat> frames, do
   mean.convertTo(m.mean_, CV_32FC3);
   sigma.convertTo(m.sigma_, CV_32FC3);
   // The mean of the decoded frames (compositing is linear in light, not in sRGB values).
-  const auto& lut = linear_lut();
+  const auto& lut = srgb_decode_table();
   cv::Mat lin_sum(size, CV_32FC3, cv::Scalar::all(0));
   for (const cv::Mat& f : frames) {
     for (int y = 0; y < size.height; ++y) {
@@ -277,16 +261,11 @@ void refine_boundary(cv::Mat& mask, const cv::Mat& rgb, const BackgroundModel& m
                      const Options& o) {
   CV_Assert(mask.type() == CV_8UC1 && rgb.type() == CV_8UC3 && mask.size() == rgb.size() &&
             mask.size() == model.mean_linear().size());
-  const std::vector<cv::Point> nz = [&] {
-    std::vector<cv::Point> v;
-    cv::findNonZero(mask, v);
-    return v;
-  }();
-  if (nz.empty()) return;
+  if (cv::countNonZero(mask) == 0) return;
   // Everything below happens inside the mask's bounding box grown by the windows' reach.
   constexpr int kWindow = 7;  // F and the shadow scale: means over 7x7 neighbourhoods
   const int margin = kWindow / 2 + 3;
-  const cv::Rect box = (cv::boundingRect(nz) + cv::Size(2 * margin, 2 * margin) -
+  const cv::Rect box = (cv::boundingRect(mask) + cv::Size(2 * margin, 2 * margin) -
                         cv::Point(margin, margin)) & cv::Rect(0, 0, mask.cols, mask.rows);
   const cv::Mat m = mask(box);
   const cv::Mat square = cv::getStructuringElement(cv::MORPH_RECT, {3, 3});
@@ -295,7 +274,7 @@ void refine_boundary(cv::Mat& mask, const cv::Mat& rgb, const BackgroundModel& m
   cv::dilate(m, near, square, {-1, -1}, 1, cv::BORDER_REPLICATE);
   cv::dilate(m, far, square, {-1, -1}, 2, cv::BORDER_REPLICATE);  // pure background: outside this
 
-  const auto& lut = linear_lut();
+  const auto& lut = srgb_decode_table();
   cv::Mat lin(box.size(), CV_32FC3), in_col(box.size(), CV_32FC3), in_n(box.size(), CV_32F);
   cv::Mat ratio(box.size(), CV_32FC3), out_n(box.size(), CV_32F);
   for (int y = 0; y < box.height; ++y) {
