@@ -8,13 +8,11 @@
 #include "core/calibration_io.h"
 #include "core/frame_log.h"
 #include "core/image.h"
+#include "core/srgb.h"
+#include "processor/texture/texture.h"
 
 namespace fvv::texture {
 namespace {
-
-float srgb_to_linear(float v) {
-  return v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f);
-}
 
 // Bilinear sample of an RGB8 image at a pixel position ((0, 0) the centre of the top-left
 // pixel), in linear light; false outside the image or where a tap is black (outside the
@@ -58,8 +56,7 @@ Result<BakeResult> bake_vertex_colors(const std::filesystem::path& folder, int m
     return make_error(ErrorCode::kInvalidArgument, "{}: the package has no frames",
                       (folder / "package.json").string());
   }
-  std::array<float, 256> lut{};
-  for (int i = 0; i < 256; ++i) lut[i] = srgb_to_linear(static_cast<float>(i) / 255.0f);
+  const auto& lut = srgb_decode_table();
 
   const body::BodyModel model = package.model();
   const std::size_t nv = static_cast<std::size_t>(package.vertices);
@@ -113,42 +110,20 @@ Result<BakeResult> bake_vertex_colors(const std::filesystem::path& folder, int m
   }
 
   // Unseen vertices (under an arm all take long, the soles): mean of seen neighbours, repeated
-  // outward over the mesh's edges.
-  const body::Mesh mesh = model.posed_mesh(package.frames[0].params);
-  std::vector<std::vector<std::uint32_t>> neighbours(nv);
-  for (const auto& t : mesh.triangles) {
-    for (int i = 0; i < 3; ++i) {
-      neighbours[t[i]].push_back(t[(i + 1) % 3]);
-      neighbours[t[i]].push_back(t[(i + 2) % 3]);
-    }
-  }
-  out.colors.assign(nv, {0.5f, 0.5f, 0.5f});
+  // outward over the mesh's edges until none is left that touches a coloured one.
+  std::vector<double> colors(nv * 3, 0.5);
   std::vector<std::uint8_t> known(nv, 0);
   for (std::size_t v = 0; v < nv; ++v) {
     if (weight_sum[v] <= 0) continue;
-    for (int ch = 0; ch < 3; ++ch) out.colors[v][ch] = static_cast<float>(sum[v][ch] / weight_sum[v]);
+    for (int ch = 0; ch < 3; ++ch) colors[v * 3 + ch] = sum[v][ch] / weight_sum[v];
     known[v] = 1;
     ++out.vertices_seen;
   }
-  for (bool changed = true; changed;) {
-    changed = false;
-    std::vector<std::size_t> filled;
-    for (std::size_t v = 0; v < nv; ++v) {
-      if (known[v]) continue;
-      std::array<float, 3> acc{0, 0, 0};
-      int n = 0;
-      for (std::uint32_t u : neighbours[v]) {
-        if (known[u] != 1) continue;
-        for (int ch = 0; ch < 3; ++ch) acc[ch] += out.colors[u][ch];
-        ++n;
-      }
-      if (n == 0) continue;
-      for (int ch = 0; ch < 3; ++ch) out.colors[v][ch] = acc[ch] / static_cast<float>(n);
-      filled.push_back(v);
-    }
-    for (std::size_t v : filled) known[v] = 1;
-    out.vertices_filled += filled.size();
-    changed = !filled.empty();
+  const auto adjacency = vertex_adjacency(model.posed_mesh(package.frames[0].params));
+  out.vertices_filled = fill_from_neighbours(adjacency, 3, static_cast<int>(nv), &colors, &known);
+  out.colors.resize(nv);
+  for (std::size_t v = 0; v < nv; ++v) {
+    for (int ch = 0; ch < 3; ++ch) out.colors[v][ch] = static_cast<float>(colors[v * 3 + ch]);
   }
   return out;
 }

@@ -21,53 +21,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Vertex neighbours from the triangles (for filling vertices no camera sees).
-std::vector<std::vector<std::uint32_t>> adjacency(const body::Mesh& mesh) {
-  std::vector<std::vector<std::uint32_t>> adj(mesh.vertices.size());
-  for (const auto& t : mesh.triangles) {
-    for (int k = 0; k < 3; ++k) {
-      adj[t[k]].push_back(t[(k + 1) % 3]);
-      adj[t[k]].push_back(t[(k + 2) % 3]);
-    }
-  }
-  for (auto& a : adj) {
-    std::sort(a.begin(), a.end());
-    a.erase(std::unique(a.begin(), a.end()), a.end());
-  }
-  return adj;
-}
-
-// A vertex that no camera sees takes the mean of its seen neighbours' weights, grown outward
-// over `rounds` rings: occluded skin (an armpit) gets the colours around it, not black.
-void fill_unseen(const std::vector<std::vector<std::uint32_t>>& adj, int cameras, int rounds,
-                 std::vector<double>* w) {
-  const std::size_t n = adj.size();
-  std::vector<std::uint8_t> seen(n);
-  for (std::size_t v = 0; v < n; ++v) {
-    double s = 0;
-    for (int c = 0; c < cameras; ++c) s += (*w)[v * cameras + c];
-    seen[v] = s > 0;
-  }
-  for (int r = 0; r < rounds; ++r) {
-    std::vector<std::uint32_t> newly;
-    for (std::size_t v = 0; v < n; ++v) {
-      if (seen[v]) continue;
-      int k = 0;
-      std::vector<double> acc(static_cast<std::size_t>(cameras), 0.0);
-      for (std::uint32_t u : adj[v]) {
-        if (!seen[u]) continue;
-        for (int c = 0; c < cameras; ++c) acc[c] += (*w)[u * cameras + c];
-        ++k;
-      }
-      if (k == 0) continue;
-      for (int c = 0; c < cameras; ++c) (*w)[v * cameras + c] = acc[c] / k;
-      newly.push_back(static_cast<std::uint32_t>(v));
-    }
-    if (newly.empty()) break;
-    for (auto v : newly) seen[v] = 1;
-  }
-}
-
 Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, const std::string& id,
                                                       const std::string& masks) {
   if (masks == "truth") {
@@ -85,6 +38,49 @@ Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, co
 }
 
 }  // namespace
+
+std::vector<std::vector<std::uint32_t>> vertex_adjacency(const body::Mesh& mesh) {
+  std::vector<std::vector<std::uint32_t>> adj(mesh.vertices.size());
+  for (const auto& t : mesh.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      adj[t[k]].push_back(t[(k + 1) % 3]);
+      adj[t[k]].push_back(t[(k + 2) % 3]);
+    }
+  }
+  for (auto& a : adj) {
+    std::sort(a.begin(), a.end());
+    a.erase(std::unique(a.begin(), a.end()), a.end());
+  }
+  return adj;
+}
+
+std::size_t fill_from_neighbours(const std::vector<std::vector<std::uint32_t>>& adj, int stride,
+                                 int rounds, std::vector<double>* w, std::vector<std::uint8_t>* known) {
+  const std::size_t n = adj.size(), st = static_cast<std::size_t>(stride);
+  std::vector<std::uint8_t>& seen = *known;
+  std::size_t filled = 0;
+  std::vector<double> acc(st);
+  for (int r = 0; r < rounds; ++r) {
+    std::vector<std::uint32_t> newly;
+    for (std::size_t v = 0; v < n; ++v) {
+      if (seen[v]) continue;
+      int k = 0;
+      std::fill(acc.begin(), acc.end(), 0.0);
+      for (std::uint32_t u : adj[v]) {
+        if (!seen[u]) continue;
+        for (std::size_t c = 0; c < st; ++c) acc[c] += (*w)[u * st + c];
+        ++k;
+      }
+      if (k == 0) continue;
+      for (std::size_t c = 0; c < st; ++c) (*w)[v * st + c] = acc[c] / k;
+      newly.push_back(static_cast<std::uint32_t>(v));
+    }
+    if (newly.empty()) break;
+    for (auto v : newly) seen[v] = 1;
+    filled += newly.size();
+  }
+  return filled;
+}
 
 std::string_view to_string(Weighting w) {
   switch (w) {
@@ -289,7 +285,7 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   FVV_ASSIGN_OR_RETURN(auto camera_set, gl::CameraSet::create(cameras, 0.05, 50.0));
   body::Mesh mesh = model.posed_mesh(poses.front().params);
   FVV_ASSIGN_OR_RETURN(auto gpu, gl::GpuMesh::from_body_mesh(mesh, true));
-  const auto adj = adjacency(mesh);
+  const auto adj = vertex_adjacency(mesh);
 
   std::error_code ec;
   fs::create_directories(out, ec);
@@ -375,7 +371,14 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
       std::copy(w.begin(), w.end(), weights.begin() + static_cast<std::ptrdiff_t>(v) * nc);
       if (std::all_of(w.begin(), w.end(), [](double x) { return x == 0; })) ++unseen_total;
     }
-    fill_unseen(adj, nc, 8, &weights);
+    // A vertex no camera sees takes its seen neighbours' weights (up to 8 rings).
+    std::vector<std::uint8_t> seen(mesh.vertices.size());
+    for (std::size_t v = 0; v < seen.size(); ++v) {
+      seen[v] = std::any_of(weights.begin() + static_cast<std::ptrdiff_t>(v) * nc,
+                            weights.begin() + static_cast<std::ptrdiff_t>(v + 1) * nc,
+                            [](double x) { return x > 0; });
+    }
+    fill_from_neighbours(adj, nc, 8, &weights, &seen);
     for (int v = 0; v < package.vertices; ++v) {
       quantize_weights(std::span(weights).subspan(static_cast<std::size_t>(v) * nc, nc), q);
       for (int c = 0; c < nc; ++c) row_major[static_cast<std::size_t>(c) * package.vertices + v] = q[c];

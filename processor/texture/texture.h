@@ -18,6 +18,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "core/body_model.h"
 #include "core/calibration_io.h"
 #include "core/result.h"
 #include "core/session.h"
@@ -66,6 +67,17 @@ cv::Mat prepare_texture(const cv::Mat& rgb, const cv::Mat& mask, int erode_px, i
 void visibility(const Camera& camera, const cv::Mat& depth, std::span<const Eigen::Vector3f> positions,
                 std::span<const Eigen::Vector3f> normals, double displacement_px,
                 double tolerance_m, std::vector<std::uint8_t>* visible);
+
+// Each vertex's neighbours over the mesh's triangle edges, sorted and unique.
+std::vector<std::vector<std::uint32_t>> vertex_adjacency(const body::Mesh& mesh);
+
+// Vertices not `known` (`stride` values each in `values`, vertex-major) take the mean of their
+// known neighbours' values, ring by ring outward, for at most `rounds` rings; the filled vertices
+// become known. Returns how many were filled. Occluded skin (an armpit) gets the weights or the
+// colours around it, not nothing.
+std::size_t fill_from_neighbours(const std::vector<std::vector<std::uint32_t>>& adjacency, int stride,
+                                 int rounds, std::vector<double>* values,
+                                 std::vector<std::uint8_t>* known);
 
 // Blend weights of one vertex from the angles (radians) to the cameras that see it (others
 // negative): normalized to sum 1, or all 0 when no camera sees it.
