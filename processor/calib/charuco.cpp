@@ -10,6 +10,7 @@
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "processor/calib/chessboard.h"
 #include "processor/calib/tsai.h"
 
 namespace fvv::calib {
@@ -100,11 +101,8 @@ Result<CharucoPattern> parse_charuco_pattern(std::string_view spec) {
   const std::string_view size = parts[1];
   const auto x = size.find('x');
   if (x == std::string_view::npos) return bad("SQUARESxSQUARES needs an 'x'");
-  auto parse_int = [](std::string_view s, int* v) {
-    auto r = std::from_chars(s.data(), s.data() + s.size(), *v);
-    return !s.empty() && r.ec == std::errc() && r.ptr == s.data() + s.size();
-  };
-  if (!parse_int(size.substr(0, x), &p.squares_x) || !parse_int(size.substr(x + 1), &p.squares_y)) {
+  if (!parse_spec_int(size.substr(0, x), &p.squares_x) ||
+      !parse_spec_int(size.substr(x + 1), &p.squares_y)) {
     return bad("the square counts must be integers");
   }
   if (p.squares_x < 3 || p.squares_y < 3 || p.squares_x > 100 || p.squares_y > 100) {
@@ -114,15 +112,9 @@ Result<CharucoPattern> parse_charuco_pattern(std::string_view spec) {
     return bad(fmt::format("a {}x{}-square board has only {} inner corners (need at least 6)", p.squares_x,
                            p.squares_y, p.inner_corners()));
   }
-  auto parse_mm = [](std::string_view s, double* v) {
-    const std::string str(s);
-    char* end = nullptr;
-    *v = std::strtod(str.c_str(), &end);
-    return !str.empty() && *end == '\0' && *v > 0 && std::isfinite(*v);
-  };
   double square_mm = 0, marker_mm = 0;
-  if (!parse_mm(parts[2], &square_mm)) return bad("SQUARE_MM must be a positive number");
-  if (!parse_mm(parts[3], &marker_mm)) return bad("MARKER_MM must be a positive number");
+  if (!parse_spec_mm(parts[2], &square_mm)) return bad("SQUARE_MM must be a positive number");
+  if (!parse_spec_mm(parts[3], &marker_mm)) return bad("MARKER_MM must be a positive number");
   if (!(marker_mm < square_mm)) {
     return bad(fmt::format("the marker ({} mm) must be smaller than its square ({} mm)", marker_mm,
                            square_mm));

@@ -30,24 +30,28 @@ Result<ChessboardPattern> parse_pattern(std::string_view spec) {
   const auto x = size.find('x');
   if (x == std::string_view::npos) return bad("COLSxROWS needs an 'x'");
   ChessboardPattern p;
-  auto parse_int = [](std::string_view s, int* v) {
-    auto r = std::from_chars(s.data(), s.data() + s.size(), *v);
-    return r.ec == std::errc() && r.ptr == s.data() + s.size();
-  };
-  if (!parse_int(size.substr(0, x), &p.cols) || !parse_int(size.substr(x + 1), &p.rows)) {
+  if (!parse_spec_int(size.substr(0, x), &p.cols) || !parse_spec_int(size.substr(x + 1), &p.rows)) {
     return bad("COLS and ROWS must be integers");
   }
   if (p.cols < 3 || p.rows < 3 || p.cols > 100 || p.rows > 100) {
     return bad("COLS and ROWS must be 3..100 inner corners");
   }
-  const std::string sq(spec.substr(c2 + 1));
-  char* end = nullptr;
-  const double mm = std::strtod(sq.c_str(), &end);
-  if (sq.empty() || *end != '\0' || !(mm > 0) || !std::isfinite(mm)) {
-    return bad("SQUARE_MM must be a positive number");
-  }
+  double mm = 0;
+  if (!parse_spec_mm(spec.substr(c2 + 1), &mm)) return bad("SQUARE_MM must be a positive number");
   p.square_m = mm / 1000.0;
   return p;
+}
+
+bool parse_spec_int(std::string_view s, int* value) {
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), *value);
+  return !s.empty() && r.ec == std::errc() && r.ptr == s.data() + s.size();
+}
+
+bool parse_spec_mm(std::string_view s, double* mm) {
+  const std::string str(s);
+  char* end = nullptr;
+  *mm = std::strtod(str.c_str(), &end);
+  return !str.empty() && *end == '\0' && *mm > 0 && std::isfinite(*mm);
 }
 
 std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,

@@ -27,6 +27,11 @@ struct ChessboardPattern {
 // parses both kinds).
 Result<ChessboardPattern> parse_pattern(std::string_view spec);
 
+// Pieces of the target specs (chessboard and ChArUco): a whole-string integer, and a whole-string
+// positive, finite number (millimetres). False for anything else, the empty string included.
+bool parse_spec_int(std::string_view s, int* value);
+bool parse_spec_mm(std::string_view s, double* mm);
+
 struct DetectOptions {
   // cornerSubPix half window (pixels); 0 picks one from the board's size in the image (0.35 of
   // the smallest corner spacing, 2..11).
