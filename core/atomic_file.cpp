@@ -91,6 +91,25 @@ Status write_file_atomically(const std::filesystem::path& path, std::string_view
   return {};
 }
 
+Result<std::string> read_secret_file(const std::filesystem::path& path, std::string_view key) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    return make_error(errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kIo, "{} {}: {}", key,
+                      path.string(), std::strerror(errno));
+  }
+  if ((st.st_mode & 077) != 0) {
+    return make_error(ErrorCode::kInvalidArgument, "{} {}: mode {:04o} lets others read it; chmod 600 {}",
+                      key, path.string(), st.st_mode & 07777, path.string());
+  }
+  auto text = read_file(path, 64 << 10);
+  if (!text.ok()) return text.error().with_context(std::string(key));
+  const auto b = text->find_first_not_of(" \t\r\n"), e = text->find_last_not_of(" \t\r\n");
+  if (b == std::string::npos) {
+    return make_error(ErrorCode::kInvalidArgument, "{} {}: empty", key, path.string());
+  }
+  return text->substr(b, e - b + 1);
+}
+
 Result<std::string> read_file(const std::filesystem::path& path, std::size_t max_bytes) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) {

@@ -24,6 +24,11 @@ Status write_file_atomically(const std::filesystem::path& path, std::string_view
 Result<std::string> read_file(const std::filesystem::path& path,
                               std::size_t max_bytes = std::size_t{64} << 20);
 
+// Reads a secret (a bearer token) from `path`, surrounding whitespace removed. `key` names the
+// setting in the errors ("api.token_file"). kInvalidArgument when the file is readable or
+// writable by group or others (the message says to chmod 600) or empty; kNotFound / kIo.
+Result<std::string> read_secret_file(const std::filesystem::path& path, std::string_view key);
+
 // CRC-32C (core/crc32c.h) of a whole file, read in 1 MiB pieces (any size, little memory).
 // kIo naming the path when it cannot be read.
 Result<std::uint32_t> file_crc32c(const std::filesystem::path& path);

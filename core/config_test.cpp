@@ -32,6 +32,39 @@ void expect_contains(const std::string& message, std::string_view part) {
   EXPECT_NE(message.find(part), std::string::npos) << "'" << part << "' not in: " << message;
 }
 
+// Catches: a bearer-token file that group or others can read being accepted (fvv-captured's
+// api.token_file and the rig's hosts' token_file share read_secret_file), the token keeping its
+// trailing newline (every request would then be refused), or an empty token passing as "no
+// token". The mode is checked on the file, so the test sets it explicitly.
+TEST(Config, SecretFilesMustBePrivateAndNotEmpty) {
+  const fs::path dir = fs::temp_directory_path() / ("fvv_secret_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path token = dir / "token";
+  ASSERT_TRUE(write_file_atomically(token, "  s3cret-token\n").ok());
+  fs::permissions(token, fs::perms::owner_read | fs::perms::owner_write);
+  auto ok = read_secret_file(token, "api.token_file");
+  ASSERT_TRUE(ok.ok()) << ok.error().message;
+  EXPECT_EQ(*ok, "s3cret-token");
+
+  fs::permissions(token, fs::perms::group_read, fs::perm_options::add);
+  auto shared = read_secret_file(token, "token_file");
+  ASSERT_FALSE(shared.ok());
+  EXPECT_EQ(shared.error().code, ErrorCode::kInvalidArgument);
+  expect_contains(shared.error().message, "token_file");
+  expect_contains(shared.error().message, "chmod 600");
+
+  ASSERT_TRUE(write_file_atomically(token, " \n").ok());
+  fs::permissions(token, fs::perms::owner_read | fs::perms::owner_write);
+  auto empty = read_secret_file(token, "api.token_file");
+  ASSERT_FALSE(empty.ok());
+  expect_contains(empty.error().message, "empty");
+
+  auto missing = read_secret_file(dir / "nope", "api.token_file");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.error().code, ErrorCode::kNotFound);
+  fs::remove_all(dir);
+}
+
 // Catches: accessor errors that do not give FILE:LINE and the dotted KEY path (with the array
 // index) in the form technicians grep for, or that mislabel the offending value.
 TEST(Config, TypedAccessorErrorsNameFileLineAndKey) {

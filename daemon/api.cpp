@@ -98,29 +98,11 @@ Result<fs::path> session_relative_path(const std::string& text) {
 
 }  // namespace
 
-Result<std::string> read_token_file(const fs::path& path) {
-  struct stat st{};
-  if (::stat(path.c_str(), &st) != 0) {
-    return make_error(ErrorCode::kNotFound, "api.token_file {}: {}", path.string(), std::strerror(errno));
-  }
-  if ((st.st_mode & 077) != 0) {
-    return make_error(ErrorCode::kInvalidArgument,
-                      "api.token_file {}: mode {:04o} lets others read it; chmod 600 {}",
-                      path.string(), st.st_mode & 07777, path.string());
-  }
-  FVV_ASSIGN_OR_RETURN(std::string text, read_file(path));
-  const auto b = text.find_first_not_of(" \t\r\n"), e = text.find_last_not_of(" \t\r\n");
-  if (b == std::string::npos) {
-    return make_error(ErrorCode::kInvalidArgument, "api.token_file {}: empty", path.string());
-  }
-  return text.substr(b, e - b + 1);
-}
-
 Result<std::unique_ptr<ApiServer>> ApiServer::create(CaptureHost* host, const DaemonConfig::Api& api) {
   std::unique_ptr<ApiServer> s(new ApiServer());
   s->host_ = host;
   if (!api.token_file.empty()) {
-    FVV_ASSIGN_OR_RETURN(s->token_, read_token_file(api.token_file));
+    FVV_ASSIGN_OR_RETURN(s->token_, read_secret_file(api.token_file, "api.token_file"));
   } else if (!is_loopback_address(api.bind)) {
     return make_error(ErrorCode::kInvalidArgument,
                       "api.bind = \"{}\" is reachable from the network: set api.token_file to a "

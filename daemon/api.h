@@ -24,10 +24,6 @@ class Server;
 
 namespace fvv::daemon {
 
-// The token in `path` (surrounding whitespace removed). kInvalidArgument when the file is
-// readable or writable by group or others or empty; kNotFound / kIo.
-Result<std::string> read_token_file(const std::filesystem::path& path);
-
 class ApiServer {
  public:
   // Binds (kIo naming the address when the port is taken); kInvalidArgument for a non-loopback

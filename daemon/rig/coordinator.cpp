@@ -27,12 +27,13 @@ class HostClient {
  public:
   HostClient(const RigConfig::Host& host, const Options& o) : host_(host), o_(o) {
     if (!host.token_file.empty()) {
-      auto t = read_file(host.token_file);
+      // The same rules as fvv-captured's api.token_file: mode 0600, not empty.
+      auto t = read_secret_file(host.token_file, "token_file");
       if (t.ok()) {
-        const auto b = t->find_first_not_of(" \t\r\n"), e = t->find_last_not_of(" \t\r\n");
-        if (b != std::string::npos) token_ = t->substr(b, e - b + 1);
+        token_ = std::move(*t);
       } else {
         token_error_ = t.error().message;
+        token_error_code_ = t.error().code;
       }
     }
   }
@@ -107,7 +108,7 @@ class HostClient {
   Result<nlohmann::json> request(const char* method, const std::string& path, const std::string& body,
                                  int attempts) const {
     if (!token_error_.empty()) {
-      return make_error(ErrorCode::kNotFound, "host '{}': token_file: {}", host_.name, token_error_);
+      return make_error(token_error_code_, "host '{}': {}", host_.name, token_error_);
     }
     std::string last;
     for (int a = 0; a < attempts; ++a) {
@@ -145,6 +146,7 @@ class HostClient {
   const RigConfig::Host& host_;
   const Options o_;
   std::string token_, token_error_;
+  ErrorCode token_error_code_ = ErrorCode::kNotFound;
 };
 
 // Runs fn(host) for every host at once; results by host name, in the rig's order.
