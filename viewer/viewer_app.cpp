@@ -111,6 +111,10 @@ struct App {
   std::filesystem::path session;  // the package's session folder (its silhouettes/)
   std::vector<std::unique_ptr<FrameLogReader>> silhouette_logs;  // per rig camera, opened on use
   std::string overlay_note;       // what the silhouette overlay shows, for the readout
+  // Reused from draw to draw (render_into): a fresh window-sized image per drawn frame cost an
+  // allocation, a clear and its page faults.
+  Image frame, actor_only;
+  cv::Mat shown;                  // the frame at window size, with the readout
   ViewState s;
   int frames = 0;
   double fps = 15;
@@ -204,7 +208,8 @@ Status overlay_silhouette(App& a, const Camera& camera, int camera_index, const 
   only.skeleton = false;
   only.weight_overlay_camera = -1;
   only.background = {1.0f, 0.0f, 1.0f};
-  FVV_ASSIGN_OR_RETURN(Image actor, a.renderer->render(camera, only));
+  FVV_TRY(a.renderer->render_into(camera, only, &a.actor_only));
+  const Image& actor = a.actor_only;
   std::size_t extra = 0, missed = 0;
   for (int y = 0; y < image->height; ++y) {
     const std::uint8_t* m = actor.data.data() + static_cast<std::size_t>(y) * actor.stride;
@@ -224,7 +229,8 @@ Status overlay_silhouette(App& a, const Camera& camera, int camera_index, const 
   return {};
 }
 
-Result<Image> draw(App& a, int w, int h) {
+// Draws the current view into a.frame.
+Status draw(App& a, int w, int h) {
   FVV_TRY(a.renderer->set_frame(std::clamp(static_cast<int>(std::lround(a.s.frame)), 0, a.frames - 1)));
   RenderSettings rs;
   rs.floor = a.s.floor;
@@ -234,13 +240,13 @@ Result<Image> draw(App& a, int w, int h) {
   a.overlay_note.clear();
   if (a.s.camera >= 0) {
     const Camera& c = a.renderer->cameras().cameras[static_cast<std::size_t>(a.s.camera)];
-    FVV_ASSIGN_OR_RETURN(Image image, a.renderer->render(c, rs));
-    if (a.s.silhouettes) FVV_TRY(overlay_silhouette(a, c, a.s.camera, rs, &image));
-    return image;
+    FVV_TRY(a.renderer->render_into(c, rs, &a.frame));
+    if (a.s.silhouettes) FVV_TRY(overlay_silhouette(a, c, a.s.camera, rs, &a.frame));
+    return {};
   }
   if (a.s.silhouettes) a.overlay_note = "silhouettes: look through a camera (1-8)";
   FVV_ASSIGN_OR_RETURN(Camera view, look_at("view", w, h, a.s.fov, a.s.eye(), a.s.target));
-  return a.renderer->render(view, rs);
+  return a.renderer->render_into(view, rs, &a.frame);
 }
 
 }  // namespace
@@ -354,7 +360,8 @@ Status run_viewer(const ViewerOptions& o) {
       glfwWaitEvents();
       continue;
     }
-    FVV_ASSIGN_OR_RETURN(Image image, draw(a, w - w % 2, h - h % 2));
+    FVV_TRY(draw(a, w - w % 2, h - h % 2));
+    const Image& image = a.frame;
     if (a.s.screenshot || !screenshot_path.empty()) {
       if (screenshot_path.empty()) screenshot_path = fmt::format("fvv-view-{:03d}.png", shots++);
       cv::Mat bgr;
@@ -366,8 +373,9 @@ Status run_viewer(const ViewerOptions& o) {
       a.s.screenshot = false;
     }
     // The readout: frame, time, speed, the view, and the drawing rate.
-    cv::Mat shown = as_mat(image).clone();
-    if (shown.cols != w || shown.rows != h) cv::resize(shown, shown, {w, h}, 0, 0, cv::INTER_LINEAR);
+    cv::Mat& shown = a.shown;
+    if (image.width == w && image.height == h) as_mat(image).copyTo(shown);
+    else cv::resize(as_mat(image), shown, {w, h}, 0, 0, cv::INTER_LINEAR);
     const int k = renderer->frame();
     const std::string text = fmt::format(
         "frame {}/{}  t {:.2f} s  {}x{}  {}  {}  {:.0f} fps", k + 1, a.frames,
