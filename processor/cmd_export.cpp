@@ -21,6 +21,7 @@
 #include "core/session.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/subprocess.h"
 
 namespace fvv::cli {
 namespace {
@@ -95,15 +96,14 @@ Status write_mkv(const fs::path& out, const std::string& stem, const FrameLogRea
   const FrameLogHeader& h = log.header();
   const fs::path mkv = out / (stem + ".mkv"), csv = out / (stem + ".csv");
   const char* pix = h.format == FrameFormat::kRgb8 ? "rgb24" : "gray";
-  const std::string cmd = fmt::format(
-      "ffmpeg -hide_banner -loglevel error -y -f rawvideo -pix_fmt {} -s {}x{} -framerate {} -i - "
-      "-c:v ffv1 -level 3 -g 1 -metadata:s:v:0 fvv_format={} '{}' 2>&1",
-      pix, h.width, h.height, fps > 0 ? fps : 25.0, to_string(h.format), mkv.string());
-  FILE* pipe = ::popen(cmd.c_str(), "w");
-  if (pipe == nullptr) {
-    return make_error(ErrorCode::kUnsupported, "--format mkv needs the ffmpeg program: {}",
-                      std::strerror(errno));
-  }
+  FVV_ASSIGN_OR_RETURN(
+      auto ffmpeg,
+      PipedChild::start({"ffmpeg", "-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt",
+                         pix, "-s", fmt::format("{}x{}", h.width, h.height), "-framerate",
+                         fmt::format("{}", fps > 0 ? fps : 25.0), "-i", "-", "-c:v", "ffv1", "-level", "3",
+                         "-g", "1", "-metadata:s:v:0", fmt::format("fvv_format={}", to_string(h.format)),
+                         mkv.string()},
+                        "--format mkv needs the ffmpeg program: apt-get install ffmpeg"));
   std::ofstream table(csv, std::ios::trunc);
   table << "frame,trigger,device_timestamp_ns,host_monotonic_ns,host_realtime_ns,exposure_us,gain_db\n";
   std::vector<std::uint8_t> bytes;
@@ -122,10 +122,7 @@ Status write_mkv(const fs::path& out, const std::string& stem, const FrameLogRea
       failure = st;
       break;
     }
-    if (std::fwrite(bytes.data(), 1, bytes.size(), pipe) != bytes.size()) {
-      failure = make_error(ErrorCode::kIo, "ffmpeg stopped reading frames (is it installed? "
-                                           "apt-get install ffmpeg)");
-    }
+    if (auto st = ffmpeg->write(bytes.data(), bytes.size()); !st.ok()) failure = st;
     const FrameRecordMeta& m = log.meta(i);
     table << log.info(i).frame_number << ',' << m.trigger_index << ',' << m.device_timestamp_ns
           << ',' << m.host_monotonic_ns << ',' << m.host_realtime_ns << ',' << m.exposure_us << ','
@@ -136,13 +133,13 @@ Status write_mkv(const fs::path& out, const std::string& stem, const FrameLogRea
     }
   }
   if (progress) std::fputc('\n', stderr);
-  const int rc = ::pclose(pipe);
-  if (!failure.ok()) return failure;
+  const int rc = ffmpeg->finish();
+  if (!failure.ok()) {
+    return make_error(failure.error().code, "{} (exit status {}) writing {}", failure.error().message, rc,
+                      mkv.string());
+  }
   if (rc != 0) {
-    return make_error(ErrorCode::kUnsupported,
-                      "ffmpeg failed (exit {}) writing {}; --format mkv needs the ffmpeg program "
-                      "(apt-get install ffmpeg)",
-                      WIFEXITED(rc) ? WEXITSTATUS(rc) : rc, mkv.string());
+    return make_error(ErrorCode::kUnsupported, "ffmpeg failed (exit status {}) writing {}", rc, mkv.string());
   }
   table.close();
   if (!table) return make_error(ErrorCode::kIo, "{}: cannot write the table", csv.string());

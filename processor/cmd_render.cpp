@@ -17,6 +17,7 @@
 #include "core/session.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/subprocess.h"
 #include "viewer/camera_path.h"
 #include "viewer/fv_renderer.h"
 
@@ -45,36 +46,39 @@ struct RenderArgs {
 class VideoPipe {
  public:
   static Result<std::unique_ptr<VideoPipe>> open(const fs::path& out, int w, int h, double fps) {
-    const std::string cmd = fmt::format(
-        "ffmpeg -loglevel error -y -f rawvideo -pix_fmt rgb24 -s {}x{} -r {} -i - -c:v libx264 "
-        "-preset veryfast -crf 18 -pix_fmt yuv420p -movflags +faststart '{}'", w, h, fps, out.string());
-    FILE* p = ::popen(cmd.c_str(), "w");
-    if (!p) return make_error(ErrorCode::kIo, "cannot start ffmpeg (is it installed?)");
+    FVV_ASSIGN_OR_RETURN(auto child,
+                         PipedChild::start({"ffmpeg", "-hide_banner", "-loglevel", "error", "-y", "-f",
+                                            "rawvideo", "-pix_fmt", "rgb24", "-s", fmt::format("{}x{}", w, h),
+                                            "-r", fmt::format("{}", fps), "-i", "-", "-c:v", "libx264",
+                                            "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
+                                            "-movflags", "+faststart", out.string()},
+                                           "apt-get install ffmpeg"));
     auto v = std::make_unique<VideoPipe>();
-    v->pipe_ = p;
+    v->child_ = std::move(child);
+    v->out_ = out;
     return v;
   }
   Status write(const Image& image) {
+    const std::size_t row = static_cast<std::size_t>(image.width) * 3;
     for (int y = 0; y < image.height; ++y) {
-      if (std::fwrite(image.row(y), 1, static_cast<std::size_t>(image.width) * 3, pipe_) !=
-          static_cast<std::size_t>(image.width) * 3) {
-        return make_error(ErrorCode::kIo, "ffmpeg stopped reading frames");
+      if (auto st = child_->write(image.row(y), row); !st.ok()) {
+        return make_error(ErrorCode::kIo, "{} (exit status {}) writing {}", st.error().message,
+                          child_->finish(), out_.string());
       }
     }
     return {};
   }
   Status close() {
-    const int rc = ::pclose(pipe_);
-    pipe_ = nullptr;
-    if (rc != 0) return make_error(ErrorCode::kIo, "ffmpeg failed (exit status {})", rc);
+    const int rc = child_->finish();
+    if (rc != 0) {
+      return make_error(ErrorCode::kIo, "ffmpeg failed (exit status {}) writing {}", rc, out_.string());
+    }
     return {};
-  }
-  ~VideoPipe() {
-    if (pipe_) ::pclose(pipe_);
   }
 
  private:
-  FILE* pipe_ = nullptr;
+  std::unique_ptr<PipedChild> child_;
+  fs::path out_;
 };
 
 int run_render(const RenderArgs& a) {

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstring>
 
 extern char** environ;
 
@@ -23,6 +24,7 @@ pid_t spawn(std::vector<std::string> args, const SpawnOptions& options) {
   argv.push_back(nullptr);
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
+  if (options.stdin_fd >= 0) posix_spawn_file_actions_adddup2(&actions, options.stdin_fd, STDIN_FILENO);
   if (!options.log.empty()) {
     posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, options.log.c_str(),
                                      O_WRONLY | O_CREAT | O_APPEND, 0644);
@@ -57,6 +59,55 @@ int wait_child(pid_t pid) {
 
 int run(std::vector<std::string> argv, const SpawnOptions& options) {
   return wait_child(spawn(std::move(argv), options));
+}
+
+Result<std::unique_ptr<PipedChild>> PipedChild::start(std::vector<std::string> argv,
+                                                      const std::string& what_to_install,
+                                                      const SpawnOptions& options) {
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) {
+    return make_error(ErrorCode::kIo, "cannot create a pipe for {}: {}", argv.front(), std::strerror(errno));
+  }
+  SpawnOptions o = options;
+  o.stdin_fd = fds[0];
+  std::unique_ptr<PipedChild> c(new PipedChild());
+  c->name_ = argv.front();
+  c->previous_sigpipe_ = std::signal(SIGPIPE, SIG_IGN);
+  c->pid_ = spawn(std::move(argv), o);
+  ::close(fds[0]);
+  c->fd_ = fds[1];
+  if (c->pid_ < 0) {
+    return make_error(ErrorCode::kUnsupported, "cannot start {} (is it installed? {})", c->name_,
+                      what_to_install);
+  }
+  return c;
+}
+
+Status PipedChild::write(const void* data, std::size_t bytes) {
+  const auto* p = static_cast<const char*>(data);
+  while (bytes > 0) {
+    const ssize_t n = ::write(fd_, p, bytes);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return make_error(ErrorCode::kIo, "{} stopped reading ({})", name_, std::strerror(errno));
+    }
+    p += n;
+    bytes -= static_cast<std::size_t>(n);
+  }
+  return {};
+}
+
+int PipedChild::finish() {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  const int rc = wait_child(pid_);
+  pid_ = -1;
+  std::signal(SIGPIPE, previous_sigpipe_);
+  return rc;
+}
+
+PipedChild::~PipedChild() {
+  if (fd_ >= 0 || pid_ > 0) finish();
 }
 
 }  // namespace fvv::cli

@@ -5,9 +5,14 @@
 
 #include <sys/types.h>
 
+#include <csignal>
+#include <cstddef>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
+
+#include "core/result.h"
 
 namespace fvv::cli {
 
@@ -19,6 +24,7 @@ struct SpawnOptions {
   std::string out;           // stdout written to this file (truncated) when not empty
   bool new_session = false;  // setsid: the child outlives this process's terminal and group
   bool quiet = false;        // stdout and stderr to /dev/null (when log is empty)
+  int stdin_fd = -1;         // the child's stdin (-1 = inherited)
 
   // Output to `log` (stdout to `out` when given).
   static SpawnOptions logged(std::string log, std::string out = {}) {
@@ -46,5 +52,33 @@ pid_t spawn(std::vector<std::string> argv, const SpawnOptions& options = {});
 int wait_child(pid_t pid);
 // spawn + wait_child.
 int run(std::vector<std::string> argv, const SpawnOptions& options = {});
+
+// A child that reads what this process writes into a pipe on its stdin (ffmpeg encoding raw
+// frames). Started without a shell, so an output path with quotes or spaces reaches it as it is;
+// while it runs SIGPIPE is ignored, so a write after the child stopped reading is an error
+// (EPIPE), not a signal that kills fvv.
+class PipedChild {
+ public:
+  // kUnsupported naming argv[0] when it cannot be started (not installed: `what_to_install`
+  // says which package).
+  static Result<std::unique_ptr<PipedChild>> start(std::vector<std::string> argv,
+                                                   const std::string& what_to_install,
+                                                   const SpawnOptions& options = {});
+  ~PipedChild();  // closes the pipe and waits for the child
+  PipedChild(const PipedChild&) = delete;
+  PipedChild& operator=(const PipedChild&) = delete;
+
+  // kIo when the child has stopped reading (it exited: see finish()).
+  Status write(const void* data, std::size_t bytes);
+  // Closes the pipe and waits: the exit status as wait_child.
+  int finish();
+
+ private:
+  PipedChild() = default;
+  std::string name_;
+  pid_t pid_ = -1;
+  int fd_ = -1;
+  void (*previous_sigpipe_)(int) = SIG_DFL;
+};
 
 }  // namespace fvv::cli

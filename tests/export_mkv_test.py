@@ -41,7 +41,7 @@ def test_round_trip(fvv, captured, tmp):
         return
     session = os.path.join(root, "s")
     for cid, pix, bpp in (("rgb", "rgb24", 3), ("bayer", "gray", 1), ("mono", "gray", 1)):
-        out = os.path.join(tmp, "mkv-" + cid)
+        out = os.path.join(tmp, "take's mkv-" + cid)  # a quote and a space reach ffmpeg as they are
         r = subprocess.run([fvv, "export", session, "--camera", cid, "--format", "mkv", "--out", out],
                            capture_output=True, text=True)
         if not check(r.returncode == 0, f"{cid}: export exits 0: {r.stderr}"):

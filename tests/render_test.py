@@ -46,7 +46,9 @@ def test_package_and_video(fvv, session, tmp):
     check(b["weights"] + b["textures"] < 0.15 * b["raw_cameras"],
           f"the package streams at under 15 % of the raw camera data: {b}")
     r = run(fvv, "inspect", session, "--json")
-    mp4 = os.path.join(tmp, "orbit.mp4")
+    # A quote and a space in the name: ffmpeg gets the path as one argument, no shell (it was
+    # once spliced into a quoted shell command line).
+    mp4 = os.path.join(tmp, "Sam's orbit.mp4")
     r, doc = fvv_json(fvv, "render", session, "--path", "orbit", "--out", mp4, "--size", "320x240")
     if check(r.returncode == 0 and doc, f"fvv render orbit: {r.stderr[-800:]}"):
         frames, w, h = frames_in_video(mp4)
