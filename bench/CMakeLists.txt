@@ -22,3 +22,7 @@ target_link_libraries(recorder_table PRIVATE fvv_daemon fvv_core fvv_warnings)
 if(TARGET energy_bench)
   target_link_libraries(energy_bench PRIVATE fvv_track fvv_sim)
 endif()
+
+# The IoU the simulated cameras' pixels allow against the point-sampled true masks.
+add_executable(silhouette_bound_table silhouette_bound_table.cpp)
+target_link_libraries(silhouette_bound_table PRIVATE fvv_core fvv_warnings)

@@ -8,12 +8,19 @@ MOG2 (detectShadows, trained on the same background frames, the same clean-up). 
 IoU over cameras and frames, the worst camera's mean IoU, the worst single frame, and fvv's
 throughput in frames per second (all 8 cameras, 2 threads).
 
+With --bound BIN (build/release/bench/silhouette_bound_table) each take is rendered again at twice
+the size with one sample per pixel, and the table adds the IoU that the cameras' own pixels allow
+against the point-sampled true masks (bench/silhouette_bound_table.cpp) and fvv's errors per frame
+split into outline pixels (partly the actor's) and whole pixels.
+
   python3 bench/silhouettes_table.py --fvv build/release/processor/fvv [--data ../shared/data] [--frames 60]
+                                     [--bound build/release/bench/silhouette_bound_table]
 """
 import argparse
 import glob
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -30,17 +37,22 @@ def main():
     ap.add_argument("--fvv", required=True)
     ap.add_argument("--data", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"))
     ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--bound", help="silhouette_bound_table executable: add the pixels' bound")
     a = ap.parse_args()
     motions = ["builtin"] + sorted(glob.glob(os.path.join(a.data, "mocap", "*", "*.bvh")))
-    print(f"| motion | frames x cams | fvv IoU (mean / worst cam / worst frame) | no shadow test | MOG2 | fvv frames/s |")
-    print("|---|---|---|---|---|---|")
+    bound_head = " bound | fvv errors/frame outline / whole |" if a.bound else ""
+    print(f"| motion | frames x cams | fvv IoU (mean / worst cam / worst frame) | no shadow test | MOG2 | "
+          f"fvv frames/s |{bound_head}")
+    print("|---|---|---|---|---|---|" + ("---|---|" if a.bound else ""))
     with tempfile.TemporaryDirectory() as tmp:
         for m in motions:
             name = "builtin" if m == "builtin" else os.path.splitext(os.path.basename(m))[0]
             s = os.path.join(tmp, name)
-            r = subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s, "--frames", str(a.frames)],
+            frames = ["--frames", str(a.frames)]
+            r = subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s, *frames],
                                capture_output=True, text=True)
             if r.returncode != 0 and "has only" in r.stderr:  # a short clip: all of it
+                frames = []
                 subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s], capture_output=True, check=True)
             elif r.returncode != 0:
                 sys.exit(f"sim render {m}: {r.stderr}")
@@ -51,7 +63,20 @@ def main():
             worst_frame = min(c["truth"]["min_iou"] for c in ours["cameras"])
             print(f"| {name} | {ours['frames'] // len(ours['cameras'])} x {len(ours['cameras'])} | "
                   f"{ours['mean_iou']:.3f} / {worst_cam:.3f} / {worst_frame:.3f} | {plain['mean_iou']:.3f} | "
-                  f"{ours['mean_iou_mog2']:.3f} | {speed['frames_per_second']:.0f} |", flush=True)
+                  f"{ours['mean_iou_mog2']:.3f} | {speed['frames_per_second']:.0f} |", end="")
+            if a.bound:
+                # The same take at twice the size, one sample per pixel: the samples behind each pixel.
+                info = json.load(open(os.path.join(s, "session.json")))["cameras"][0]
+                s2 = s + "_2x"
+                subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s2, *frames, "--size",
+                                f"{2 * info['width']}x{2 * info['height']}", "--supersample", "1"],
+                               capture_output=True, check=True)
+                b = json.loads(subprocess.run([a.bound, s, s2, "--json"], capture_output=True, text=True,
+                                              check=True).stdout)
+                print(f" {b['bound_iou']:.3f} | {b['fvv_outline_errors_per_frame']:.0f} / "
+                      f"{b['fvv_whole_pixel_errors_per_frame']:.0f} |", end="")
+                shutil.rmtree(s2, ignore_errors=True)
+            print(flush=True)
     return 0
 
 
