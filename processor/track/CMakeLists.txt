@@ -11,8 +11,9 @@ if(FVV_BUILD_TESTS)
   if(FVV_SANITIZE)
     set(FVV_TRACK_TEST_ENV ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")  # llvmpipe's JIT leaks
   endif()
-  # Unit tests (fast, also run under the sanitizers): rasterizers, CPU and GL energies.
-  add_executable(track_tests energy_test.cpp gl_energy_test.cpp
+  # Unit tests (fast, also run under the sanitizers): rasterizers, CPU and GL energies, the
+  # tracker's elbow limit.
+  add_executable(track_tests energy_test.cpp gl_energy_test.cpp arm_twist_test.cpp
                  ${PROJECT_SOURCE_DIR}/core/gl/gl_test_util.cpp)
   target_link_libraries(track_tests PRIVATE fvv_track fvv_sim fvv_warnings GTest::gtest_main)
   gtest_discover_tests(track_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77

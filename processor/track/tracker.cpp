@@ -62,6 +62,8 @@ struct ShapeParam {
   std::vector<int> segments;
   int kind;  // 0: bone scale, 1: width across (Bezier axis 0), 2: width front-back (axis 1)
   std::vector<int> inverse = {};  // kind 0 only: segments scaled by 1 / factor at the same time
+  // A width that carries joints: scanned by scan_shape with TrackOptions::fit_pelvis_width.
+  bool joints = false;
 };
 const std::vector<ShapeParam>& shape_params() {
   static const std::vector<ShapeParam> p = [] {
@@ -82,7 +84,11 @@ const std::vector<ShapeParam>& shape_params() {
         {seg::kLUpperArm, seg::kRUpperArm}, {seg::kLForearm, seg::kRForearm},
         {seg::kLThigh, seg::kRThigh}, {seg::kLShank, seg::kRShank}};
     for (const auto& s : widths) {
-      v.push_back({s, 1});
+      // The pelvis's width across carries the hip joints (BodyModel shapes a joint's offset with
+      // its parent segment): a wider pelvis moves both legs out, which the silhouettes accept
+      // only with the leg angles re-fitted; with the angles carried over, the thighs' width
+      // compensates instead and the hips stay where they were.
+      v.push_back({s, 1, {}, s.front() == seg::kPelvis});
       v.push_back({s, 2});
     }
     return v;
@@ -122,6 +128,37 @@ double max_step(int p) {
 
 }  // namespace
 
+double arm_twist_deg(const BodyModel& model, const Pose& pose, int limb, double* swing_deg) {
+  const int p0 = BodyModel::limb_param_offset(limb);
+  body::LimbParams lp;
+  lp.tip = Eigen::Vector3d(pose[p0], pose[p0 + 1], pose[p0 + 2]);
+  lp.swivel = pose[p0 + 3];
+  const Eigen::Matrix3d R = model.limb_angles(limb, lp).upper_in_parent;
+  const Eigen::Vector3d down(0, 0, -1);
+  const Eigen::Vector3d bone = R * down;
+  const double c = std::clamp(bone.dot(down), -1.0, 1.0);
+  *swing_deg = std::acos(c) * 180 / M_PI;
+  if (c < -0.999) return 0;  // straight up: the swing's axis is undefined (and no limit there)
+  // The swing by Rodrigues' formula, K the cross-product matrix of down x bone.
+  const Eigen::Vector3d k = down.cross(bone);
+  Eigen::Matrix3d K;
+  K << 0, -k.z(), k.y(), k.z(), 0, -k.x(), -k.y(), k.x(), 0;
+  const Eigen::Matrix3d swing = Eigen::Matrix3d::Identity() + K + K * K / (1 + c);
+  const Eigen::Vector3d x = swing.transpose() * R * Eigen::Vector3d::UnitX();  // about down
+  return std::atan2(x.y(), x.x()) * 180 / M_PI;
+}
+
+// The four mocap clips' true poses stay at least 15 degrees inside the limit (at most 75 degrees
+// of twist below 60 degrees of swing); the tracker's wrong elbows in 007_01 (frames 53-63) and
+// 131_01 (108-113) lay outside it (128-176 degrees).
+bool arm_twist_valid(const BodyModel& model, const Pose& pose, int limb, double limit_deg) {
+  double swing = 0;
+  const double twist = std::abs(arm_twist_deg(model, pose, limb, &swing));
+  const double limit =
+      limit_deg + std::clamp((swing - 45.0) / 45.0, 0.0, 1.0) * (180.0 - limit_deg);
+  return twist <= limit;
+}
+
 Status TrackOptions::check() const {
   if (!(lod >= 0.1 && lod <= 1.0)) {
     return make_error(ErrorCode::kInvalidArgument, "track: lod {} outside [0.1, 1]", lod);
@@ -137,6 +174,12 @@ Status TrackOptions::check() const {
   if (shape_rounds < 0 || shape_rounds > 10) {
     return make_error(ErrorCode::kInvalidArgument, "track: shape_rounds {} outside 0..10",
                       shape_rounds);
+  }
+  if (elbow_twist_limit_deg != 0 &&
+      !(elbow_twist_limit_deg >= 30 && elbow_twist_limit_deg <= 180)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "track: elbow_twist_limit_deg {} must be 0 (off) or 30..180",
+                      elbow_twist_limit_deg);
   }
   return {};
 }
@@ -155,6 +198,7 @@ struct Tracker::Impl {
   std::vector<Pose> history;         // last fitted poses, newest last (at most 2)
   std::vector<std::int64_t> recent;  // recent frame energies
   std::int64_t evaluations = 0;
+  bool scan_pelvis_width = false;    // scan_shape takes the pelvis width (initialize's second run)
 
   Status set_masks(std::span<const BitMask> masks) {
     for (Worker& w : workers) {
@@ -248,6 +292,11 @@ struct Tracker::Impl {
   // Section 5.3's validity: the limb's middle joint and tip project inside (2 px of) every
   // silhouette that sees them.
   bool valid_limb(const Pose& pose, int limb) const {
+    const bool arm = limb == body::limb::kLArm || limb == body::limb::kRArm;
+    if (arm && options.elbow_twist_limit_deg > 0 &&
+        !arm_twist_valid(*workers[0].model, pose, limb, options.elbow_twist_limit_deg)) {
+      return false;
+    }
     body::JointPositions j;
     workers[0].model->joint_positions(pose, &j);
     const int root = BodyModel::limb_root_joint(limb);
@@ -486,15 +535,17 @@ struct Tracker::Impl {
     set_shape_all(make_shape(*factors));
   }
 
-  // Segment lengths by a scan in which every candidate gets the whole pose hierarchy re-fitted:
-  // a wrong length is a narrow valley (the pose compensates for it, so that changing one length
-  // at the fitted pose only climbs), which only a joint move of shape and pose gets out of.
-  void scan_lengths(Pose* pose, std::vector<double>* factors) {
+  // Segment lengths (and the widths that carry joints) by a scan in which every candidate gets
+  // the whole pose hierarchy re-fitted: a wrong length is a narrow valley (the pose compensates
+  // for it, so that changing one length at the fitted pose only climbs), which only a joint move
+  // of shape and pose gets out of.
+  void scan_shape(Pose* pose, std::vector<double>* factors) {
     std::vector<double> small(body::kNumPoseParams);
     for (int p = 0; p < body::kNumPoseParams; ++p) small[p] = min_step(p);
     std::int64_t best = evaluate(*pose, 0);
     for (std::size_t i = 0; i < factors->size(); ++i) {
-      if (shape_params()[i].kind != 0) continue;
+      const ShapeParam& sp = shape_params()[i];
+      if (sp.kind != 0 && !(sp.joints && scan_pelvis_width)) continue;
       for (double d : {0.06, -0.06, 0.12, -0.12, 0.2, -0.2}) {
         std::vector<double> candidate = *factors;
         candidate[i] = std::clamp(candidate[i] * (1 + d), 0.6, 1.6);
@@ -581,11 +632,32 @@ Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose&
   const std::int64_t e_pose = m.fit(&pose, wide), e_turned = m.fit(&turned, wide);
   if (e_turned < e_pose) pose = turned;
   if (m.options.fit_shape) {
-    for (int round = 0; round < m.options.shape_rounds; ++round) {
-      m.scan_lengths(&pose, &factors);
-      m.fit_shape(&pose, &factors);
-      m.fit(&pose, wide);
+    auto search = [&](Pose* p, std::vector<double>* f, bool pelvis_width) {
+      m.scan_pelvis_width = pelvis_width;
+      m.set_shape_all(make_shape(*f));
+      for (int round = 0; round < m.options.shape_rounds; ++round) {
+        m.scan_shape(p, f);
+        m.fit_shape(p, f);
+        m.fit(p, wide);
+      }
+      return m.evaluate(*p, 0);
+    };
+    Pose with_width = pose;
+    std::vector<double> width_factors = factors;
+    const std::int64_t e_lengths = search(&pose, &factors, false);
+    // The scan is greedy: with the pelvis width in it, it ends lower on some actors and in a
+    // worse valley on others (131_03: 1,004 XOR pixels against 733), so both run. The width's
+    // fit is kept only for a clear win: where it helped it was 13-25 % lower; on the silhouette
+    // stage's masks of the 131 clips it was 1.2-1.3 % lower and the take lost a leg (131_01:
+    // 35.9 -> 88.1 mm).
+    constexpr double kClearWin = 0.95;
+    if (m.options.fit_pelvis_width &&
+        static_cast<double>(search(&with_width, &width_factors, true)) <
+            kClearWin * static_cast<double>(e_lengths)) {
+      pose = with_width;
+      factors = width_factors;
     }
+    m.set_shape_all(make_shape(factors));
   }
   FrameFit fit;
   fit.pose = pose;

@@ -35,6 +35,15 @@ struct TrackOptions {
   bool fit_shape = true;      // fit segment scales and widths at initialization
   int shape_rounds = 3;       // alternations of shape and pose at initialization
   double lost_factor = 1.3;   // energy above this times the recent median: lost frame
+  // The shape search runs a second time with the pelvis width (the hip joints' lateral place)
+  // in its length scan, and the fit with the lower energy is kept (twice the initialization
+  // time; docs/tracking.md, "Initialization").
+  bool fit_pelvis_width = true;
+  // > 0: an arm whose twist exceeds this limit (arm_twist_valid) is invalid like one outside
+  // the silhouettes (100: the limit measured on the mocap clips). Off by default: it fixes the
+  // walks' backward elbows but blocks the paths by which the dance's wrong arms come back
+  // (docs/tracking.md, "Against the done-when targets").
+  double elbow_twist_limit_deg = 0;
   Status check() const;
 };
 
@@ -44,6 +53,22 @@ struct FrameFit {
   bool lost = false;             // the energy jumped: recovery ran
   std::int64_t evaluations = 0;  // energy evaluations spent on this frame
 };
+
+// An arm's twist about its own upper-arm bone (the humerus's rotation), in degrees, for limb
+// body::limb::kLArm or kRArm of `pose` with `model`'s lengths: the upper arm's rotation in the
+// upper trunk's frame split into a swing (the shortest rotation taking the rest bone direction,
+// straight down, to the bone; its angle in `swing_deg`) and the twist left over, about the bone.
+// 0 at rest; an arm whose elbow points the way no elbow bends (the swivel off by about pi, the
+// forearm bent backwards) has a twist near 180.
+double arm_twist_deg(const body::BodyModel& model, const body::Pose& pose, int limb,
+                     double* swing_deg);
+// The anatomical limit the tracker's validity test puts on arm_twist_deg with
+// TrackOptions::elbow_twist_limit_deg: `limit_deg` either way while the arm is within 45 degrees
+// of hanging down, opening linearly to no limit at 90 (an arm raised forward, sideways or up
+// reaches the same place by swings that differ by up to 90 degrees of twist, so the
+// decomposition cannot tell a valid twist there).
+bool arm_twist_valid(const body::BodyModel& model, const body::Pose& pose, int limb,
+                     double limit_deg = 100);
 
 class Tracker {
  public:

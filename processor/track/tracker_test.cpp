@@ -126,6 +126,7 @@ TEST(TrackerTest, LostArmIsReinitialized) {
   ASSERT_TRUE(source.ok()) << source.error().message;
   TrackOptions o;
   o.shape_rounds = 1;
+  o.fit_pelvis_width = false;  // the test's budget: the arm, not the shape, is under test
   auto tracker = Tracker::create(rig->cameras, o);
   ASSERT_TRUE(tracker.ok());
   std::vector<BitMask> masks;
