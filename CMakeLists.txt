@@ -29,6 +29,12 @@ endif()
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
   target_compile_options(fvv_warnings INTERFACE -Wno-restrict)
 endif()
+# Unity builds (the debug preset's: the sanitizer build compiles in about half the time) merge a
+# target's files into a few; GCC then takes a file's pimpl struct with members of the file's
+# anonymous-namespace types for a class defined in a header (-Wsubobject-linkage).
+if(CMAKE_UNITY_BUILD AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(fvv_warnings INTERFACE -Wno-subobject-linkage)
+endif()
 if(FVV_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -26,7 +26,7 @@
 namespace fvv::calib {
 namespace {
 
-constexpr int kW = 640, kH = 480;
+constexpr int kCharucoW = 640, kCharucoH = 480;
 constexpr int kPxPerSquare = 80, kMargin = 40;  // the drawn board image
 constexpr double kFx = 612.0, kFy = 600.0, kCx = 327.4, kCy = 233.8;  // sx = 1.02
 constexpr double kKappa1 = 0.08;  // barrel: about 9 px at the image corners
@@ -45,7 +45,7 @@ Camera true_camera(double rx, double ry, double rz, double ox, double oy, double
                                 .toRotationMatrix();
   const Eigen::Vector3d centre(0.5 * p.squares_x * p.square_m, 0.5 * p.squares_y * p.square_m, 0.0);
   const Eigen::Vector3d t = Eigen::Vector3d(ox, oy, depth) - R * centre;
-  return Camera::create("truth", kW, kH, {kFx, kFy, kCx, kCy}, Distortion::tsai(kKappa1, kFx / kFy).value(),
+  return Camera::create("truth", kCharucoW, kCharucoH, {kFx, kFy, kCx, kCy}, Distortion::tsai(kKappa1, kFx / kFy).value(),
                         R, t)
       .value();
 }
@@ -57,7 +57,7 @@ constexpr int kS = 2;  // samples per pixel along each axis
 // (i, j) is at pixel ((i + 0.5) / kS - 0.5, (j + 0.5) / kS - 0.5), so kS x kS samples are centred
 // on each pixel. Shared by all views (one lens); the per-view work is then OpenCV's.
 cv::Mat undistorted_grid() {
-  cv::Mat grid(kH * kS, kW * kS, CV_32FC2);
+  cv::Mat grid(kCharucoH * kS, kCharucoW * kS, CV_32FC2);
   for (int j = 0; j < grid.rows; ++j) {
     for (int i = 0; i < grid.cols; ++i) {
       const double xd = ((i + 0.5) / kS - 0.5 - kCx) / kFx, yd = ((j + 0.5) / kS - 0.5 - kCy) / kFy;
@@ -89,8 +89,8 @@ cv::Mat render(const cv::Mat& board, const cv::Mat& grid, const Camera& cam) {
   cv::Mat map, fine, out;
   cv::perspectiveTransform(grid, map, m);
   cv::remap(board, fine, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(110));
-  cv::resize(fine, out, cv::Size(kW, kH), 0, 0, cv::INTER_AREA);
-  cv::Mat noise(kH, kW, CV_16S);
+  cv::resize(fine, out, cv::Size(kCharucoW, kCharucoH), 0, 0, cv::INTER_AREA);
+  cv::Mat noise(kCharucoH, kCharucoW, CV_16S);
   cv::randn(noise, 0, kNoiseGrey);
   out.convertTo(out, CV_16S);
   out += noise;
@@ -141,7 +141,7 @@ class CharucoTake : public ::testing::Test {
       truth_.push_back(cam);
     }
     corner_ = write("corner.png", render(board, grid, true_camera(0, 0, 0, 0.30, 0.23, 0.45)));
-    cv::Mat blank(kH, kW, CV_8U, cv::Scalar(110));
+    cv::Mat blank(kCharucoH, kCharucoW, CV_8U, cv::Scalar(110));
     cv::randn(blank, 110, kNoiseGrey);
     blank_ = write("blank.png", blank);
   }
@@ -187,8 +187,8 @@ class CharucoTake : public ::testing::Test {
     // of the image matches the true one (up to 9 px at the corners here); a distortion with the
     // wrong sign or a dropped term misses by pixels at the edges.
     double worst = 0;
-    for (int v = 24; v < kH - 24; v += 16) {
-      for (int u = 32; u < kW - 32; u += 16) {
+    for (int v = 24; v < kCharucoH - 24; v += 16) {
+      for (int u = 32; u < kCharucoW - 32; u += 16) {
         const auto fit = r->camera->undistort_pixel({u, v});
         const auto truth = truth_[0].undistort_pixel({u, v});
         ASSERT_TRUE(fit && truth);
