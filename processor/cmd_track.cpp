@@ -20,6 +20,8 @@ struct TrackArgs {
   int threads = 2;
   double lod = 0.35;
   bool no_shape = false;
+  bool no_pelvis_width = false;
+  double elbow_twist_limit_deg = 0;
   bool json = false;
 };
 
@@ -33,6 +35,8 @@ int run_track(const TrackArgs& a) {
   o.track.threads = a.threads;
   o.track.lod = a.lod;
   o.track.fit_shape = !a.no_shape;
+  o.track.fit_pelvis_width = !a.no_pelvis_width;
+  o.track.elbow_twist_limit_deg = a.elbow_twist_limit_deg;
   const bool tty = isatty(STDERR_FILENO);
   auto progress = [tty](int done, int total, double fps) {
     if (!tty && done != total) return;
@@ -88,6 +92,20 @@ void add_track_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
       ->check(CLI::Range(0.1, 1.0));
   cmd->add_flag("--no-shape", a->no_shape, "Keep the generic shape (no shape fitting)");
+  cmd->add_flag("--no-pelvis-width", a->no_pelvis_width,
+                "Skip the second shape search with the pelvis width (halves the initialization)");
+  cmd->add_option("--elbow-twist-limit", a->elbow_twist_limit_deg,
+                  "Degrees of upper-arm twist beyond which an arm hanging down is invalid, like one "
+                  "outside the silhouettes (0: off, the default; 100 measured on the mocap clips, "
+                  "docs/tracking.md)")
+      ->check([](const std::string& text) -> std::string {
+        try {
+          const double v = std::stod(text);
+          if (v == 0 || (v >= 30 && v <= 180)) return "";
+        } catch (const std::exception&) {
+        }
+        return "must be 0 (off) or 30..180 degrees";
+      });
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
 }

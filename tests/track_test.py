@@ -69,6 +69,10 @@ def main():
         r = run([a.fvv, "track", os.path.join(tmp, "nope")])
         check(r.returncode != 0 and "fvv: error:" in r.stderr,
               "track on a missing session must fail with fvv: error: " + r.stderr)
+        # Catches: an elbow limit too small to let any arm hang (every pose invalid) accepted.
+        r = run([a.fvv, "track", session, "--elbow-twist-limit", "10"])
+        check(r.returncode != 0 and "30..180" in r.stderr,
+              "--elbow-twist-limit 10 must be refused naming the range: " + r.stderr)
 
         r = run([a.fvv, "track", session, "--json"])
         check(r.returncode == 0, "fvv track failed: " + r.stderr)
