@@ -27,11 +27,7 @@ struct Take {
   fs::path folder;
 };
 
-const Take* take() {
-  static std::optional<Take> t;
-  static bool tried = false;
-  if (tried) return t ? &*t : nullptr;
-  tried = true;
+sim::TakeOptions small_take() {
   sim::TakeOptions o;
   o.frames = 8;
   o.background_frames = 1;
@@ -41,12 +37,26 @@ const Take* take() {
   o.step_s = 0.4;
   o.hold_s = 0.2;
   o.blend_s = 0.4;
-  auto plan = sim::plan_builtin_take(o);
-  if (!plan.ok()) return nullptr;
-  const fs::path folder = fs::temp_directory_path() / ("fvv_track_test_" + std::to_string(getpid()));
+  return o;
+}
+
+// Renders `plan` into a temporary session folder named `name` (removed at exit); false without
+// a headless GL context.
+bool render(const sim::TakePlan& plan, const std::string& name, std::optional<Take>* out) {
+  const fs::path folder = fs::temp_directory_path() / (name + "_" + std::to_string(getpid()));
   fs::remove_all(folder);
-  if (!sim::write_session(*plan, folder, {}).ok()) return nullptr;
-  t = Take{*plan, folder};
+  if (!sim::write_session(plan, folder, {}).ok()) return false;
+  *out = Take{plan, folder};
+  return true;
+}
+
+const Take* take() {
+  static std::optional<Take> t;
+  static bool tried = false;
+  if (tried) return t ? &*t : nullptr;
+  tried = true;
+  auto plan = sim::plan_builtin_take(small_take());
+  if (!plan.ok() || !render(*plan, "fvv_track_test", &t)) return nullptr;
   std::atexit([] { std::error_code ec; fs::remove_all(t->folder, ec); });
   return &*t;
 }
@@ -159,6 +169,52 @@ TEST(TrackerTest, LostArmIsReinitialized) {
 }
 
 // Catches: a session without an initialization frame crashing or guessing silently.
+// Catches: the hip joints left where the generic pelvis puts them. The pelvis's cross-section
+// width carries the hips (a joint's offset is shaped with its parent segment); the shape
+// search's pattern step hardly moved it (1.02-1.08 on actors of 1.21) and the thighs' widths
+// made up for it, 30-80 mm off at the hips. The actor here has a pelvis 25 % wider than its
+// seed gave it; initialized with and without the second shape search (fit_pelvis_width), the
+// hips must come out closer with it by 15 mm (today 81.9 mm without, 51.5 with: the rest is the
+// one frame's pose and lengths).
+TEST(TrackerTest, PelvisWidthIsFitted) {
+  auto plan = sim::plan_builtin_take(small_take());
+  ASSERT_TRUE(plan.ok());
+  for (double& c : plan->actor_shape.bezier[body::seg::kPelvis][0]) c *= 1.25;
+  std::optional<Take> t;
+  if (!render(*plan, "fvv_track_pelvis_test", &t)) GTEST_SKIP() << "no headless GL context";
+  auto rig = read_calibration(t->folder / "calibration.json");
+  ASSERT_TRUE(rig.ok());
+  auto source = SilhouetteSource::open(t->folder, rig->cameras, MaskSource::kTruth);
+  ASSERT_TRUE(source.ok()) << source.error().message;
+  std::vector<BitMask> masks;
+  const int f = t->plan.init_frame;
+  ASSERT_TRUE(source->read(static_cast<std::size_t>(f), &masks).ok());
+  body::BodyModel actor = body::BodyModel::generic({0.35});
+  actor.set_shape(t->plan.actor_shape);
+  body::JointPositions truth;
+  actor.joint_positions(t->plan.poses[static_cast<std::size_t>(f)], &truth);
+  double hip_error[2] = {0, 0};
+  for (int with = 0; with < 2; ++with) {
+    TrackOptions o;
+    o.fit_pelvis_width = with == 1;
+    auto tracker = Tracker::create(rig->cameras, o);
+    ASSERT_TRUE(tracker.ok());
+    auto init = (*tracker)->initialize(masks, body::BodyModel::generic({o.lod}).initialization_pose());
+    ASSERT_TRUE(init.ok()) << init.error().message;
+    body::JointPositions fitted;
+    (*tracker)->model().joint_positions(init->pose, &fitted);
+    for (int j : {body::joint::kLHip, body::joint::kRHip}) {
+      hip_error[with] += 0.5 * (fitted[j] - truth[j]).norm();
+    }
+  }
+  std::printf("hips off the truth at the initialization frame: %.1f mm without the pelvis width, "
+              "%.1f mm with it\n", 1000 * hip_error[0], 1000 * hip_error[1]);
+  EXPECT_LT(hip_error[1], hip_error[0] - 0.015);
+  EXPECT_LT(hip_error[1], 0.065);
+  std::error_code ec;
+  fs::remove_all(t->folder, ec);
+}
+
 TEST(TrackerTest, MissingInitializationFrameIsAClearError) {
   REQUIRE_TAKE(t);
   const fs::path copy = t->folder.string() + "_noinit";
