@@ -270,9 +270,16 @@ struct Tracker::Impl {
         c[1][params[i]] -= steps[i];
         clamp_reach(&c[0]);
         clamp_reach(&c[1]);
-        auto e = evaluate(c, level, only);
-        for (int k = 0; k < 2; ++k) {
-          if (limb >= 0 && !valid_limb(c[k], limb)) e[k] = std::numeric_limits<std::int64_t>::max();
+        // An invalid candidate is never taken, so it is not evaluated either (the same result
+        // as evaluating it and discarding the energy, without the rasterization).
+        const bool ok0 = limb < 0 || valid_limb(c[0], limb), ok1 = limb < 0 || valid_limb(c[1], limb);
+        std::array<std::int64_t, 2> e{std::numeric_limits<std::int64_t>::max(),
+                                      std::numeric_limits<std::int64_t>::max()};
+        if (ok0 && ok1) {
+          const auto both = evaluate(c, level, only);
+          e = {both[0], both[1]};
+        } else if (ok0 || ok1) {
+          e[ok0 ? 0 : 1] = evaluate(c[ok0 ? 0 : 1], level, only);
         }
         const int k = e[1] < e[0] ? 1 : 0;
         if (e[k] < best) {

@@ -174,8 +174,8 @@ TEST(TrackerTest, LostArmIsReinitialized) {
 // search's pattern step hardly moved it (1.02-1.08 on actors of 1.21) and the thighs' widths
 // made up for it, 30-80 mm off at the hips. The actor here has a pelvis 25 % wider than its
 // seed gave it; initialized with and without the second shape search (fit_pelvis_width), the
-// hips must come out closer with it by 15 mm (today 81.9 mm without, 51.5 with: the rest is the
-// one frame's pose and lengths).
+// hips must come out closer with it by 15 mm (today, 2 shape rounds: 81.9 mm without, 53.1 with;
+// the rest is the one frame's pose and lengths).
 TEST(TrackerTest, PelvisWidthIsFitted) {
   auto plan = sim::plan_builtin_take(small_take());
   ASSERT_TRUE(plan.ok());
@@ -196,6 +196,7 @@ TEST(TrackerTest, PelvisWidthIsFitted) {
   double hip_error[2] = {0, 0};
   for (int with = 0; with < 2; ++with) {
     TrackOptions o;
+    o.shape_rounds = 2;  // the test's budget (3 by default: 51.5 mm with the search)
     o.fit_pelvis_width = with == 1;
     auto tracker = Tracker::create(rig->cameras, o);
     ASSERT_TRUE(tracker.ok());
