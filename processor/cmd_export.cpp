@@ -98,12 +98,10 @@ Status write_mkv(const fs::path& out, const std::string& stem, const FrameLogRea
   const char* pix = h.format == FrameFormat::kRgb8 ? "rgb24" : "gray";
   FVV_ASSIGN_OR_RETURN(
       auto ffmpeg,
-      PipedChild::start({"ffmpeg", "-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt",
-                         pix, "-s", fmt::format("{}x{}", h.width, h.height), "-framerate",
-                         fmt::format("{}", fps > 0 ? fps : 25.0), "-i", "-", "-c:v", "ffv1", "-level", "3",
-                         "-g", "1", "-metadata:s:v:0", fmt::format("fvv_format={}", to_string(h.format)),
-                         mkv.string()},
-                        "--format mkv needs the ffmpeg program: apt-get install ffmpeg"));
+      start_ffmpeg(pix, h.width, h.height, fps > 0 ? fps : 25.0,
+                   {"-c:v", "ffv1", "-level", "3", "-g", "1", "-metadata:s:v:0",
+                    fmt::format("fvv_format={}", to_string(h.format)), mkv.string()},
+                   "--format mkv"));
   std::ofstream table(csv, std::ios::trunc);
   table << "frame,trigger,device_timestamp_ns,host_monotonic_ns,host_realtime_ns,exposure_us,gain_db\n";
   std::vector<std::uint8_t> bytes;

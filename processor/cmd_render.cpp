@@ -47,12 +47,10 @@ class VideoPipe {
  public:
   static Result<std::unique_ptr<VideoPipe>> open(const fs::path& out, int w, int h, double fps) {
     FVV_ASSIGN_OR_RETURN(auto child,
-                         PipedChild::start({"ffmpeg", "-hide_banner", "-loglevel", "error", "-y", "-f",
-                                            "rawvideo", "-pix_fmt", "rgb24", "-s", fmt::format("{}x{}", w, h),
-                                            "-r", fmt::format("{}", fps), "-i", "-", "-c:v", "libx264",
-                                            "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
-                                            "-movflags", "+faststart", out.string()},
-                                           "apt-get install ffmpeg"));
+                         start_ffmpeg("rgb24", w, h, fps,
+                                      {"-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt",
+                                       "yuv420p", "-movflags", "+faststart", out.string()},
+                                      "fvv render --out OUT.mp4"));
     auto v = std::make_unique<VideoPipe>();
     v->child_ = std::move(child);
     v->out_ = out;

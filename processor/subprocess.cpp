@@ -8,6 +8,8 @@
 #include <cerrno>
 #include <cstring>
 
+#include <fmt/format.h>
+
 extern char** environ;
 
 namespace fvv::cli {
@@ -104,6 +106,17 @@ int PipedChild::finish() {
   pid_ = -1;
   std::signal(SIGPIPE, previous_sigpipe_);
   return rc;
+}
+
+Result<std::unique_ptr<PipedChild>> start_ffmpeg(const std::string& pix_fmt, int width, int height,
+                                                 double fps, std::vector<std::string> output_args,
+                                                 const std::string& what) {
+  std::vector<std::string> argv = {"ffmpeg", "-hide_banner", "-loglevel", "error", "-y", "-f",
+                                   "rawvideo", "-pix_fmt", pix_fmt, "-s",
+                                   std::to_string(width) + "x" + std::to_string(height),
+                                   "-framerate", fmt::format("{}", fps), "-i", "-"};
+  argv.insert(argv.end(), output_args.begin(), output_args.end());
+  return PipedChild::start(std::move(argv), what + " needs the ffmpeg program: apt-get install ffmpeg");
 }
 
 PipedChild::~PipedChild() {

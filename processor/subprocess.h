@@ -81,4 +81,11 @@ class PipedChild {
   void (*previous_sigpipe_)(int) = SIG_DFL;
 };
 
+// ffmpeg reading raw frames (`pix_fmt` rgb24 or gray, `width` x `height`, `fps`) on its stdin,
+// then `output_args` (codec options and the output path). kUnsupported when ffmpeg cannot be
+// started, saying to install it (`what` names the fvv option that needs it).
+Result<std::unique_ptr<PipedChild>> start_ffmpeg(const std::string& pix_fmt, int width, int height,
+                                                 double fps, std::vector<std::string> output_args,
+                                                 const std::string& what);
+
 }  // namespace fvv::cli
