@@ -98,14 +98,7 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "Degrees of upper-arm twist beyond which an arm hanging down is invalid, like one "
                   "outside the silhouettes (0: off, the default; 100 measured on the mocap clips, "
                   "docs/tracking.md)")
-      ->check([](const std::string& text) -> std::string {
-        try {
-          const double v = std::stod(text);
-          if (v == 0 || (v >= 30 && v <= 180)) return "";
-        } catch (const std::exception&) {
-        }
-        return "must be 0 (off) or 30..180 degrees";
-      });
+      ->capture_default_str();  // the range: TrackOptions::check
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
 }

@@ -178,7 +178,8 @@ Status TrackOptions::check() const {
   if (elbow_twist_limit_deg != 0 &&
       !(elbow_twist_limit_deg >= 30 && elbow_twist_limit_deg <= 180)) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "track: elbow_twist_limit_deg {} must be 0 (off) or 30..180",
+                      "track: the elbow twist limit (--elbow-twist-limit) {} must be 0 (off) "
+                      "or 30..180 degrees",
                       elbow_twist_limit_deg);
   }
   return {};
