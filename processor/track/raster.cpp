@@ -156,30 +156,42 @@ SilhouetteRasterizer::SilhouetteRasterizer(std::span<const Triangle> triangles, 
     }
     i = j;
   }
-  weight_.resize(edge_a_.size());
 }
 
 void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, PixelBox* box) {
+  // Local restrict pointers: the int8 stores below may alias anything, so without them the
+  // compiler reloads every vector's data pointer on every iteration.
   const std::size_t nt = triangles_.size();
-  for (std::size_t t = 0; t < nt; ++t) {
-    const Triangle& tri = triangles_[t];
-    const Fixed2 a = v[tri[0]], b = v[tri[1]], c = v[tri[2]];
-    const std::int64_t area = std::int64_t{b.x - a.x} * (c.y - a.y) -
-                              std::int64_t{b.y - a.y} * (c.x - a.x);
-    // Branch-free front_facing(): invalid vertices have x == kInvalid.
-    front_[t] = static_cast<std::int8_t>((area < 0) & (a.x != kInvalid) & (b.x != kInvalid) &
-                                         (c.x != kInvalid));
-  }
-  const std::size_t ne = edge_a_.size();
-  const std::int8_t* front = front_.data();
-  for (std::size_t e = 0; e < ne; ++e) {
-    weight_[e] = static_cast<std::int8_t>(edge_s0_[e] * front[edge_t0_[e]] +
-                                          edge_s1_[e] * front[edge_t1_[e]]);
+  const Triangle* __restrict tris = triangles_.data();
+  const Fixed2* __restrict vp = v.data();
+  std::int8_t* __restrict front = front_.data();
+  // Vertices behind the camera are rare: test for them once, not per triangle.
+  bool any_invalid = false;
+  for (const Fixed2& p : v) any_invalid |= p.x == kInvalid;
+  if (!any_invalid) {
+    for (std::size_t t = 0; t < nt; ++t) {
+      const Triangle& tri = tris[t];
+      const Fixed2 a = vp[tri[0]], b = vp[tri[1]], c = vp[tri[2]];
+      const std::int64_t area = std::int64_t{b.x - a.x} * (c.y - a.y) -
+                                std::int64_t{b.y - a.y} * (c.x - a.x);
+      front[t] = static_cast<std::int8_t>(area < 0);
+    }
+  } else {
+    for (std::size_t t = 0; t < nt; ++t) {
+      const Triangle& tri = tris[t];
+      const Fixed2 a = vp[tri[0]], b = vp[tri[1]], c = vp[tri[2]];
+      // front_facing(): invalid vertices have x == kInvalid (the products are not used then;
+      // in 64 bits they cannot overflow).
+      const std::int64_t area = (std::int64_t{b.x} - a.x) * (std::int64_t{c.y} - a.y) -
+                                (std::int64_t{b.y} - a.y) * (std::int64_t{c.x} - a.x);
+      front[t] = static_cast<std::int8_t>((area < 0) & (a.x != kInvalid) & (b.x != kInvalid) &
+                                          (c.x != kInvalid));
+    }
   }
   pending_.clear();
   int row_lo = mask->height(), row_hi = -1;
   auto walk = [&](std::uint32_t ia, std::uint32_t ib, int w) {
-    Fixed2 p = v[ia], q = v[ib];
+    Fixed2 p = vp[ia], q = vp[ib];
     if (p.y == q.y) return;  // horizontal: crosses no row
     if (p.y > q.y) std::swap(p, q), w = -w;
     walk_edge(p, q, mask->height(), [&](int y, std::int32_t x) {
@@ -188,12 +200,22 @@ void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, P
       row_hi = std::max(row_hi, y);
     });
   };
+  // An edge is walked when exactly one of its sides faces the camera (weight +-1; interior
+  // edges of two front faces cancel).
+  const std::size_t ne = edge_a_.size();
+  const std::int32_t* __restrict t0 = edge_t0_.data();
+  const std::int32_t* __restrict t1 = edge_t1_.data();
+  const std::int8_t* __restrict s0 = edge_s0_.data();
+  const std::int8_t* __restrict s1 = edge_s1_.data();
+  const std::uint32_t* __restrict ea = edge_a_.data();
+  const std::uint32_t* __restrict eb = edge_b_.data();
   for (std::size_t e = 0; e < ne; ++e) {
-    if (weight_[e] != 0) walk(edge_a_[e], edge_b_[e], weight_[e]);
+    const int w = s0[e] * front[t0[e]] + s1[e] * front[t1[e]];
+    if (w != 0) walk(ea[e], eb[e], w);
   }
   for (const auto& [edge, t, s] : extra_) {
-    if (front_[static_cast<std::size_t>(t)]) {
-      walk(edge_a_[static_cast<std::size_t>(edge)], edge_b_[static_cast<std::size_t>(edge)], s);
+    if (front[static_cast<std::size_t>(t)]) {
+      walk(ea[static_cast<std::size_t>(edge)], eb[static_cast<std::size_t>(edge)], s);
     }
   }
   if (row_hi < row_lo) return;

@@ -20,7 +20,7 @@ namespace param = body::param;
 namespace seg = body::seg;
 
 // Runs two functions at once: the first on the calling thread, the second on one persistent
-// worker thread (woken through std::atomic::wait, no thread start per call).
+// worker thread (woken through std::atomic::wait after a short spin, no thread start per call).
 class PairRunner {
  public:
   PairRunner() : thread_([this] { loop(); }) {}
@@ -36,6 +36,7 @@ class PairRunner {
     const std::uint32_t r = request_.fetch_add(1) + 1;
     request_.notify_one();
     first();
+    if (spin_until([&] { return done_.load(std::memory_order_acquire) == r; })) return;
     for (std::uint32_t d = done_.load(); d != r; d = done_.load()) done_.wait(d);
   }
 
@@ -43,7 +44,11 @@ class PairRunner {
   void loop() {
     std::uint32_t seen = 0;
     for (;;) {
-      request_.wait(seen);
+      // The calls come in quick succession (a compass step every 50-300 us): spin briefly
+      // before sleeping, since a futex wake-up costs about as much as an evaluation.
+      if (!spin_until([&] { return request_.load(std::memory_order_acquire) != seen; })) {
+        request_.wait(seen);
+      }
       seen = request_.load();
       if (stop_) return;
       (*job_)();
@@ -51,6 +56,20 @@ class PairRunner {
       done_.notify_one();
     }
   }
+  // Polls `ready` up to kSpin times; true when it became true.
+  template <typename F>
+  static bool spin_until(F&& ready) {
+    for (int i = 0; i < kSpin; ++i) {
+      if (ready()) return true;
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+    }
+    return ready();
+  }
+  // About 100 us on a 2 GHz x86 (a pause is 40-70 cycles on current AMD and Intel cores): long
+  // enough for the gaps between a search's steps, short enough not to matter when idle.
+  static constexpr int kSpin = 4000;
   const std::function<void()>* job_ = nullptr;
   std::atomic<bool> stop_{false};
   std::atomic<std::uint32_t> request_{0}, done_{0};
