@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 namespace fvv::track {
@@ -81,18 +82,24 @@ void project_fixed(const Camera& camera, int level, std::span<const Eigen::Vecto
   const float x_max = static_cast<float>(kSubpixel * (level_size(camera.width(), level) + kGuardPx));
   const float y_max = static_cast<float>(kSubpixel * (level_size(camera.height(), level) + kGuardPx));
   const float lo = static_cast<float>(-kSubpixel * kGuardPx);
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    const Eigen::Vector2f& p = (*scratch_px)[i];
-    const float depth = (*scratch_depth)[i];
-    // NaN pixels (behind the camera) fail every comparison and land here too.
-    if (!(depth >= static_cast<float>(kNearM)) || !std::isfinite(p.x()) || !std::isfinite(p.y())) {
-      out[i] = Fixed2{};
-      continue;
-    }
-    const float u = ((p.x() + 0.5f) * scale - 0.5f) * kSubpixel;
-    const float v = ((p.y() + 0.5f) * scale - 0.5f) * kSubpixel;
-    out[i].x = static_cast<std::int32_t>(std::nearbyint(std::clamp(u, lo, x_max)));
-    out[i].y = static_cast<std::int32_t>(std::nearbyint(std::clamp(v, lo, y_max)));
+  // Branch-free, so that it vectorizes: a point that fails is computed like the others (from 0)
+  // and replaced by the invalid vertex.
+  const float* __restrict px = scratch_px->data()->data();  // x0 y0 x1 y1 ...
+  const float* __restrict depth = scratch_depth->data();
+  std::int32_t* __restrict o = &out.data()->x;              // x0 y0 x1 y1 ...
+  const float near = static_cast<float>(kNearM);
+  constexpr float kFloatMax = std::numeric_limits<float>::max();  // |x| <= it: finite
+  const std::size_t n = points.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const float x = px[2 * i], y = px[2 * i + 1];
+    // NaN pixels (behind the camera) fail every comparison and are invalid too.
+    const bool ok = (depth[i] >= near) & (std::fabs(x) <= kFloatMax) & (std::fabs(y) <= kFloatMax);
+    const float u = std::min(std::max(((x + 0.5f) * scale - 0.5f) * kSubpixel, lo), x_max);
+    const float v = std::min(std::max(((y + 0.5f) * scale - 0.5f) * kSubpixel, lo), y_max);
+    const auto xi = static_cast<std::int32_t>(std::nearbyint(ok ? u : 0.0f));
+    const auto yi = static_cast<std::int32_t>(std::nearbyint(ok ? v : 0.0f));
+    o[2 * i] = ok ? xi : kInvalid;
+    o[2 * i + 1] = ok ? yi : kInvalid;
   }
 }
 
@@ -156,6 +163,8 @@ SilhouetteRasterizer::SilhouetteRasterizer(std::span<const Triangle> triangles, 
     }
     i = j;
   }
+  hits_.resize(edge_a_.size());
+  hit_weights_.resize(edge_a_.size());
 }
 
 void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, PixelBox* box) {
@@ -209,10 +218,18 @@ void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, P
   const std::int8_t* __restrict s1 = edge_s1_.data();
   const std::uint32_t* __restrict ea = edge_a_.data();
   const std::uint32_t* __restrict eb = edge_b_.data();
+  // Compacted without a branch first (which edges are silhouette edges is unpredictable, and a
+  // mispredicted branch per edge cost more than the test itself).
+  std::uint32_t* __restrict hit = hits_.data();
+  std::int8_t* __restrict hit_w = hit_weights_.data();
+  std::size_t n = 0;
   for (std::size_t e = 0; e < ne; ++e) {
     const int w = s0[e] * front[t0[e]] + s1[e] * front[t1[e]];
-    if (w != 0) walk(ea[e], eb[e], w);
+    hit[n] = static_cast<std::uint32_t>(e);
+    hit_w[n] = static_cast<std::int8_t>(w);
+    n += w != 0;
   }
+  for (std::size_t i = 0; i < n; ++i) walk(ea[hit[i]], eb[hit[i]], hit_w[i]);
   for (const auto& [edge, t, s] : extra_) {
     if (front[static_cast<std::size_t>(t)]) {
       walk(ea[static_cast<std::size_t>(edge)], eb[static_cast<std::size_t>(edge)], s);

@@ -100,6 +100,8 @@ class SilhouetteRasterizer {
   std::vector<std::uint32_t> edge_a_, edge_b_;  // a < b
   std::vector<std::int32_t> edge_t0_, edge_t1_;
   std::vector<std::int8_t> edge_s0_, edge_s1_;
+  std::vector<std::uint32_t> hits_;       // this call's silhouette edges
+  std::vector<std::int8_t> hit_weights_;  // and their weights
   struct Crossing {
     std::int32_t x;  // first pixel whose centre is at or right of the edge
     std::int32_t w;  // winding weight
