@@ -197,20 +197,21 @@ void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, P
                                           (c.x != kInvalid));
     }
   }
-  pending_.clear();
-  int row_lo = mask->height(), row_hi = -1;
-  auto walk = [&](std::uint32_t ia, std::uint32_t ib, int w) {
+  // The edges to walk, each oriented downwards with the rows it crosses: silhouette edges
+  // (exactly one side faces the camera: weight +-1; interior edges of two front faces cancel).
+  const int height = mask->height();
+  int row_lo = height, row_hi = -1;
+  walks_.clear();
+  auto add = [&](std::uint32_t ia, std::uint32_t ib, int w) {
     Fixed2 p = vp[ia], q = vp[ib];
     if (p.y == q.y) return;  // horizontal: crosses no row
     if (p.y > q.y) std::swap(p, q), w = -w;
-    walk_edge(p, q, mask->height(), [&](int y, std::int32_t x) {
-      pending_.push_back({y, x, w});
-      row_lo = std::min(row_lo, y);
-      row_hi = std::max(row_hi, y);
-    });
+    const int y_begin = std::max(ceil_div16(p.y), 0), y_end = std::min(ceil_div16(q.y), height);
+    if (y_begin >= y_end) return;
+    walks_.push_back({p, q, w, y_begin, y_end});
+    row_lo = std::min(row_lo, y_begin);
+    row_hi = std::max(row_hi, y_end - 1);
   };
-  // An edge is walked when exactly one of its sides faces the camera (weight +-1; interior
-  // edges of two front faces cancel).
   const std::size_t ne = edge_a_.size();
   const std::int32_t* __restrict t0 = edge_t0_.data();
   const std::int32_t* __restrict t1 = edge_t1_.data();
@@ -229,23 +230,35 @@ void SilhouetteRasterizer::rasterize(std::span<const Fixed2> v, BitMask* mask, P
     hit_w[n] = static_cast<std::int8_t>(w);
     n += w != 0;
   }
-  for (std::size_t i = 0; i < n; ++i) walk(ea[hit[i]], eb[hit[i]], hit_w[i]);
+  for (std::size_t i = 0; i < n; ++i) add(ea[hit[i]], eb[hit[i]], hit_w[i]);
   for (const auto& [edge, t, s] : extra_) {
     if (front[static_cast<std::size_t>(t)]) {
-      walk(ea[static_cast<std::size_t>(edge)], eb[static_cast<std::size_t>(edge)], s);
+      add(ea[static_cast<std::size_t>(edge)], eb[static_cast<std::size_t>(edge)], s);
     }
   }
   if (row_hi < row_lo) return;
-  // Bucket the crossings by row (counting sort), then sort each row's few crossings by x.
+  // The crossings go straight into their rows' buckets: the counts per row from the edges' row
+  // spans (a difference array), then every edge walked once.
   const int rows = row_hi - row_lo + 1;
-  row_count_.assign(static_cast<std::size_t>(rows) + 1, 0);
-  for (const auto& p : pending_) ++row_count_[static_cast<std::size_t>(p[0] - row_lo) + 1];
-  for (int r = 0; r < rows; ++r) row_count_[r + 1] += row_count_[r];
-  row_start_.assign(row_count_.begin(), row_count_.end());
-  crossings_.resize(pending_.size());
-  for (const auto& p : pending_) {
-    crossings_[static_cast<std::size_t>(row_start_[static_cast<std::size_t>(p[0] - row_lo)]++)] =
-        {p[1], p[2]};
+  row_count_.assign(static_cast<std::size_t>(rows) + 1, 0);  // first the counts' differences
+  for (const EdgeWalk& e : walks_) {
+    ++row_count_[static_cast<std::size_t>(e.y_begin - row_lo)];
+    --row_count_[static_cast<std::size_t>(e.y_end - row_lo)];
+  }
+  std::int32_t count = 0, total = 0;  // then each row's start: row r is [row_count_[r], [r + 1])
+  for (int r = 0; r < rows; ++r) {
+    count += row_count_[r];
+    row_count_[r] = total;
+    total += count;
+  }
+  row_count_[rows] = total;
+  row_start_.assign(row_count_.begin(), row_count_.end());  // each row's next free slot
+  crossings_.resize(static_cast<std::size_t>(total));
+  Crossing* cross = crossings_.data();
+  std::int32_t* next = row_start_.data();
+  for (const EdgeWalk& e : walks_) {
+    const std::int32_t w = e.w;
+    walk_edge(e.p, e.q, height, [&](int y, std::int32_t x) { cross[next[y - row_lo]++] = {x, w}; });
   }
   for (int r = 0; r < rows; ++r) {
     Crossing* first = crossings_.data() + row_count_[r];

@@ -111,7 +111,12 @@ class SilhouetteRasterizer {
   std::vector<std::int8_t> front_;  // per triangle, plus the sentinel
   std::vector<std::int32_t> row_count_;
   std::vector<std::int32_t> row_start_;
-  std::vector<std::array<std::int32_t, 3>> pending_;  // row, x, w
+  struct EdgeWalk {  // an edge to walk, p above q, crossing rows [y_begin, y_end)
+    Fixed2 p, q;
+    std::int32_t w;
+    std::int32_t y_begin, y_end;
+  };
+  std::vector<EdgeWalk> walks_;
   std::vector<Crossing> crossings_;
 };
 
