@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <thread>
+#include <unordered_map>
 
 #include <opencv2/imgproc.hpp>
 
@@ -221,6 +224,7 @@ struct Tracker::Impl {
   bool scan_pelvis_width = false;    // scan_shape takes the pelvis width (initialize's second run)
 
   Status set_masks(std::span<const BitMask> masks) {
+    forget_scores();
     for (Worker& w : workers) {
       for (auto& e : w.energy) FVV_TRY(e->set_silhouettes(masks));
     }
@@ -235,22 +239,66 @@ struct Tracker::Impl {
     return {};
   }
 
-  // Energies of `poses` at `level`, split between the threads in two contiguous halves.
-  // With `only` >= 0 everything runs on that worker (inside a job that already runs on it).
+  // Energies already computed for this frame's silhouettes and this shape, per pyramid level:
+  // a compass search comes back to poses it has scored (the step back after every accepted
+  // step), and the energy of a pose is exact whatever state the incremental energy is in.
+  struct PoseHash {
+    std::size_t operator()(const Pose& p) const {
+      std::uint64_t h = 1469598103934665603ull;  // FNV-1a over the parameters' bits
+      for (double x : p) {
+        h ^= std::bit_cast<std::uint64_t>(x);
+        h *= 1099511628211ull;
+      }
+      return static_cast<std::size_t>(h ^ (h >> 29));
+    }
+  };
+  struct PoseEqual {  // bitwise, like the hash (0.0 and -0.0 differ: only a missed hit)
+    bool operator()(const Pose& a, const Pose& b) const {
+      return std::memcmp(a.data(), b.data(), sizeof(Pose)) == 0;
+    }
+  };
+  std::array<std::unordered_map<Pose, std::int64_t, PoseHash, PoseEqual>, 3> scored;
+  std::int64_t cache_hits = 0;
+  void forget_scores() {
+    for (auto& m : scored) m.clear();
+  }
+
+  // Energies of `poses` at `level`, split between the threads in two contiguous halves; poses
+  // scored before (`scored`) are not evaluated again.
+  // With `only` >= 0 everything runs on that worker (inside a job that already runs on it, whose
+  // model may have a shape of its own: no cache).
   std::vector<std::int64_t> evaluate(std::span<const Pose> poses, int level, int only = -1) {
     std::vector<std::int64_t> out(poses.size());
-    if (only < 0) evaluations += static_cast<std::int64_t>(poses.size());
-    auto range = [&](int w, std::size_t a, std::size_t b) {
-      for (std::size_t i = a; i < b; ++i) out[i] = workers[w].energy[level]->evaluate(poses[i]);
-    };
     if (only >= 0) {
-      range(only, 0, poses.size());
-    } else if (workers.size() == 1 || poses.size() < 2) {
-      range(0, 0, poses.size());
-    } else {
-      const std::size_t half = (poses.size() + 1) / 2;
-      runner->run([&] { range(0, 0, half); }, [&] { range(1, half, poses.size()); });
+      for (std::size_t i = 0; i < poses.size(); ++i) {
+        out[i] = workers[only].energy[level]->evaluate(poses[i]);
+      }
+      return out;
     }
+    auto& known = scored[static_cast<std::size_t>(level)];
+    std::vector<std::size_t> todo;
+    todo.reserve(poses.size());
+    for (std::size_t i = 0; i < poses.size(); ++i) {
+      if (auto it = known.find(poses[i]); it != known.end()) {
+        out[i] = it->second;
+        ++cache_hits;
+      } else {
+        todo.push_back(i);
+      }
+    }
+    evaluations += static_cast<std::int64_t>(todo.size());
+    auto range = [&](int w, std::size_t a, std::size_t b) {
+      for (std::size_t k = a; k < b; ++k) {
+        out[todo[k]] = workers[w].energy[level]->evaluate(poses[todo[k]]);
+      }
+    };
+    if (workers.size() == 1 || todo.size() < 2) {
+      range(0, 0, todo.size());
+    } else {
+      const std::size_t half = (todo.size() + 1) / 2;
+      runner->run([&] { range(0, 0, half); }, [&] { range(1, half, todo.size()); });
+    }
+    for (std::size_t i : todo) known.emplace(poses[i], out[i]);
     return out;
   }
   std::int64_t evaluate(const Pose& pose, int level, int only = -1) {
@@ -476,6 +524,7 @@ struct Tracker::Impl {
   }
 
   void set_shape_all(const body::Shape& shape) {
+    forget_scores();
     for (Worker& w : workers) {
       w.model->set_shape(shape);
       for (auto& e : w.energy) e->invalidate();
