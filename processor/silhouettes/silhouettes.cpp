@@ -367,9 +367,9 @@ double iou(const BitMask& a, const BitMask& b) {
   return either == 0 ? 1.0 : static_cast<double>(both) / static_cast<double>(either);
 }
 
-Result<BackgroundModel> fit_session_background(const Session& session, const std::string& camera_id,
-                                               const std::array<double, 3>* gains,
-                                               double min_sigma_dn) {
+Result<std::vector<cv::Mat>> read_session_background(const Session& session,
+                                                     const std::string& camera_id,
+                                                     const std::array<double, 3>* gains) {
   std::optional<std::array<std::array<std::uint8_t, 256>, 3>> tables;
   if (gains) tables = gain_tables(*gains);
   auto bg_log = session.open_log(camera_id, LogKind::kBackground);
@@ -389,9 +389,25 @@ Result<BackgroundModel> fit_session_background(const Session& session, const std
                       "camera '{}': {} holds no intact frames: the background model needs at "
                       "least one", camera_id, (*bg_log)->path().string());
   }
-  auto model = BackgroundModel::fit(bg, min_sigma_dn);
+  return bg;
+}
+
+namespace {
+
+Result<BackgroundModel> fit_background_frames(std::span<const cv::Mat> frames,
+                                              const std::string& camera_id, double min_sigma_dn) {
+  auto model = BackgroundModel::fit(frames, min_sigma_dn);
   if (!model.ok()) return model.error().with_context("camera '" + camera_id + "'");
   return model;
+}
+
+}  // namespace
+
+Result<BackgroundModel> fit_session_background(const Session& session, const std::string& camera_id,
+                                               const std::array<double, 3>* gains,
+                                               double min_sigma_dn) {
+  FVV_ASSIGN_OR_RETURN(std::vector<cv::Mat> bg, read_session_background(session, camera_id, gains));
+  return fit_background_frames(bg, camera_id, min_sigma_dn);
 }
 
 namespace {
@@ -412,19 +428,11 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
   const auto tables = gain_tables(job.gains);
   const auto* t = job.have_gains ? &tables : nullptr;
 
-  auto model = fit_session_background(session, job.camera_id, job.have_gains ? &job.gains : nullptr,
-                                      so.options.min_sigma_dn);
+  // Read once: the model is fitted to these frames, and MOG2 learns from the same ones.
+  auto bg = read_session_background(session, job.camera_id, job.have_gains ? &job.gains : nullptr);
+  if (!bg.ok()) return bg.error();
+  auto model = fit_background_frames(*bg, job.camera_id, so.options.min_sigma_dn);
   if (!model.ok()) return model.error();
-  std::vector<cv::Mat> bg;
-  if (so.mog2_baseline) {  // MOG2 learns from the same frames
-    auto bg_log = session.open_log(job.camera_id, LogKind::kBackground);
-    if (!bg_log.ok()) return bg_log.error();
-    for (std::size_t i = 0; i < (*bg_log)->frame_count(); ++i) {
-      auto f = read_rgb(**bg_log, i, t);
-      if (!f.ok()) return f.error();
-      bg.push_back(std::move(*f));
-    }
-  }
 
   auto take = session.open_log(job.camera_id, LogKind::kTake);
   if (!take.ok()) return take.error().with_context("camera '" + job.camera_id + "'");
@@ -448,7 +456,7 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
     cv::Mat fg;
     // A few passes over the empty studio, so that the mixture has seen every frame's noise.
     for (int pass = 0; pass < 10; ++pass) {
-      for (const cv::Mat& f : bg) mog2->apply(f, fg, -1);
+      for (const cv::Mat& f : *bg) mog2->apply(f, fg, -1);
     }
   }
 

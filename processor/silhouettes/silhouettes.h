@@ -94,9 +94,15 @@ class BackgroundModel {
   cv::Mat sigma_linear_;
 };
 
-// The background model of one camera of a session: SESSION/background/<id>.frames with the
+// The background frames of one camera of a session: SESSION/background/<id>.frames with the
 // camera's colour gains applied (none when `gains` is null). Errors name the camera and file: no
 // background log (record the empty studio before the take), a log without intact frames.
+Result<std::vector<cv::Mat>> read_session_background(const Session& session,
+                                                     const std::string& camera_id,
+                                                     const std::array<double, 3>* gains);
+
+// The background model of one camera of a session, fitted to read_session_background's frames
+// (the same errors).
 Result<BackgroundModel> fit_session_background(const Session& session, const std::string& camera_id,
                                                const std::array<double, 3>* gains,
                                                double min_sigma_dn = 2.0);
