@@ -5,7 +5,6 @@ Aravis discovery broadcasts on every interface, so everything here runs inside a
 namespace of its own (the script re-runs itself under `unshare -n`); the cameras listen on
 127.0.0.1 and 127.0.0.2 of that namespace's loopback. Each case states the fault it catches.
 """
-import argparse
 import json
 import os
 import shutil
@@ -15,7 +14,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 SKIP = 77
 
 
@@ -152,10 +151,7 @@ def test_camera_disappears(fvv, captured, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     ap.add_argument("--seconds", type=float, default=60)
     args = ap.parse_args()
     if shutil.which("arv-fake-gv-camera-0.8") is None:

@@ -25,7 +25,6 @@ Cases (each check names the fault it catches):
 Usage: calibrate_test.py --fvv BIN --data DATADIR   (exit 77 = the real-data cases were skipped
 because DATADIR/calib is absent; the simulated and bad-input cases still ran and passed).
 """
-import argparse
 import json
 import math
 import os
@@ -34,7 +33,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 OPENCV_B = {"fx": 536.07343, "fy": 536.01635, "cx": 342.37038, "cy": 235.53685, "rms": 0.408695}
 # The issue's target on the default simulated take is 5 mm and 0.1 degree (docs/calibration.md:
@@ -253,10 +252,7 @@ def bad_input(fvv, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured")
-    ap.add_argument("--data", required=True)
+    ap = arg_parser(data_required=True)
     a = ap.parse_args()
     have_data = os.path.isdir(os.path.join(a.data, "calib"))
     with tempfile.TemporaryDirectory(prefix="fvv_calibrate_test.") as tmp:

@@ -3,7 +3,6 @@
 
 The daemon runs on loopback with sim cameras. Each case states the fault it catches.
 """
-import argparse
 import hashlib
 import http.client
 import json
@@ -17,7 +16,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 
 def write_config(folder, port, token_file=None, bind="127.0.0.1"):
@@ -246,10 +245,7 @@ def test_tokens(captured, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="fvv_api_") as tmp:
         for name, fn in [("take", test_take_through_the_api), ("hostile", test_hostile_input),

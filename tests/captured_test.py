@@ -3,7 +3,6 @@
 
 Each case states the fault it catches. Run by CTest with --fvv, --captured and --data.
 """
-import argparse
 import json
 import os
 import signal
@@ -13,7 +12,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 
 def write_config(folder, root, cams, rate, pool_mb=64, o_direct=False):
@@ -187,7 +186,6 @@ def test_missing_pulses(fvv, captured, tmp):
     if not check(r.returncode == 0, f"take with missing pulses exits 0: {r.stderr}"):
         return
     rep = json.loads(r.stdout)
-    first = None
     for cid in ("cam0", "cam1"):
         missing = rep["cameras"][cid]["missing_pulses"]
         check(missing == [5, 17] or (len(missing) == 2 and missing[1] - missing[0] == 12),
@@ -272,10 +270,7 @@ def test_full_disk(fvv, captured, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     ap.add_argument("--seconds", type=float, default=60)
     args = ap.parse_args()
     source_dir = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

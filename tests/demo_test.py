@@ -2,7 +2,6 @@
 """fvv demo, the README's first command: the whole flow on the simulated studio (4 capture
 daemons, the coordinator, calibration, silhouettes, tracking, texture, fly-through). Each case
 states the fault it catches."""
-import argparse
 import json
 import os
 import struct
@@ -11,7 +10,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 
 # Catches: a broken link anywhere in the chain (a stage that fails, or hands the next one
@@ -63,10 +62,7 @@ def test_demo(fvv, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured")
-    ap.add_argument("--data")
+    ap = arg_parser()
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         test_demo(a.fvv, tmp)

@@ -1,7 +1,6 @@
 #!/usr/bin/env python3
 """fvv export --format mkv: one lossless FFV1 video per camera log, decoded back by FFmpeg and
 compared byte for byte with the stored frames. Each case states the fault it catches."""
-import argparse
 import os
 import shutil
 import subprocess
@@ -9,7 +8,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 SKIP = 77
 
@@ -68,10 +67,7 @@ def test_round_trip(fvv, captured, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     args = ap.parse_args()
     if shutil.which("ffmpeg") is None:
         print("SKIP: no ffmpeg (apt-get install ffmpeg)", file=sys.stderr)

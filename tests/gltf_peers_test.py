@@ -6,7 +6,6 @@ alignment, animation samplers, node hierarchy), i.e. files Blender or a three.js
 not open. Skips (77) when node or the tests/js packages are not installed (scripts/test.sh
 installs them with npm ci).
 """
-import argparse
 import json
 import os
 import shutil
@@ -15,6 +14,8 @@ import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from testlib import arg_parser  # noqa: E402
 JS = os.path.join(HERE, "js")
 
 
@@ -35,10 +36,7 @@ def check(glb, expect_animation):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", help="fvv-captured (not used here)")
-    ap.add_argument("--data", required=False)
+    ap = arg_parser()
     args = ap.parse_args()
     if shutil.which("node") is None:
         print("SKIP: node is not installed")

@@ -23,7 +23,6 @@ What it catches (each check says which):
 
 Usage: motion_inspect_test.py --fvv BIN --data DATADIR   (exit 77 = skipped: no DATA/mocap).
 """
-import argparse
 import json
 import math
 import os
@@ -33,6 +32,8 @@ import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from testlib import arg_parser  # noqa: E402
 FIXTURES = os.path.join(HERE, "data", "bvh")
 CMU_UNIT = 0.056444
 
@@ -309,10 +310,7 @@ def check_cli(fvv, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", help="fvv-captured (not used here)")
-    ap.add_argument("--data", required=True)
+    ap = arg_parser(__doc__, data_required=True)
     args = ap.parse_args()
 
     print("fixtures (tests/data/bvh):", file=sys.stderr)

@@ -1,7 +1,6 @@
 #!/usr/bin/env python3
 """fvv texture, fvv render and fvv eval render on a simulated session, with the true poses and
 shape (so that only texturing and rendering are measured). Each case states the fault it catches."""
-import argparse
 import json
 import os
 import shutil
@@ -10,7 +9,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish, write_true_shape  # noqa: E402
+from testlib import arg_parser, check, finish, write_true_shape  # noqa: E402
 
 
 def run(*args, timeout=300):
@@ -180,10 +179,7 @@ def test_bad_input(fvv, session, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured")
-    ap.add_argument("--data")
+    ap = arg_parser()
     a = ap.parse_args()
     if shutil.which("ffprobe") is None:
         print("SKIP: ffprobe (ffmpeg) is not installed")

@@ -4,7 +4,6 @@ namespace, joined by veth pairs to a fifth namespace where `fvv rig` runs. All t
 namespaces this test creates (10.77.x.0/24 on veth pairs), and they are deleted at the end.
 Each case states the fault it catches.
 """
-import argparse
 import json
 import os
 import subprocess
@@ -14,7 +13,7 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 SKIP = 77
 HOSTS = 4
@@ -119,7 +118,7 @@ def test_full_take(rig, fvv, tmp, seconds):
     if check(r.returncode == 0, f"the collected session inspects: {r.stderr[-500:]}"):
         doc = json.loads(r.stdout)
         logs = doc["logs"]["take"]["cameras"]
-        check(len(logs) == 8 and len(doc["hosts"]) == HOSTS, f"8 cameras on 4 hosts in one session.json")
+        check(len(logs) == 8 and len(doc["hosts"]) == HOSTS, "8 cameras on 4 hosts in one session.json")
         expected = round(30 * seconds)
         for log in logs:
             check(log["first_trigger"] == 0 and log["missing_count"] == 0 and abs(log["frames"] - expected) <= 3,
@@ -227,10 +226,7 @@ def test_cut_link(rig, fvv, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     ap.add_argument("--seconds", type=float, default=20)
     args = ap.parse_args()
     if os.geteuid() != 0 or subprocess.run(["ip", "netns", "list"], capture_output=True).returncode != 0:

@@ -1,7 +1,6 @@
 #!/usr/bin/env python3
 """fvv silhouettes and fvv process on a simulated session, against the simulator's true masks.
 Each case states the fault it catches."""
-import argparse
 import json
 import os
 import shutil
@@ -11,7 +10,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 
 def run(*args):
@@ -105,10 +104,7 @@ def test_process(fvv, session):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured")
-    ap.add_argument("--data")
+    ap = arg_parser()
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         session = os.path.join(tmp, "walk")

@@ -5,8 +5,6 @@ script against the live API of a recording daemon, and must show what a technici
 Chromium may contact Google's services on its own, so the browser and the daemon run inside a
 network namespace of their own (the script re-runs itself under `unshare -n`): nothing leaves.
 """
-import argparse
-import json
 import os
 import random
 import re
@@ -20,7 +18,7 @@ import time
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 SKIP = 77
 
@@ -110,10 +108,7 @@ exposure_us = 5000
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     ap.add_argument("--screenshot", help="also keep the page's screenshot here")
     args = ap.parse_args()
     browser = chromium()

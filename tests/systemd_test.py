@@ -3,7 +3,6 @@
 sd_notify protocol (READY=1 once it can record, STATUS= lines, WATCHDOG=1, STOPPING=1) to a
 notification socket of the test's own. Each case states the fault it catches.
 """
-import argparse
 import json
 import os
 import random
@@ -17,7 +16,7 @@ import time
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish  # noqa: E402
+from testlib import arg_parser, check, finish  # noqa: E402
 
 SOURCE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -110,10 +109,7 @@ exposure_us = 5000
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured", required=True)
-    ap.add_argument("--data")
+    ap = arg_parser(__doc__, captured_required=True)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="fvv_systemd_") as tmp:
         test_verify(args.fvv, args.captured, tmp)

@@ -1,4 +1,5 @@
 """Shared by the script tests (tests/*_test.py): collected failures and a common ending."""
+import argparse
 import json
 import os
 import sys
@@ -30,3 +31,14 @@ def write_true_shape(session):
         actor = json.load(f)
     with open(os.path.join(session, "shape.json"), "w") as f:
         json.dump({"bone_scale": actor["bone_scale"], "bezier": actor["bezier"]}, f)
+
+
+def arg_parser(doc=None, captured_required=False, data_required=False):
+    """The command line every script test takes (tests/CMakeLists.txt passes all three):
+    --fvv BINARY, --captured BINARY (the capture daemon), --data DIR (../shared/data). A test
+    adds its own options to the parser and calls parse_args()."""
+    ap = argparse.ArgumentParser(description=doc.split("\n")[0] if doc else None)
+    ap.add_argument("--fvv", required=True, help="the fvv binary")
+    ap.add_argument("--captured", required=captured_required, help="the fvv-captured binary")
+    ap.add_argument("--data", required=data_required, help="the shared data folder")
+    return ap

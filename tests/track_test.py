@@ -17,13 +17,15 @@ walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), 
 
 Usage: track_test.py --fvv BIN --data DATADIR   (exit 77 = skipped: no mocap data or no GL).
 """
-import argparse
 import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from testlib import arg_parser  # noqa: E402
 
 EVAL_JOINTS = ["pelvis", "neck", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder",
                "r_elbow", "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle"]
@@ -41,10 +43,7 @@ def run(cmd, **kw):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--captured")
+    ap = arg_parser(data_required=True)
     a = ap.parse_args()
     clip = os.path.join(a.data, "mocap", "cmu-cc", "007_01.bvh")
     if not os.path.exists(clip):

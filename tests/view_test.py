@@ -1,9 +1,7 @@
 #!/usr/bin/env python3
 """fvv view: the interactive viewer, driven by a script in a virtual X server (xvfb-run).
 Each case states the fault it catches."""
-import argparse
 import hashlib
-import json
 import os
 import shutil
 import struct
@@ -12,7 +10,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import check, finish, write_true_shape  # noqa: E402
+from testlib import arg_parser, check, finish, write_true_shape  # noqa: E402
 
 
 def run(*args, env=None, timeout=300):
@@ -95,10 +93,7 @@ def test_bad_input(fvv, session, tmp):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--fvv", required=True)
-    ap.add_argument("--captured")
-    ap.add_argument("--data")
+    ap = arg_parser()
     a = ap.parse_args()
     if shutil.which("xvfb-run") is None:
         print("SKIP: xvfb-run (xvfb) is not installed")
