@@ -459,6 +459,7 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
       for (const cv::Mat& f : *bg) mog2->apply(f, fg, -1);
     }
   }
+  std::vector<cv::Mat>().swap(*bg);  // not needed past here (a take can be long, frames big)
 
   std::unique_ptr<FrameLogWriter> writer;
   fs::path final_path, temp_path;

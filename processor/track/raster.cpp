@@ -84,9 +84,11 @@ void project_fixed(const Camera& camera, int level, std::span<const Eigen::Vecto
   const float lo = static_cast<float>(-kSubpixel * kGuardPx);
   // Branch-free, so that it vectorizes: a point that fails is computed like the others (from 0)
   // and replaced by the invalid vertex.
-  const float* __restrict px = scratch_px->data()->data();  // x0 y0 x1 y1 ...
+  if (points.empty()) return;
+  static_assert(sizeof(Eigen::Vector2f) == 2 * sizeof(float) && sizeof(Fixed2) == 8);
+  const float* __restrict px = reinterpret_cast<const float*>(scratch_px->data());  // x0 y0 x1 ...
   const float* __restrict depth = scratch_depth->data();
-  std::int32_t* __restrict o = &out.data()->x;              // x0 y0 x1 y1 ...
+  std::int32_t* __restrict o = reinterpret_cast<std::int32_t*>(out.data());       // x0 y0 x1 ...
   const float near = static_cast<float>(kNearM);
   constexpr float kFloatMax = std::numeric_limits<float>::max();  // |x| <= it: finite
   const std::size_t n = points.size();

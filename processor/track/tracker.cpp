@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <functional>
@@ -59,20 +60,22 @@ class PairRunner {
       done_.notify_one();
     }
   }
-  // Polls `ready` up to kSpin times; true when it became true.
+  // Polls `ready` for up to kSpinNs; true when it became true.
   template <typename F>
   static bool spin_until(F&& ready) {
-    for (int i = 0; i < kSpin; ++i) {
-      if (ready()) return true;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::nanoseconds(kSpinNs);
+    for (;;) {
+      for (int i = 0; i < 32; ++i) {
+        if (ready()) return true;
 #if defined(__x86_64__) || defined(__i386__)
-      __builtin_ia32_pause();
+        __builtin_ia32_pause();
 #endif
+      }
+      if (std::chrono::steady_clock::now() >= deadline) return ready();
     }
-    return ready();
   }
-  // About 100 us on a 2 GHz x86 (a pause is 40-70 cycles on current AMD and Intel cores): long
-  // enough for the gaps between a search's steps, short enough not to matter when idle.
-  static constexpr int kSpin = 4000;
+  // Long enough for the gaps between a search's steps, short enough not to matter when idle.
+  static constexpr std::int64_t kSpinNs = 100'000;
   const std::function<void()>* job_ = nullptr;
   std::atomic<bool> stop_{false};
   std::atomic<std::uint32_t> request_{0}, done_{0};
@@ -258,7 +261,6 @@ struct Tracker::Impl {
     }
   };
   std::array<std::unordered_map<Pose, std::int64_t, PoseHash, PoseEqual>, 3> scored;
-  std::int64_t cache_hits = 0;
   void forget_scores() {
     for (auto& m : scored) m.clear();
   }
@@ -281,7 +283,6 @@ struct Tracker::Impl {
     for (std::size_t i = 0; i < poses.size(); ++i) {
       if (auto it = known.find(poses[i]); it != known.end()) {
         out[i] = it->second;
-        ++cache_hits;
       } else {
         todo.push_back(i);
       }
@@ -310,8 +311,9 @@ struct Tracker::Impl {
   // found nothing, `halvings` times.
   // Limb tips beyond reach are clamped by the kinematics, so the energy is flat there and a
   // search would wander off: keep every tip on the reachable shell of its limb.
-  void clamp_reach(Pose* p) const {
-    const BodyModel& m = *workers[0].model;
+  // `worker`: whose model's limb lengths (inside fit_shape each worker holds a shape of its own).
+  void clamp_reach(Pose* p, int worker = 0) const {
+    const BodyModel& m = *workers[static_cast<std::size_t>(worker)].model;
     for (int limb = 0; limb < body::kNumLimbs; ++limb) {
       const int p0 = BodyModel::limb_param_offset(limb);
       Eigen::Vector3d tip((*p)[p0], (*p)[p0 + 1], (*p)[p0 + 2]);
@@ -336,8 +338,8 @@ struct Tracker::Impl {
         std::array<Pose, 2> c{*pose, *pose};
         c[0][params[i]] += steps[i];
         c[1][params[i]] -= steps[i];
-        clamp_reach(&c[0]);
-        clamp_reach(&c[1]);
+        clamp_reach(&c[0], std::max(only, 0));
+        clamp_reach(&c[1], std::max(only, 0));
         // An invalid candidate is never taken, so it is not evaluated either (the same result
         // as evaluating it and discarding the energy, without the rasterization).
         const bool ok0 = limb < 0 || valid_limb(c[0], limb), ok1 = limb < 0 || valid_limb(c[1], limb);
