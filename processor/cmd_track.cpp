@@ -18,10 +18,11 @@ struct TrackArgs {
   int init_frame = -1;
   int max_frames = 0;
   int threads = 2;
+  int passes = 6;
   double lod = 0.35;
   bool no_shape = false;
   bool no_pelvis_width = false;
-  double elbow_twist_limit_deg = 0;
+  double elbow_twist_limit_deg = 100;
   bool json = false;
 };
 
@@ -32,6 +33,7 @@ int run_track(const TrackArgs& a) {
   o.masks = *source;
   o.init_frame = a.init_frame;
   o.max_frames = a.max_frames;
+  o.passes = a.passes;
   o.track.threads = a.threads;
   o.track.lod = a.lod;
   o.track.fit_shape = !a.no_shape;
@@ -55,6 +57,9 @@ int run_track(const TrackArgs& a) {
                 {"init_seconds", s->init_seconds},
                 {"track_seconds", s->track_seconds},
                 {"seconds_per_frame", s->seconds_per_frame},
+                {"passes", s->passes},
+                {"improved_per_pass", s->improved_per_pass},
+                {"first_pass_seconds_per_frame", s->first_pass_seconds_per_frame},
                 {"frames_per_second", s->frames_per_second},
                 {"evaluations", s->evaluations},
                 {"evaluations_per_second", s->evaluations_per_second},
@@ -64,11 +69,11 @@ int run_track(const TrackArgs& a) {
                 {"bvh", s->bvh.string()}});
   }
   std::fprintf(stderr,
-               "fvv track: %d frames from %s (initialization at frame %d: %.1f s), %.3f s per "
-               "frame (%.2f frames/s), %lld energy evaluations (%.0f/s), %d lost frames, mean "
-               "energy %.0f px\n  wrote %s and %s\n",
-               s->frames, s->masks.c_str(), s->init_frame, s->init_seconds, s->seconds_per_frame,
-               s->frames_per_second, static_cast<long long>(s->evaluations),
+               "fvv track: %d frames from %s (initialization at frame %d: %.1f s), %d passes, "
+               "%.3f s per frame (%.2f frames/s; the first pass %.3f s), %lld energy evaluations "
+               "(%.0f/s), %d lost frames, mean energy %.0f px\n  wrote %s and %s\n",
+               s->frames, s->masks.c_str(), s->init_frame, s->init_seconds, s->passes,
+               s->seconds_per_frame, s->frames_per_second, s->first_pass_seconds_per_frame, static_cast<long long>(s->evaluations),
                s->evaluations_per_second, s->lost_frames, s->mean_energy, s->poses.c_str(),
                s->bvh.c_str());
   return 0;
@@ -88,6 +93,11 @@ void add_track_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--frames", a->max_frames,
                   "Track at most this many frames after the initialization frame (0: all)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--passes", a->passes,
+                  "Tracking passes, alternately backward and forward over the take, each frame "
+                  "keeping the lower-energy fit (1: one causal pass, real time; docs/tracking.md)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 20));
   cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2));
   cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
       ->check(CLI::Range(0.1, 1.0));
@@ -96,8 +106,7 @@ void add_track_command(CLI::App& app, int* exit_code) {
                 "Skip the second shape search with the pelvis width (halves the initialization)");
   cmd->add_option("--elbow-twist-limit", a->elbow_twist_limit_deg,
                   "Degrees of upper-arm twist beyond which an arm hanging down is invalid, like one "
-                  "outside the silhouettes (0: off, the default; 100 measured on the mocap clips, "
-                  "docs/tracking.md)")
+                  "outside the silhouettes (0: off; 100 measured on the mocap clips, docs/tracking.md)")
       ->capture_default_str();  // the range: TrackOptions::check
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });

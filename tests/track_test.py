@@ -5,13 +5,16 @@ Renders a short simulated session driven by a real mocap clip (DATA/mocap/cmu-cc
 walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), runs
 `fvv track SESSION --json`, then `fvv eval track SESSION --json`, and checks:
   - the tracked joints against truth/poses.jsonl: mean < 40 mm and 95th percentile < 150 mm
-    (measured 30.1 and 106.3 mm, the ankles worst; docs/tracking.md; a tracker that loses the
-    actor scores hundreds of mm) — catches a broken
+    (measured 29.8 and 107.6 mm with the default 6 passes, the ankles worst; docs/tracking.md;
+    a tracker that loses the actor scores hundreds of mm) — catches a broken
     tracker, a frame offset between poses.jsonl and the logs, joints computed with the wrong shape;
   - poses.jsonl follows ARCHITECTURE.md's schema (every frame, 35 params, the 15 evaluation
     joints, an energy) — catches a contract break with the texture stage and the viewer;
   - motion.bvh reads back with `fvv motion inspect` and has one BVH frame per session frame;
   - the error plot PNG exists; `--json` prints one JSON document on stdout;
+  - passes (the default 6 against `--passes 1`): no frame after the initialization frame ends
+    with a higher energy than the one causal pass gave it, and the JSON says how many ran —
+    catches a later pass overwriting a better fit with a worse one; `--passes 0` is refused;
   - bad input: a missing session and `eval track` before `track` fail with one
     "fvv: error: ..." line naming what to do, and a non-zero exit.
 
@@ -73,9 +76,25 @@ def main():
         check(r.returncode != 0 and "30..180" in r.stderr,
               "--elbow-twist-limit 10 must be refused naming the range: " + r.stderr)
 
+        r = run([a.fvv, "track", session, "--passes", "0"])
+        check(r.returncode != 0 and "--passes" in r.stderr,
+              "--passes 0 must be refused naming the option: " + r.stderr)
+
+        r = run([a.fvv, "track", session, "--passes", "1", "--json"])
+        check(r.returncode == 0, "fvv track --passes 1 failed: " + r.stderr)
+        one = json.loads(r.stdout) if r.returncode == 0 else {}
+        check(one.get("passes") == 1, "--passes 1 ran %s passes" % one.get("passes"))
+        one_energy = {}
+        if r.returncode == 0:
+            one_energy = {p["frame"]: p["energy"]
+                          for p in map(json.loads, open(os.path.join(session, "poses.jsonl")))}
+
         r = run([a.fvv, "track", session, "--json"])
         check(r.returncode == 0, "fvv track failed: " + r.stderr)
         summary = json.loads(r.stdout)
+        check(1 < summary["passes"] <= 6 and len(summary["improved_per_pass"]) ==
+              summary["passes"] - 1, "passes %s, improved_per_pass %s"
+              % (summary["passes"], summary["improved_per_pass"]))
         truth = [json.loads(l) for l in open(os.path.join(session, "truth", "poses.jsonl"))]
         check(summary["frames"] == len(truth),
               "tracked %d frames, the session has %d" % (summary["frames"], len(truth)))
@@ -86,6 +105,10 @@ def main():
             check(sorted(p["joints"]) == sorted(EVAL_JOINTS), "frame %d: joint names" % p["frame"])
             check(isinstance(p["energy"], (int, float)) and p["energy"] >= 0,
                   "frame %d: energy" % p["frame"])
+            if p["frame"] in one_energy:
+                check(p["energy"] <= one_energy[p["frame"]],
+                      "frame %d: energy %s after the passes, %s after one" %
+                      (p["frame"], p["energy"], one_energy[p["frame"]]))
         r = run([a.fvv, "motion", "inspect", os.path.join(session, "motion.bvh"), "--json"])
         check(r.returncode == 0, "motion.bvh does not read back: " + r.stderr)
         if r.returncode == 0:

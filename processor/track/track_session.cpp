@@ -100,6 +100,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
                                           const SessionTrackOptions& options,
                                           const std::function<void(int, int, double)>& progress) {
   FVV_TRY(options.track.check());
+  if (options.passes < 1 || options.passes > 20) {
+    return make_error(ErrorCode::kInvalidArgument, "track: passes {} outside 1..20",
+                      options.passes);
+  }
   FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
   FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
   FVV_ASSIGN_OR_RETURN(SilhouetteSource source, SilhouetteSource::open(session, rig.cameras,
@@ -130,19 +134,66 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   summary.init_seconds = std::chrono::duration<double>(t1 - t0).count();
   const int frames = last + 1;
   int done = 1;
+  int total_steps = frames;  // progress: every pass's frames
+  for (int pass = 1; pass < options.passes && last > init + 1; ++pass) {
+    total_steps += pass % 2 == 1 ? last - init - 1 : last - init;
+  }
   auto step = [&](int f) -> Status {
     FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
     FVV_ASSIGN_OR_RETURN(fits[static_cast<std::size_t>(f)], tracker->track(masks));
     ++done;
     if (progress) {
       const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
-      progress(done, frames, dt > 0 ? (done - 1) / dt : 0.0);
+      progress(done, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
     }
     return {};
   };
   for (int f = init + 1; f <= last; ++f) FVV_TRY(step(f));
   tracker->reset_history(fits[static_cast<std::size_t>(init)].pose);
   for (int f = init - 1; f >= 0; --f) FVV_TRY(step(f));
+  summary.first_pass_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
+  summary.passes = 1;
+  // Further passes over the frames after the initialization, alternately backward from the last
+  // frame and forward from the initialization frame: each frame keeps the lower-energy fit, and
+  // the pass goes on from the one kept, so a stretch the last pass lost (an arm, a leg) is
+  // tracked again from the other side, where it was right.
+  for (int pass = 1; pass < options.passes && last > init + 1; ++pass) {
+    const bool backward = pass % 2 == 1;
+    const int from = backward ? last : init, end = backward ? init : last + 1;
+    const int dir = backward ? -1 : 1;
+    std::vector<std::int64_t> recent;  // the lost-frame test's reference: the frames up to `from`
+    for (int k = 8; k >= 0; --k) {
+      const int f = from - k * dir;
+      if (f >= init && f <= last) recent.push_back(fits[static_cast<std::size_t>(f)].energy);
+    }
+    tracker->reset_history(fits[static_cast<std::size_t>(from)].pose, recent);
+    int improved = 0;
+    for (int f = from + dir; f != end; f += dir) {
+      FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
+      FVV_ASSIGN_OR_RETURN(FrameFit b, tracker->track(masks));
+      FrameFit& kept = fits[static_cast<std::size_t>(f)];
+      if (b.energy < kept.energy) {
+        b.evaluations += kept.evaluations;
+        kept = b;
+        ++improved;
+      } else {
+        kept.evaluations += b.evaluations;
+        tracker->replace_last(kept);
+      }
+      ++done;
+      if (progress) {
+        const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
+        progress(done, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
+      }
+    }
+    summary.passes = pass + 1;
+    summary.improved_per_pass.push_back(improved);
+    if (improved == 0) break;  // the next pass would start from the same fits
+  }
+  if (progress && done < total_steps) {  // stopped early: the bar ends full
+    const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
+    progress(total_steps, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
+  }
   summary.track_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
 
   std::vector<PoseRecord> records;
@@ -167,6 +218,7 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   summary.mean_energy = energy_sum / frames;
   const double all_s = summary.init_seconds + summary.track_seconds;
   summary.seconds_per_frame = frames > 1 ? summary.track_seconds / (frames - 1) : 0.0;
+  summary.first_pass_seconds_per_frame = frames > 1 ? summary.first_pass_seconds / (frames - 1) : 0.0;
   summary.frames_per_second = summary.seconds_per_frame > 0 ? 1.0 / summary.seconds_per_frame : 0;
   summary.evaluations_per_second = all_s > 0 ? summary.evaluations / all_s : 0;
   summary.poses = session / "poses.jsonl";

@@ -1,5 +1,6 @@
 // `fvv track SESSION` as a library call: reads calibration.json and the silhouettes, initializes
-// on the initialization frame, tracks forward to the last frame and backward to the first, and
+// on the initialization frame, tracks forward to the last frame and backward to the first, then
+// tracks the frames after the initialization frame again in further passes (options.passes), and
 // writes SESSION/poses.jsonl (ARCHITECTURE.md schema, with the fit's energy) and
 // SESSION/motion.bvh (body::model_motion_to_bvh of the fitted model, metres, +Z up), and the
 // fitted shape as SESSION/shape.json (core/fv_package.h, docs/formats.md).
@@ -56,6 +57,13 @@ struct SessionTrackOptions {
   MaskSource masks = MaskSource::kAuto;
   int init_frame = -1;  // -1: truth/actor.json
   int max_frames = 0;   // 0: every frame; else at most this many after the initialization frame
+  // Tracking passes over the frames after the initialization frame (1..20). The first goes
+  // forward from the initialization frame (and then backward from it to frame 0), frame by frame
+  // from the last fit: real time, but a limb lost in one frame stays lost until the silhouettes
+  // lead it back. Each further pass tracks the same frames again in the other time direction,
+  // from the other end, keeping for every frame the lower-energy fit and going on from it; they
+  // stop early when a pass improves no frame. docs/tracking.md, "Passes".
+  int passes = 6;
 };
 
 struct SessionTrackSummary {
@@ -63,7 +71,11 @@ struct SessionTrackSummary {
   int init_frame = 0;
   std::string masks;          // where the silhouettes came from
   double init_seconds = 0;    // initialization (shape and pose)
-  double track_seconds = 0;   // every other frame
+  double track_seconds = 0;   // every other frame, all passes
+  double first_pass_seconds = 0;  // the first pass alone (what a live, causal tracker would take)
+  double first_pass_seconds_per_frame = 0;
+  int passes = 0;                 // passes run (fewer than asked when one improved nothing)
+  std::vector<int> improved_per_pass;  // from the second pass on: frames whose fit it improved
   double seconds_per_frame = 0;
   double frames_per_second = 0;
   std::int64_t evaluations = 0;

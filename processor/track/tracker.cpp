@@ -677,6 +677,29 @@ void Tracker::reset_history(const Pose& pose) {
   impl_->history = {pose};
 }
 
+void Tracker::reset_history(const Pose& pose, std::span<const std::int64_t> recent_energies) {
+  impl_->history = {pose};
+  if (!recent_energies.empty()) {
+    const std::size_t n = std::min<std::size_t>(recent_energies.size(), 9);
+    impl_->recent.assign(recent_energies.end() - static_cast<std::ptrdiff_t>(n),
+                         recent_energies.end());
+  }
+}
+
+void Tracker::replace_last(const FrameFit& fit) {
+  Impl& m = *impl_;
+  if (m.history.empty()) {
+    m.history = {fit.pose};
+  } else {
+    m.history.back() = fit.pose;
+  }
+  if (m.recent.empty()) {
+    m.recent = {fit.energy};
+  } else {
+    m.recent.back() = fit.energy;
+  }
+}
+
 Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose& guess) {
   Impl& m = *impl_;
   const std::int64_t evals_before = m.evaluations;

@@ -40,10 +40,11 @@ struct TrackOptions {
   // time; docs/tracking.md, "Initialization").
   bool fit_pelvis_width = true;
   // > 0: an arm whose twist exceeds this limit (arm_twist_valid) is invalid like one outside
-  // the silhouettes (100: the limit measured on the mocap clips). Off by default: it fixes the
-  // walks' backward elbows but blocks the paths by which the dance's wrong arms come back
-  // (docs/tracking.md, "Against the done-when targets").
-  double elbow_twist_limit_deg = 0;
+  // the silhouettes (100: the limit measured on the mocap clips; 0: off). It fixes the walks'
+  // backward elbows; in one causal pass it also blocks the paths by which the dance's wrong arms
+  // come back, which the further passes of track_session (SessionTrackOptions::passes) make up
+  // for (docs/tracking.md, "Passes").
+  double elbow_twist_limit_deg = 100;
   Status check() const;
 };
 
@@ -84,6 +85,12 @@ class Tracker {
   Result<FrameFit> track(std::span<const BitMask> masks);
   // Restarts the motion history at `fit` (to track the other way from the initialization frame).
   void reset_history(const body::Pose& pose);
+  // The same, with the energies of the frames that lead up to it in the new direction (oldest
+  // first, the newest `pose`'s own): the reference the lost-frame test compares against.
+  void reset_history(const body::Pose& pose, std::span<const std::int64_t> recent_energies);
+  // Replaces the newest fitted frame in the motion history with `fit` (a better fit of the same
+  // frame found elsewhere, e.g. by an earlier pass in the other time direction).
+  void replace_last(const FrameFit& fit);
 
   // The model with the fitted shape (joint positions for the output).
   const body::BodyModel& model() const;
