@@ -161,12 +161,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
     const bool backward = pass % 2 == 1;
     const int from = backward ? last : init, end = backward ? init : last + 1;
     const int dir = backward ? -1 : 1;
-    std::vector<std::int64_t> recent;  // the lost-frame test's reference: the frames up to `from`
-    for (int k = 8; k >= 0; --k) {
-      const int f = from - k * dir;
-      if (f >= init && f <= last) recent.push_back(fits[static_cast<std::size_t>(f)].energy);
-    }
-    tracker->reset_history(fits[static_cast<std::size_t>(from)].pose, recent);
+    // The lost-frame test's reference restarts from the start frame's energy alone, as after the
+    // initialization (not the last pass's final frames, which lie at the other end of the take).
+    const FrameFit& start = fits[static_cast<std::size_t>(from)];
+    tracker->reset_history(start.pose, std::span<const std::int64_t>(&start.energy, 1));
     int improved = 0;
     for (int f = from + dir; f != end; f += dir) {
       FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
