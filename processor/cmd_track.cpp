@@ -42,8 +42,8 @@ int run_track(const TrackArgs& a) {
   const bool tty = isatty(STDERR_FILENO);
   auto progress = [tty](int done, int total, double fps) {
     if (!tty && done != total) return;
-    std::fprintf(stderr, "\r  tracking %d/%d frames [%-30s] %.2f frames/s%s", done, total,
-                 std::string(30 * done / std::max(total, 1), '#').c_str(), fps,
+    std::fprintf(stderr, "\r  tracking %d/%d frames, all passes [%-30s] %.2f frames/s%s", done,
+                 total, std::string(30 * done / std::max(total, 1), '#').c_str(), fps,
                  done == total ? "\n" : "");
     std::fflush(stderr);
   };
