@@ -73,9 +73,9 @@ int run_track(const TrackArgs& a) {
                "%.3f s per frame (%.2f frames/s; the first pass %.3f s), %lld energy evaluations "
                "(%.0f/s), %d lost frames, mean energy %.0f px\n  wrote %s and %s\n",
                s->frames, s->masks.c_str(), s->init_frame, s->init_seconds, s->passes,
-               s->seconds_per_frame, s->frames_per_second, s->first_pass_seconds_per_frame, static_cast<long long>(s->evaluations),
-               s->evaluations_per_second, s->lost_frames, s->mean_energy, s->poses.c_str(),
-               s->bvh.c_str());
+               s->seconds_per_frame, s->frames_per_second, s->first_pass_seconds_per_frame,
+               static_cast<long long>(s->evaluations), s->evaluations_per_second, s->lost_frames,
+               s->mean_energy, s->poses.c_str(), s->bvh.c_str());
   return 0;
 }
 
@@ -97,7 +97,7 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "Tracking passes, alternately backward and forward over the take, each frame "
                   "keeping the lower-energy fit (1: one causal pass, real time; docs/tracking.md)")
       ->capture_default_str()
-      ->check(CLI::Range(1, 20));
+      ->check(CLI::Range(1, track::kMaxPasses));
   cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2));
   cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
       ->check(CLI::Range(0.1, 1.0));
@@ -106,7 +106,8 @@ void add_track_command(CLI::App& app, int* exit_code) {
                 "Skip the second shape search with the pelvis width (halves the initialization)");
   cmd->add_option("--elbow-twist-limit", a->elbow_twist_limit_deg,
                   "Degrees of upper-arm twist beyond which an arm hanging down is invalid, like one "
-                  "outside the silhouettes (0: off; 100 measured on the mocap clips, docs/tracking.md)")
+                  "outside the silhouettes (0: off; 100 measured on the mocap clips, "
+                  "docs/tracking.md)")
       ->capture_default_str();  // the range: TrackOptions::check
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });

@@ -100,9 +100,9 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
                                           const SessionTrackOptions& options,
                                           const std::function<void(int, int, double)>& progress) {
   FVV_TRY(options.track.check());
-  if (options.passes < 1 || options.passes > 20) {
-    return make_error(ErrorCode::kInvalidArgument, "track: passes {} outside 1..20",
-                      options.passes);
+  if (options.passes < 1 || options.passes > kMaxPasses) {
+    return make_error(ErrorCode::kInvalidArgument, "track: passes {} outside 1..{}",
+                      options.passes, kMaxPasses);
   }
   FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
   FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
@@ -138,19 +138,25 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   for (int pass = 1; pass < options.passes && last > init + 1; ++pass) {
     total_steps += pass % 2 == 1 ? last - init - 1 : last - init;
   }
-  auto step = [&](int f) -> Status {
-    FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
-    FVV_ASSIGN_OR_RETURN(fits[static_cast<std::size_t>(f)], tracker->track(masks));
-    ++done;
-    if (progress) {
-      const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
-      progress(done, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
-    }
-    return {};
+  auto report = [&](int steps_done) {
+    if (!progress) return;
+    const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
+    progress(steps_done, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
   };
-  for (int f = init + 1; f <= last; ++f) FVV_TRY(step(f));
+  // Frame f fitted from the tracker's history (the frames it fitted last).
+  auto fit_next = [&](int f) -> Result<FrameFit> {
+    FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
+    FVV_ASSIGN_OR_RETURN(FrameFit fit, tracker->track(masks));
+    report(++done);
+    return fit;
+  };
+  for (int f = init + 1; f <= last; ++f) {
+    FVV_ASSIGN_OR_RETURN(fits[static_cast<std::size_t>(f)], fit_next(f));
+  }
   tracker->reset_history(fits[static_cast<std::size_t>(init)].pose);
-  for (int f = init - 1; f >= 0; --f) FVV_TRY(step(f));
+  for (int f = init - 1; f >= 0; --f) {
+    FVV_ASSIGN_OR_RETURN(fits[static_cast<std::size_t>(f)], fit_next(f));
+  }
   summary.first_pass_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
   summary.passes = 1;
   // Further passes over the frames after the initialization, alternately backward from the last
@@ -163,12 +169,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
     const int dir = backward ? -1 : 1;
     // The lost-frame test's reference restarts from the start frame's energy alone, as after the
     // initialization (not the last pass's final frames, which lie at the other end of the take).
-    const FrameFit& start = fits[static_cast<std::size_t>(from)];
-    tracker->reset_history(start.pose, std::span<const std::int64_t>(&start.energy, 1));
+    tracker->reset_history(fits[static_cast<std::size_t>(from)]);
     int improved = 0;
     for (int f = from + dir; f != end; f += dir) {
-      FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
-      FVV_ASSIGN_OR_RETURN(FrameFit b, tracker->track(masks));
+      FVV_ASSIGN_OR_RETURN(FrameFit b, fit_next(f));
       FrameFit& kept = fits[static_cast<std::size_t>(f)];
       if (b.energy < kept.energy) {
         b.evaluations += kept.evaluations;
@@ -178,20 +182,12 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
         kept.evaluations += b.evaluations;
         tracker->replace_last(kept);
       }
-      ++done;
-      if (progress) {
-        const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
-        progress(done, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
-      }
     }
     summary.passes = pass + 1;
     summary.improved_per_pass.push_back(improved);
     if (improved == 0) break;  // the next pass would start from the same fits
   }
-  if (progress && done < total_steps) {  // stopped early: the bar ends full
-    const double dt = std::chrono::duration<double>(Clock::now() - t1).count();
-    progress(total_steps, total_steps, dt > 0 ? (done - 1) / dt : 0.0);
-  }
+  if (done < total_steps) report(total_steps);  // stopped early: the bar ends full
   summary.track_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
 
   std::vector<PoseRecord> records;
@@ -216,7 +212,8 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   summary.mean_energy = energy_sum / frames;
   const double all_s = summary.init_seconds + summary.track_seconds;
   summary.seconds_per_frame = frames > 1 ? summary.track_seconds / (frames - 1) : 0.0;
-  summary.first_pass_seconds_per_frame = frames > 1 ? summary.first_pass_seconds / (frames - 1) : 0.0;
+  summary.first_pass_seconds_per_frame =
+      frames > 1 ? summary.first_pass_seconds / (frames - 1) : 0.0;
   summary.frames_per_second = summary.seconds_per_frame > 0 ? 1.0 / summary.seconds_per_frame : 0;
   summary.evaluations_per_second = all_s > 0 ? summary.evaluations / all_s : 0;
   summary.poses = session / "poses.jsonl";

@@ -52,12 +52,14 @@ class SilhouetteSource {
   std::string folder_name_;
 };
 
+inline constexpr int kMaxPasses = 20;  // SessionTrackOptions::passes
+
 struct SessionTrackOptions {
   TrackOptions track;
   MaskSource masks = MaskSource::kAuto;
   int init_frame = -1;  // -1: truth/actor.json
   int max_frames = 0;   // 0: every frame; else at most this many after the initialization frame
-  // Tracking passes over the frames after the initialization frame (1..20). The first goes
+  // Tracking passes over the frames after the initialization frame (1..kMaxPasses). The first goes
   // forward from the initialization frame (and then backward from it to frame 0), frame by frame
   // from the last fit: real time, but a limb lost in one frame stays lost until the silhouettes
   // lead it back. Each further pass tracks the same frames again in the other time direction,

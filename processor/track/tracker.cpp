@@ -677,13 +677,9 @@ void Tracker::reset_history(const Pose& pose) {
   impl_->history = {pose};
 }
 
-void Tracker::reset_history(const Pose& pose, std::span<const std::int64_t> recent_energies) {
-  impl_->history = {pose};
-  if (!recent_energies.empty()) {
-    const std::size_t n = std::min<std::size_t>(recent_energies.size(), 9);
-    impl_->recent.assign(recent_energies.end() - static_cast<std::ptrdiff_t>(n),
-                         recent_energies.end());
-  }
+void Tracker::reset_history(const FrameFit& fit) {
+  impl_->history = {fit.pose};
+  impl_->recent = {fit.energy};
 }
 
 void Tracker::replace_last(const FrameFit& fit) {

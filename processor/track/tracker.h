@@ -85,9 +85,9 @@ class Tracker {
   Result<FrameFit> track(std::span<const BitMask> masks);
   // Restarts the motion history at `fit` (to track the other way from the initialization frame).
   void reset_history(const body::Pose& pose);
-  // The same, and the lost-frame test's reference replaced by `recent_energies` (oldest first,
-  // the newest `pose`'s own; the last 9 are kept).
-  void reset_history(const body::Pose& pose, std::span<const std::int64_t> recent_energies);
+  // The same, and the lost-frame test's reference restarted from `fit`'s energy alone, as after
+  // initialize().
+  void reset_history(const FrameFit& fit);
   // Replaces the newest fitted frame in the motion history with `fit` (a better fit of the same
   // frame found elsewhere, e.g. by an earlier pass in the other time direction).
   void replace_last(const FrameFit& fit);
