@@ -15,16 +15,10 @@ import glob
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 
-
-def run(*args):
-    r = subprocess.run([str(a) for a in args], capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit(f"{' '.join(map(str, args))}: {r.stderr[-1500:]}")
-    return r
+from benchlib import motion_name, render_session, run
 
 
 def main():
@@ -45,17 +39,9 @@ def main():
     print("|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for m in motions:
-            name = "builtin" if m == "builtin" else os.path.splitext(os.path.basename(m))[0]
+            name = motion_name(m)
             s = os.path.join(tmp, name)
-            args = [a.fvv, "sim", "render", "--motion", m, "--out", s, "--frames", str(a.frames)]
-            if a.poses == "truth":
-                args += ["--close-views", "0"]
-            r = subprocess.run(args, capture_output=True, text=True)
-            if r.returncode != 0 and "has only" in r.stderr:
-                args = [x for x in args if x not in ("--frames", str(a.frames))]
-                run(*args)
-            elif r.returncode != 0:
-                sys.exit(r.stderr)
+            render_session(a.fvv, m, s, a.frames, *(["--close-views", "0"] if a.poses == "truth" else []))
             run(a.fvv, "silhouettes", s, "--no-contact-sheet")
             extra = []
             if a.poses == "truth":
@@ -66,9 +52,8 @@ def main():
             else:
                 run(a.fvv, "calibrate", "rig", s)
                 run(a.fvv, "track", s)
-            r = run(a.fvv, "eval", "render", s, "--leave-out", a.leave_out, "--frames", str(a.eval_frames),
-                    "--masks", a.texture_masks, "--json", *extra)
-            res = json.loads(r.stdout)["results"]
+            res = json.loads(run(a.fvv, "eval", "render", s, "--leave-out", a.leave_out, "--frames",
+                                 str(a.eval_frames), "--masks", a.texture_masks, "--json", *extra))["results"]
             cells = [f"{res[w]['psnr_db']:.2f} / {res[w]['ssim']:.3f}" for w in ("eq2", "eq1", "nearest")]
             print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
             shutil.rmtree(s, ignore_errors=True)

@@ -21,15 +21,14 @@ import glob
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 
+from benchlib import motion_name, render_session, run
+
 
 def silhouettes(fvv, session, *extra):
-    r = subprocess.run([fvv, "silhouettes", session, "--json", "--no-contact-sheet", *extra],
-                       capture_output=True, text=True, check=True)
-    return json.loads(r.stdout)
+    return json.loads(run(fvv, "silhouettes", session, "--json", "--no-contact-sheet", *extra))
 
 
 def main():
@@ -46,16 +45,9 @@ def main():
     print("|---|---|---|---|---|---|" + ("---|---|" if a.bound else ""))
     with tempfile.TemporaryDirectory() as tmp:
         for m in motions:
-            name = "builtin" if m == "builtin" else os.path.splitext(os.path.basename(m))[0]
+            name = motion_name(m)
             s = os.path.join(tmp, name)
-            frames = ["--frames", str(a.frames)]
-            r = subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s, *frames],
-                               capture_output=True, text=True)
-            if r.returncode != 0 and "has only" in r.stderr:  # a short clip: all of it
-                frames = []
-                subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s], capture_output=True, check=True)
-            elif r.returncode != 0:
-                sys.exit(f"sim render {m}: {r.stderr}")
+            frames = render_session(a.fvv, m, s, a.frames)
             ours = silhouettes(a.fvv, s, "--mog2")
             plain = silhouettes(a.fvv, s, "--no-shadows")
             speed = silhouettes(a.fvv, s)  # without the baseline beside it
@@ -68,11 +60,9 @@ def main():
                 # The same take at twice the size, one sample per pixel: the samples behind each pixel.
                 info = json.load(open(os.path.join(s, "session.json")))["cameras"][0]
                 s2 = s + "_2x"
-                subprocess.run([a.fvv, "sim", "render", "--motion", m, "--out", s2, *frames, "--size",
-                                f"{2 * info['width']}x{2 * info['height']}", "--supersample", "1"],
-                               capture_output=True, check=True)
-                b = json.loads(subprocess.run([a.bound, s, s2, "--json"], capture_output=True, text=True,
-                                              check=True).stdout)
+                run(a.fvv, "sim", "render", "--motion", m, "--out", s2, *frames, "--size",
+                    f"{2 * info['width']}x{2 * info['height']}", "--supersample", "1")
+                b = json.loads(run(a.bound, s, s2, "--json"))
                 print(f" {b['bound_iou']:.3f} | {b['fvv_outline_errors_per_frame']:.0f} / "
                       f"{b['fvv_whole_pixel_errors_per_frame']:.0f} |", end="")
                 shutil.rmtree(s2, ignore_errors=True)

@@ -21,27 +21,12 @@ import glob
 import json
 import os
 import shlex
-import subprocess
 import sys
 import tempfile
 
+from benchlib import motion_name, render_session, run
+
 PAPER_SLOW_S, PAPER_FAST_S = 6.81, 11.73
-
-
-def run(cmd):
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit(f"{' '.join(cmd)}: {r.stderr.strip()}")
-    return r.stdout
-
-
-def render(fvv, clip, session, frames):
-    args = [fvv, "sim", "render", "--motion", clip, "--out", session, "--close-views", "0"]
-    r = subprocess.run(args + ["--frames", str(frames)], capture_output=True, text=True)
-    if r.returncode != 0 and "has only" in r.stderr:  # a short clip: all of it
-        run(args)
-    elif r.returncode != 0:
-        sys.exit(f"sim render {clip}: {r.stderr.strip()}")
 
 
 def main():
@@ -68,16 +53,16 @@ def main():
         root = a.keep or tmp
         os.makedirs(root, exist_ok=True)
         for clip in clips:
-            name = os.path.splitext(os.path.basename(clip))[0]
+            name = motion_name(clip)
             s = os.path.join(root, name)
             if not os.path.exists(os.path.join(s, "session.json")):
-                render(a.fvv, clip, s, a.frames)
+                render_session(a.fvv, clip, s, a.frames, "--close-views", "0")
             if a.masks == "silhouettes" and not os.path.isdir(os.path.join(s, "silhouettes")):
-                run([a.fvv, "silhouettes", s, "--no-contact-sheet"])
+                run(a.fvv, "silhouettes", s, "--no-contact-sheet")
             for label, extra in configs:
-                t = json.loads(run([a.fvv, "track", s, "--silhouettes", a.masks, "--json",
-                                    *shlex.split(extra)]))
-                e = json.loads(run([a.fvv, "eval", "track", s, "--json"]))
+                t = json.loads(run(a.fvv, "track", s, "--silhouettes", a.masks, "--json",
+                                   *shlex.split(extra)))
+                e = json.loads(run(a.fvv, "eval", "track", s, "--json"))
                 over = sum(1 for f in e["per_frame"] if f["max_mm"] > 100)
                 spf = t["seconds_per_frame"]
                 first = t.get("first_pass_seconds_per_frame", spf)
