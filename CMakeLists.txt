@@ -86,6 +86,23 @@ endif()
 if(FVV_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+# Unity builds (a target's files compiled in batches of 8) for the test executables and the `fvv`
+# command's glue, whose files each spend most of their 7-16 s parsing and instantiating the same
+# headers (CLI11, GoogleTest, OpenCV): about 2 minutes less for the release build on 2 cores. The
+# libraries, where the algorithms live, stay one object per file (the benchmarks' code as it was
+# measured). A target missing here only builds slower.
+if(NOT CMAKE_UNITY_BUILD)
+  foreach(target fvv fvv-captured cli_tests core_tests gl_tests sim_tests trigger_tests daemon_tests
+                 camera_v4l2_umockdev_test calib_tests silhouettes_tests track_tests track_sim_tests
+                 texture_tests)
+    if(TARGET ${target})
+      set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+      if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")  # as for the debug preset, above
+        target_compile_options(${target} PRIVATE -Wno-subobject-linkage)
+      endif()
+    endif()
+  endforeach()
+endif()
 if(FVV_FUZZ)
   add_subdirectory(tests/fuzz)
 endif()

@@ -27,7 +27,7 @@
 namespace fvv::daemon {
 namespace {
 
-constexpr int kW = 64, kH = 48;
+constexpr int kHostW = 64, kHostH = 48;
 
 // The generators run at 10 Hz: a frame is matched to its pulse by host time within half a
 // period, and a 2-core machine under full load can delay the pulse thread by tens of ms.
@@ -59,7 +59,7 @@ height = {}
 fps = 30.0
 exposure_us = 10000
 )",
-                     root.string(), trigger, rate_hz, kW, kH);
+                     root.string(), trigger, rate_hz, kHostW, kHostH);
 }
 
 // Checks a take end to end from its report and its session: every pulse the wire carried
@@ -90,12 +90,12 @@ void check_take(const nlohmann::ordered_json& report, const std::filesystem::pat
   const int first_edge = px[0];
   for (std::size_t i = 0; i < (*log)->frame_count(); ++i) {
     ASSERT_TRUE((*log)->read_bytes(i, &px).ok());
-    ASSERT_EQ(px.size(), static_cast<std::size_t>(kW * kH));
+    ASSERT_EQ(px.size(), static_cast<std::size_t>(kHostW * kHostH));
     const std::uint64_t index = (*log)->meta(i).trigger_index;
     const auto skipped = std::count_if(not_sent.begin(), not_sent.end(), [&](std::uint64_t m) { return m < index; });
     const std::uint64_t edge = index - first_index - static_cast<std::uint64_t>(skipped);
     EXPECT_EQ(edge, i) << "frame " << i << " has pulse " << index;
-    EXPECT_EQ(px[kW * kH / 2], static_cast<std::uint8_t>(first_edge + edge)) << "frame " << i << " is not pulse " << index;
+    EXPECT_EQ(px[kHostW * kHostH / 2], static_cast<std::uint8_t>(first_edge + edge)) << "frame " << i << " is not pulse " << index;
   }
 }
 
@@ -118,11 +118,11 @@ class CaptureHostOnHardware : public ::testing::Test {
   void wire(int edge_value, std::int64_t t_ns) {
     if (edge_value == 0) return;
     const std::uint8_t n = static_cast<std::uint8_t>(edges_++);
-    camera_.push_frame(t_ns + 1'000'000, std::vector<std::uint8_t>(kW * kH, n));
+    camera_.push_frame(t_ns + 1'000'000, std::vector<std::uint8_t>(kHostW * kHostH, n));
   }
 
   fvv::hwtest::UmockdevBed bed_;
-  fvv::hwtest::FakeV4l2 camera_{bed_, {{V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_GREY}, kW, kH}};
+  fvv::hwtest::FakeV4l2 camera_{bed_, {{V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_GREY}, kHostW, kHostH}};
   fvv::testing::TempDir root_{"fvv_hw_take"};
   int edges_ = 0;
 };
@@ -160,7 +160,7 @@ TEST_F(CaptureHostOnHardware, GpiodListenerNumbersTheFramesByTheWiresPulses) {
     ev.timestamp = static_cast<std::uint64_t>(t);
     ev.id = GPIOEVENT_EVENT_RISING_EDGE;
     ASSERT_EQ(::write(chip.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
-    camera_.push_frame(t + 1'000'000, std::vector<std::uint8_t>(kW * kH, static_cast<std::uint8_t>(k)));
+    camera_.push_frame(t + 1'000'000, std::vector<std::uint8_t>(kHostW * kHostH, static_cast<std::uint8_t>(k)));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   auto report = (*host)->stop_take();

@@ -25,7 +25,7 @@ CLI::App* motion_command(CLI::App& app) {
 
 namespace {
 
-struct InspectArgs {
+struct MotionInspectArgs {
   std::string file;
   int frame = 0;
   std::string unit;           // empty: detect
@@ -47,7 +47,7 @@ std::string channel_summary(const motion::BvhJoint& joint) {
 }
 
 // Returns the exit code.
-int run_inspect(const InspectArgs& args) {
+int run_motion_inspect(const MotionInspectArgs& args) {
   motion::BvhReadOptions options;
   if (!args.unit.empty()) {
     auto unit = motion::parse_length_unit(args.unit);
@@ -144,7 +144,7 @@ void add_motion_inspect(CLI::App& app, int* exit_code) {
       "   \"end_sites\": [...], \"unit\", \"metres_per_unit\", \"up\", \"root_position\",\n"
       "   \"height_m\", \"notes\": [...]}\n"
       "End sites are included, named <parent>_End. Detection and overrides: docs/bvh.md.");
-  auto args = std::make_shared<InspectArgs>();
+  auto args = std::make_shared<MotionInspectArgs>();
   inspect->add_option("file", args->file, "The BVH file")->required();
   inspect->add_option("--frame", args->frame, "Frame to report, 0-based (default 0)");
   inspect->add_option("--unit", args->unit,
@@ -155,7 +155,7 @@ void add_motion_inspect(CLI::App& app, int* exit_code) {
                       "Position channels add to OFFSET (add) or replace it (replace) "
                       "(default: the reading that puts the feet on the floor)");
   inspect->add_flag("--json", args->json, "One JSON document on stdout");
-  inspect->callback([args, exit_code] { *exit_code = run_inspect(*args); });
+  inspect->callback([args, exit_code] { *exit_code = run_motion_inspect(*args); });
 }
 
 }  // namespace
