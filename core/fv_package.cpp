@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
+#include "core/frame_log.h"
 
 namespace fvv {
 namespace {
@@ -157,6 +158,32 @@ Result<body::Shape> read_shape_json(const std::filesystem::path& path) {
   auto j = read_json(path, " (fvv track writes it at initialization)");
   if (!j.ok()) return j.error();
   return shape_from_json(*j, path.string());
+}
+
+Status read_package_weights(const FrameLogReader& log, std::uint64_t trigger, std::size_t bytes,
+                            std::vector<std::uint8_t>* rows) {
+  const auto i = log.find_by_trigger(trigger);
+  if (!i) {
+    return make_error(ErrorCode::kCorrupt, "{}: no weights for trigger {}", log.path().string(), trigger);
+  }
+  FVV_TRY(log.read_bytes(*i, rows));
+  if (rows->size() < bytes) {
+    return make_error(ErrorCode::kCorrupt, "{}: weights of trigger {} hold {} bytes, expected {}",
+                      log.path().string(), trigger, rows->size(), bytes);
+  }
+  return {};
+}
+
+Result<Image> read_package_texture(const FrameLogReader& log, std::uint64_t trigger) {
+  const auto i = log.find_by_trigger(trigger);
+  if (!i) {
+    return make_error(ErrorCode::kCorrupt, "{}: no texture for trigger {}", log.path().string(), trigger);
+  }
+  FVV_ASSIGN_OR_RETURN(Image tex, log.read(*i));
+  if (tex.format != PixelFormat::kRgb8) {
+    return make_error(ErrorCode::kCorrupt, "{}: textures must be rgb8", log.path().string());
+  }
+  return tex;
 }
 
 }  // namespace fvv

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "core/body_model.h"
+#include "core/image.h"
 #include "core/result.h"
 
 namespace fvv {
@@ -59,6 +60,15 @@ Status write_fv_package(const FvPackage& package, const std::filesystem::path& f
 // Reads and checks package.json (kNotFound with a hint to run `fvv texture`, kParse naming the
 // key, kUnsupported for another version, kCorrupt when the model's vertex count differs).
 Result<FvPackage> read_fv_package(const std::filesystem::path& folder);
+
+class FrameLogReader;  // core/frame_log.h
+
+// One frame of the package's logs, found by its trigger index (kCorrupt naming the log and the
+// trigger when the log has no such frame): the weight rows of weights.frames, which must hold
+// `bytes` (vertices x cameras) bytes, and a camera's prepared texture, which must be rgb8.
+Status read_package_weights(const FrameLogReader& log, std::uint64_t trigger, std::size_t bytes,
+                            std::vector<std::uint8_t>* rows);
+Result<Image> read_package_texture(const FrameLogReader& log, std::uint64_t trigger);
 
 // Shape files: SESSION/shape.json, written by the tracker at initialization
 //   {"bone_scale": [16 numbers], "bezier": [16 x 2 x 4 numbers]}

@@ -97,11 +97,10 @@ int run_eval_render(const EvalRenderArgs& a) {
   // The left-out camera's silhouette to compare inside: the simulator's true mask when the
   // session has one (the actor's exact outline), else its extracted silhouette.
   std::unique_ptr<FrameLogReader> masks;
-  const fs::path true_mask = session->truth_folder() / "masks" / (a.leave_out + ".frames");
-  const bool compare_truth = fs::exists(true_mask);
+  const bool compare_truth =
+      fs::exists(session->truth_folder() / "masks" / (a.leave_out + ".frames"));
   {
-    auto m = compare_truth ? FrameLogReader::open(true_mask)
-                           : session->open_log(a.leave_out, LogKind::kSilhouettes);
+    auto m = texture::open_mask_log(*session, a.leave_out, compare_truth ? "truth" : "silhouettes");
     if (!m.ok()) return report_error(m.error().with_context("the left-out camera's silhouettes"));
     masks = std::move(*m);
   }

@@ -459,12 +459,7 @@ Status FreeViewpointRenderer::Impl::pose_actor(Actor& m, int index) {
 
   const int nc = static_cast<int>(m.package.cameras.size());
   const std::size_t nv = static_cast<std::size_t>(m.package.vertices);
-  auto wi = m.weights->find_by_trigger(f.trigger);
-  if (!wi) {
-    return make_error(ErrorCode::kCorrupt, "{}: no weights for trigger {}", m.weights->path().string(),
-                      f.trigger);
-  }
-  FVV_TRY(m.weights->read_bytes(*wi, &m.weight_rows));
+  FVV_TRY(read_package_weights(*m.weights, f.trigger, nv * static_cast<std::size_t>(nc), &m.weight_rows));
   m.weight_interleaved.assign(nv * kMaxCameras, 0);
   for (int c = 0; c < nc; ++c) {
     for (std::size_t v = 0; v < nv; ++v) {
@@ -473,12 +468,7 @@ Status FreeViewpointRenderer::Impl::pose_actor(Actor& m, int index) {
   }
   FVV_TRY(m.weight_buffer.write(0, std::span<const std::uint8_t>(m.weight_interleaved)));
   for (int c = 0; c < nc; ++c) {
-    auto ti = m.textures[c]->find_by_trigger(f.trigger);
-    if (!ti) {
-      return make_error(ErrorCode::kCorrupt, "{}: no texture for trigger {}",
-                        m.textures[c]->path().string(), f.trigger);
-    }
-    FVV_ASSIGN_OR_RETURN(Image tex, m.textures[c]->read(*ti));
+    FVV_ASSIGN_OR_RETURN(Image tex, read_package_texture(*m.textures[c], f.trigger));
     FVV_TRY(m.texture_array.upload_layer(c, tex));
   }
   m.frame = index;

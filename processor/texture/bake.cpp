@@ -70,30 +70,12 @@ Result<BakeResult> bake_vertex_colors(const std::filesystem::path& folder, int m
   for (int k = 0; k < used; ++k) {
     const FvPackageFrame& f = package.frames[static_cast<std::size_t>(
         used == total ? k : (static_cast<long>(k) * (total - 1)) / std::max(1, used - 1))];
-    auto wi = weights->find_by_trigger(f.trigger);
-    if (!wi) {
-      return make_error(ErrorCode::kCorrupt, "{}: no weights for trigger {}",
-                        weights->path().string(), f.trigger);
-    }
-    FVV_TRY(weights->read_bytes(*wi, &rows));
-    if (rows.size() < nv * static_cast<std::size_t>(nc)) {
-      return make_error(ErrorCode::kCorrupt, "{}: weights of trigger {} hold {} bytes, expected {}",
-                        weights->path().string(), f.trigger, rows.size(), nv * nc);
-    }
+    FVV_TRY(read_package_weights(*weights, f.trigger, nv * static_cast<std::size_t>(nc), &rows));
     body::SegmentTransforms transforms;
     model.segment_transforms(f.params, &transforms);
     model.posed_vertices(transforms, &positions);
     for (int c = 0; c < nc; ++c) {
-      auto ti = textures[c]->find_by_trigger(f.trigger);
-      if (!ti) {
-        return make_error(ErrorCode::kCorrupt, "{}: no texture for trigger {}",
-                          textures[c]->path().string(), f.trigger);
-      }
-      FVV_ASSIGN_OR_RETURN(Image tex, textures[c]->read(*ti));
-      if (tex.format != PixelFormat::kRgb8) {
-        return make_error(ErrorCode::kCorrupt, "{}: textures must be rgb8",
-                          textures[c]->path().string());
-      }
+      FVV_ASSIGN_OR_RETURN(Image tex, read_package_texture(*textures[c], f.trigger));
       const std::uint8_t* w = rows.data() + static_cast<std::size_t>(c) * nv;
       for (std::size_t v = 0; v < nv; ++v) {
         if (w[v] == 0) continue;

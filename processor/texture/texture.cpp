@@ -17,8 +17,6 @@
 #include "processor/silhouettes/silhouettes.h"
 
 namespace fvv::texture {
-namespace {
-
 namespace fs = std::filesystem;
 
 Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, const std::string& id,
@@ -36,8 +34,6 @@ Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, co
   }
   return r;
 }
-
-}  // namespace
 
 std::vector<std::vector<std::uint32_t>> vertex_adjacency(const body::Mesh& mesh) {
   std::vector<std::vector<std::uint32_t>> adj(mesh.vertices.size());

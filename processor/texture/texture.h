@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -20,6 +21,7 @@
 
 #include "core/body_model.h"
 #include "core/calibration_io.h"
+#include "core/frame_log.h"
 #include "core/result.h"
 #include "core/session.h"
 
@@ -103,5 +105,10 @@ struct Summary {
 // missing poses/shape/silhouettes/calibration (with the command that makes it), kInvalidArgument
 // for a leave_out camera not in the session.
 Result<Summary> texture_session(const Session& session, const Options& options);
+
+// Camera `id`'s silhouettes: `masks` "truth" for the simulator's true masks (truth/masks/), else
+// the silhouette stage's log; the error says which was missing and what makes it.
+Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, const std::string& id,
+                                                      const std::string& masks);
 
 }  // namespace fvv::texture
