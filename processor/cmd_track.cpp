@@ -23,6 +23,7 @@ struct TrackArgs {
   bool no_shape = false;
   bool no_pelvis_width = false;
   double elbow_twist_limit_deg = 100;
+  bool no_arm_search = false;
   bool json = false;
 };
 
@@ -39,6 +40,7 @@ int run_track(const TrackArgs& a) {
   o.track.fit_shape = !a.no_shape;
   o.track.fit_pelvis_width = !a.no_pelvis_width;
   o.track.elbow_twist_limit_deg = a.elbow_twist_limit_deg;
+  o.track.arm_search = !a.no_arm_search;
   const bool tty = isatty(STDERR_FILENO);
   auto progress = [tty](int done, int total, double fps) {
     if (!tty && done != total) return;
@@ -58,6 +60,7 @@ int run_track(const TrackArgs& a) {
                 {"track_seconds", s->track_seconds},
                 {"seconds_per_frame", s->seconds_per_frame},
                 {"passes", s->passes},
+                {"arm_search", !a.no_arm_search},
                 {"improved_per_pass", s->improved_per_pass},
                 {"first_pass_seconds_per_frame", s->first_pass_seconds_per_frame},
                 {"frames_per_second", s->frames_per_second},
@@ -109,6 +112,9 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "outside the silhouettes (0: off; 100 measured on the mocap clips, "
                   "docs/tracking.md)")
       ->capture_default_str();  // the range: TrackOptions::check
+  cmd->add_flag("--no-arm-search", a->no_arm_search,
+                "Skip the search of each arm's whole reach in every frame (1.5x faster, more "
+                "wrists lost; with --passes 1 the real-time mode; docs/tracking.md)");
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
 }

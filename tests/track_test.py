@@ -5,13 +5,15 @@ Renders a short simulated session driven by a real mocap clip (DATA/mocap/cmu-cc
 walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), runs
 `fvv track SESSION --json`, then `fvv eval track SESSION --json`, and checks:
   - the tracked joints against truth/poses.jsonl: mean < 40 mm and 95th percentile < 150 mm
-    (measured 29.8 and 107.6 mm with the default 6 passes, the ankles worst; docs/tracking.md;
+    (measured 29.3 and 105.4 mm with the default 6 passes and arm search, the ankles worst; docs/tracking.md;
     a tracker that loses the actor scores hundreds of mm) — catches a broken
     tracker, a frame offset between poses.jsonl and the logs, joints computed with the wrong shape;
   - poses.jsonl follows ARCHITECTURE.md's schema (every frame, 35 params, the 15 evaluation
     joints, an energy) — catches a contract break with the texture stage and the viewer;
   - motion.bvh reads back with `fvv motion inspect` and has one BVH frame per session frame;
   - the error plot PNG exists; `--json` prints one JSON document on stdout;
+  - the arms' reach search runs by default and not with `--no-arm-search` (the evaluations it
+    adds, and the JSON's arm_search);
   - passes (the default 6 against `--passes 1`): no frame after the initialization frame ends
     with a higher energy than the one causal pass gave it, and the JSON says how many ran —
     catches a later pass overwriting a better fit with a worse one; `--passes 0` is refused;
@@ -88,6 +90,20 @@ def main():
         if r.returncode == 0:
             one_energy = {p["frame"]: p["energy"]
                           for p in map(json.loads, open(os.path.join(session, "poses.jsonl")))}
+        # Catches: the arms' reach search (TrackOptions::arm_search, on by default) not wired to
+        # the command line, either way: with it a frame costs at least 1,000 more evaluations
+        # (two arms' reach grids), and the JSON says which ran. (Not its worth: the tracker
+        # answers small changes chaotically frame to frame, so one short take cannot show it;
+        # docs/tracking.md has the four clips.)
+        r = run([a.fvv, "track", session, "--passes", "1", "--no-arm-search", "--json"])
+        check(r.returncode == 0, "fvv track --no-arm-search failed: " + r.stderr)
+        if r.returncode == 0 and one:
+            plain = json.loads(r.stdout)
+            check(one.get("arm_search") is True and plain.get("arm_search") is False,
+                  "arm_search reported %s by default, %s with --no-arm-search"
+                  % (one.get("arm_search"), plain.get("arm_search")))
+            extra = (one["evaluations"] - plain["evaluations"]) / max(1, one["frames"] - 1)
+            check(extra > 1000, "the arm search added %.0f evaluations a frame" % extra)
 
         r = run([a.fvv, "track", session, "--json"])
         check(r.returncode == 0, "fvv track failed: " + r.stderr)

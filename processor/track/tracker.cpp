@@ -803,13 +803,19 @@ Result<FrameFit> Tracker::track(std::span<const BitMask> masks) {
     }
   }
   // A limb whose middle joint or tip lies outside a silhouette is lost: no valid step leads out
-  // of there, so search its whole reach, then let root and trunk settle around it.
+  // of there, so search its whole reach, then let root and trunk settle around it. With
+  // TrackOptions::arm_search every frame's arms get that search: a forearm folded in front of
+  // the trunk sits in a valley the local search does not leave (131_03's wrists, 120-150 mm off
+  // with the elbow in place and the swivel 80 degrees off, at a higher energy than the truth's
+  // valley; docs/tracking.md).
   // Arms only: a leg outside a silhouette is mostly the silhouette stage's doing (feet and
   // shadows are where its masks fail), and a leg re-initialized there folds up into the thigh's
   // silhouette and never unfolds; a frozen leg comes back when the foot reappears.
   bool moved = false;
   for (int limb : {body::limb::kLArm, body::limb::kRArm}) {
-    if (!m.valid_limb(fit.pose, limb)) moved = m.reach_search(&fit.pose, limb) || moved;
+    if (m.options.arm_search || !m.valid_limb(fit.pose, limb)) {
+      moved = m.reach_search(&fit.pose, limb) || moved;
+    }
   }
   if (moved) fit.energy = m.refine_root_trunk(&fit.pose, m.ranges(1.0));
   fit.evaluations = m.evaluations - evals_before;

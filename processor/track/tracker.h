@@ -45,6 +45,11 @@ struct TrackOptions {
   // come back, which the further passes of track_session (SessionTrackOptions::passes) make up
   // for (docs/tracking.md, "Passes").
   double elbow_twist_limit_deg = 100;
+  // Every frame, each arm's whole reach is searched after the hierarchy (the search a lost arm
+  // gets), kept where it lowers the energy: on the silhouette stage's masks of the four mocap
+  // clips it takes the frames with a joint over 100 mm from 31 to 3, for about 1.5 times the
+  // time (false: the faster search, with `passes` 1 the real-time mode; docs/tracking.md).
+  bool arm_search = true;
   Status check() const;
 };
 
