@@ -60,7 +60,7 @@ int run_track(const TrackArgs& a) {
                 {"track_seconds", s->track_seconds},
                 {"seconds_per_frame", s->seconds_per_frame},
                 {"passes", s->passes},
-                {"arm_search", !a.no_arm_search},
+                {"arm_search", o.track.arm_search},
                 {"improved_per_pass", s->improved_per_pass},
                 {"first_pass_seconds_per_frame", s->first_pass_seconds_per_frame},
                 {"frames_per_second", s->frames_per_second},
