@@ -154,6 +154,11 @@ class Session {
   std::filesystem::path session_json_path() const { return folder_ / "session.json"; }
   std::filesystem::path calibration_json_path() const { return folder_ / "calibration.json"; }
   std::filesystem::path truth_folder() const { return folder_ / "truth"; }
+  // The simulator's true mask log of a camera, SESSION/truth/masks/<id>.frames (a simulated
+  // session only: check that it exists).
+  std::filesystem::path true_mask_path(std::string_view camera_id) const {
+    return truth_folder() / "masks" / (std::string(camera_id) + ".frames");
+  }
   // The folder that holds the logs of one kind (the session folder itself for kTake).
   std::filesystem::path log_folder(LogKind kind) const;
   // The frame log of a camera. kNotFound for an id that is not in session.json (the message

@@ -98,7 +98,7 @@ int run_eval_render(const EvalRenderArgs& a) {
   // session has one (the actor's exact outline), else its extracted silhouette.
   std::unique_ptr<FrameLogReader> masks;
   const bool compare_truth =
-      fs::exists(session->truth_folder() / "masks" / (a.leave_out + ".frames"));
+      fs::exists(session->true_mask_path(a.leave_out));
   {
     auto m = texture::open_mask_log(*session, a.leave_out, compare_truth ? "truth" : "silhouettes");
     if (!m.ok()) return report_error(m.error().with_context("the left-out camera's silhouettes"));

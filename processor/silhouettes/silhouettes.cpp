@@ -443,7 +443,7 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
   }
 
   std::unique_ptr<FrameLogReader> truth;
-  const fs::path truth_path = session.truth_folder() / "masks" / (job.camera_id + ".frames");
+  const fs::path truth_path = session.true_mask_path(job.camera_id);
   if (fs::exists(truth_path)) {
     auto r = FrameLogReader::open(truth_path);
     if (!r.ok()) return r.error();
@@ -609,7 +609,7 @@ Result<cv::Mat> contact_sheet(const Session& session, int frames) {
     auto sil = session.open_log(cam.id, LogKind::kSilhouettes);
     if (!sil.ok()) return sil.error();
     std::unique_ptr<FrameLogReader> truth;
-    const fs::path tp = session.truth_folder() / "masks" / (cam.id + ".frames");
+    const fs::path tp = session.true_mask_path(cam.id);
     if (fs::exists(tp)) {
       if (auto r = FrameLogReader::open(tp); r.ok()) truth = std::move(*r);
     }
