@@ -25,6 +25,7 @@
 #include "core/clock.h"
 #include "core/log.h"
 #include "daemon/camera.h"
+#include "daemon/streaming_camera.h"
 
 namespace fvv::daemon {
 namespace {
@@ -61,10 +62,10 @@ const char* genicam_format(PixelFormat f) {
   return "Mono8";
 }
 
-class AravisCamera final : public Camera {
+class AravisCamera final : public StreamingCamera {
  public:
   AravisCamera(const DaemonConfig::Camera& config, trigger::Trigger* trigger)
-      : config_(config) {
+      : StreamingCamera(config) {
     if (trigger) trigger->subscribe([this](const trigger::Pulse& p) { on_pulse(p); });
   }
   ~AravisCamera() override {
@@ -72,7 +73,6 @@ class AravisCamera final : public Camera {
     close_device();
   }
 
-  const DaemonConfig::Camera& config() const override { return config_; }
   std::string serial() const override {
     std::lock_guard lock(mutex_);
     return serial_.empty() ? (config_.serial.empty() ? "unknown" : config_.serial) : serial_;
@@ -82,27 +82,6 @@ class AravisCamera final : public Camera {
   Status open() {
     std::lock_guard lock(device_mutex_);
     return open_locked();
-  }
-
-  Status start(FrameSink sink) override {
-    if (running_) return make_error(ErrorCode::kInvalidArgument, "camera '{}': already started", config_.id);
-    {
-      std::lock_guard lock(device_mutex_);
-      if (!camera_) FVV_TRY(open_locked());
-      FVV_TRY(start_stream_locked());
-    }
-    sink_ = std::move(sink);
-    have_pulse_ = false;  // pulses of an earlier take (or the preflight) do not count
-    running_ = true;
-    thread_ = std::thread([this] { run(); });
-    return {};
-  }
-
-  void stop() override {
-    running_ = false;
-    if (thread_.joinable()) thread_.join();
-    std::lock_guard lock(device_mutex_);
-    stop_stream_locked();
   }
 
   CameraStats stats() const override {
@@ -120,7 +99,12 @@ class AravisCamera final : public Camera {
     return config_.address.empty() ? "serial " + config_.serial : config_.address;
   }
 
-  Status open_locked() {
+  bool is_open_locked() const override { return camera_ != nullptr; }
+  void begin_take() override {
+    have_pulse_ = false;  // pulses of an earlier take (or the preflight) do not count
+  }
+
+  Status open_locked() override {
     GErrorPtr err;
     std::string name = config_.address;
     if (name.empty()) {
@@ -191,7 +175,7 @@ class AravisCamera final : public Camera {
     return {};
   }
 
-  Status start_stream_locked() {
+  Status stream_on_locked() override {
     GErrorPtr err;
     stream_ = arv_camera_create_stream(camera_, nullptr, nullptr, err.out());
     if (!stream_ || err) {
@@ -208,7 +192,7 @@ class AravisCamera final : public Camera {
     return {};
   }
 
-  void stop_stream_locked() {
+  void stream_off_locked() override {
     if (camera_ && stream_) {
       GErrorPtr err;
       arv_camera_stop_acquisition(camera_, err.out());
@@ -221,7 +205,7 @@ class AravisCamera final : public Camera {
 
   void close_device() {
     std::lock_guard lock(device_mutex_);
-    stop_stream_locked();
+    stream_off_locked();
     if (camera_) {
       g_object_unref(camera_);
       camera_ = nullptr;
@@ -245,7 +229,7 @@ class AravisCamera final : public Camera {
     }
   }
 
-  void run() {
+  void run() override {
     std::int64_t next_reopen_ns = 0;
     while (running_) {
       if (lost_ || (have_pulse_ && monotonic_ns() - last_frame_ns_ > 2'000'000'000LL)) {
@@ -260,12 +244,12 @@ class AravisCamera final : public Camera {
           next_reopen_ns = monotonic_ns() + 1'000'000'000LL;
           std::lock_guard lock(device_mutex_);
           Status s = open_locked();
-          if (s.ok()) s = start_stream_locked();
+          if (s.ok()) s = stream_on_locked();
           if (s.ok()) {
             spdlog::warn("camera '{}' ({}) is back; recording again", config_.id, where());
             reconnecting_ = false;
           } else {
-            stop_stream_locked();
+            stream_off_locked();
             if (camera_) {
               g_object_unref(camera_);
               camera_ = nullptr;
@@ -350,21 +334,17 @@ class AravisCamera final : public Camera {
     ++stats_.frames;
   }
 
-  const DaemonConfig::Camera config_;
-  mutable std::mutex mutex_;         // serial_, stats_
-  mutable std::mutex device_mutex_;  // camera_, stream_
+  mutable std::mutex mutex_;  // serial_, stats_ (device_mutex_: camera_, stream_)
   ArvCamera* camera_ = nullptr;
   ArvStream* stream_ = nullptr;
   std::size_t payload_ = 0;
   std::string serial_;
-  std::atomic<bool> running_{false}, lost_{false}, have_pulse_{false};
+  std::atomic<bool> lost_{false}, have_pulse_{false};
   bool reconnecting_ = false, anchored_ = false;
   std::atomic<std::uint64_t> latest_pulse_index_{0};
   std::atomic<std::int64_t> latest_pulse_ns_{0}, last_frame_ns_{0};
   std::uint64_t base_index_ = 0, unwrapped_ = 0, last_id_ = 0;
-  FrameSink sink_;
   CameraStats stats_;
-  std::thread thread_;
 };
 
 }  // namespace

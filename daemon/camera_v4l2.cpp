@@ -52,6 +52,7 @@
 #include "core/log.h"
 #include "core/unique_fd.h"
 #include "daemon/camera.h"
+#include "daemon/streaming_camera.h"
 
 namespace fvv::daemon {
 namespace {
@@ -84,10 +85,10 @@ struct Buffer {
   bool mapped = false;
 };
 
-class V4l2Camera final : public Camera {
+class V4l2Camera final : public StreamingCamera {
  public:
   V4l2Camera(const DaemonConfig::Camera& config, trigger::Trigger* trigger)
-      : config_(config), has_trigger_(trigger != nullptr) {
+      : StreamingCamera(config), has_trigger_(trigger != nullptr) {
     if (trigger) trigger->subscribe([this](const trigger::Pulse& p) { on_pulse(p); });
   }
   ~V4l2Camera() override {
@@ -96,7 +97,6 @@ class V4l2Camera final : public Camera {
     close_locked();
   }
 
-  const DaemonConfig::Camera& config() const override { return config_; }
   std::string serial() const override {
     std::lock_guard lock(device_mutex_);
     return identity_;
@@ -105,31 +105,6 @@ class V4l2Camera final : public Camera {
   Status open() {
     std::lock_guard lock(device_mutex_);
     return open_locked();
-  }
-
-  Status start(FrameSink sink) override {
-    if (running_) return make_error(ErrorCode::kInvalidArgument, "camera '{}': already started", config_.id);
-    {
-      std::lock_guard lock(device_mutex_);
-      if (!fd_.valid()) FVV_TRY(open_locked());
-      FVV_TRY(stream_on_locked());
-    }
-    {
-      std::lock_guard lock(pulse_mutex_);
-      pulses_.clear();  // pulses of an earlier take (or the preflight) do not count
-    }
-    sink_ = std::move(sink);
-    have_last_ = false;
-    running_ = true;
-    thread_ = std::thread([this] { run(); });
-    return {};
-  }
-
-  void stop() override {
-    running_ = false;
-    if (thread_.joinable()) thread_.join();
-    std::lock_guard lock(device_mutex_);
-    stream_off_locked();
   }
 
   CameraStats stats() const override {
@@ -170,7 +145,16 @@ class V4l2Camera final : public Camera {
                       seen.empty() ? "there are none: check the cable and `v4l2-ctl --list-devices`" : seen);
   }
 
-  Status open_locked() {
+  bool is_open_locked() const override { return fd_.valid(); }
+  void begin_take() override {
+    {
+      std::lock_guard lock(pulse_mutex_);
+      pulses_.clear();  // pulses of an earlier take (or the preflight) do not count
+    }
+    have_last_ = false;
+  }
+
+  Status open_locked() override {
     FVV_ASSIGN_OR_RETURN(path_, resolve_device());
     fd_.reset(::open(path_.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC));
     if (!fd_.valid()) {
@@ -351,7 +335,7 @@ class V4l2Camera final : public Camera {
     return xioctl(fd_.get(), VIDIOC_QBUF, &q) == 0;
   }
 
-  Status stream_on_locked() {
+  Status stream_on_locked() override {
     bool ok = false;
     if (config_.io != "userptr") {
       ok = setup_buffers_locked(V4L2_MEMORY_MMAP);
@@ -370,7 +354,7 @@ class V4l2Camera final : public Camera {
     return {};
   }
 
-  void stream_off_locked() {
+  void stream_off_locked() override {
     if (streaming_ && fd_.valid()) {
       int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
       xioctl(fd_.get(), VIDIOC_STREAMOFF, &type);
@@ -428,7 +412,7 @@ class V4l2Camera final : public Camera {
     }
   }
 
-  void run() {
+  void run() override {
     std::int64_t next_reopen_ns = 0;
     while (running_) {
       if (lost_device_) {
@@ -578,9 +562,8 @@ class V4l2Camera final : public Camera {
     }
   }
 
-  const DaemonConfig::Camera config_;
   const bool has_trigger_;
-  mutable std::mutex device_mutex_;  // fd_, buffers_, identity_, path_
+  // device_mutex_ (StreamingCamera): fd_, buffers_, identity_, path_
   UniqueFd fd_;
   std::string path_, identity_;
   std::uint32_t fourcc_ = 0, bytesperline_ = 0;
@@ -588,7 +571,7 @@ class V4l2Camera final : public Camera {
   v4l2_memory memory_ = V4L2_MEMORY_MMAP;
   std::vector<Buffer> buffers_;
   bool streaming_ = false;
-  std::atomic<bool> running_{false}, lost_device_{false};
+  std::atomic<bool> lost_device_{false};
   std::mutex pulse_mutex_;
   std::deque<trigger::Pulse> pulses_;
   bool have_last_ = false;
@@ -596,10 +579,8 @@ class V4l2Camera final : public Camera {
   std::uint32_t last_sequence_ = 0;
   std::uint64_t last_index_ = 0;
   std::vector<std::uint8_t> frame_;
-  FrameSink sink_;
   mutable std::mutex stats_mutex_;
   CameraStats stats_;
-  std::thread thread_;
 };
 
 }  // namespace
