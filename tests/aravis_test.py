@@ -8,6 +8,8 @@ namespace of its own (the script re-runs itself under `unshare -n`); the cameras
 import json
 import os
 import shutil
+import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -54,6 +56,29 @@ def start_fake(addr, serial):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def wait_answering(addrs, timeout=15.0):
+    """Waits until a GigE Vision device answers a GVCP READREG (register 0, the version) on UDP
+    3956 at each address (in this test's own network namespace), instead of guessing how long a
+    fake camera takes to start. Returns whether all did."""
+    deadline = time.monotonic() + timeout
+    for addr in addrs:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.settimeout(0.2)
+            while True:
+                # GVCP header: key 0x42, flags (ack wanted), READREG_CMD 0x0080, length, req_id.
+                s.sendto(struct.pack(">BBHHHI", 0x42, 0x01, 0x0080, 4, 1, 0), (addr, 3956))
+                try:
+                    data, _ = s.recvfrom(64)
+                    if len(data) >= 8 and struct.unpack(">H", data[2:4])[0] == 0x0081:
+                        break
+                except (socket.timeout, ConnectionRefusedError):
+                    pass
+                if time.monotonic() > deadline:
+                    return False
+                time.sleep(0.05)
+    return True
+
+
 def gaps_inside(log):
     """Missing pulse ranges between the log's own first and last frame. (Free-running cameras
     count frames on their own clocks, so where their first and last frames fall against the
@@ -75,7 +100,8 @@ def inspect_take(fvv, session):
 def test_long_take(fvv, captured, tmp, seconds):
     fakes = [start_fake("127.0.0.1", "FVV-GV0"), start_fake("127.0.0.2", "FVV-GV1")]
     try:
-        time.sleep(1.0)
+        if not check(wait_answering(["127.0.0.1", "127.0.0.2"]), "the fake cameras answer GVCP"):
+            return
         cfg = config(tmp, os.path.join(tmp, "rec"))
         os.makedirs(os.path.join(tmp, "rec"))
         r = subprocess.run([captured, "--config", cfg, "--record", str(seconds), "--session", "gv", "--json"],
@@ -113,7 +139,8 @@ def test_camera_disappears(fvv, captured, tmp):
     fake0 = start_fake("127.0.0.1", "FVV-GV0")
     fake1 = start_fake("127.0.0.2", "FVV-GV1")
     try:
-        time.sleep(1.0)
+        if not check(wait_answering(["127.0.0.1", "127.0.0.2"]), "the fake cameras answer GVCP"):
+            return
         root = os.path.join(tmp, "rec2")
         os.makedirs(root)
         cfg = config(tmp, root)
