@@ -78,12 +78,6 @@ class AravisCamera final : public StreamingCamera {
     return serial_.empty() ? (config_.serial.empty() ? "unknown" : config_.serial) : serial_;
   }
 
-  // Opens and configures the device (also used to check a config before a take).
-  Status open() {
-    std::lock_guard lock(device_mutex_);
-    return open_locked();
-  }
-
   CameraStats stats() const override {
     std::lock_guard lock(mutex_);
     return stats_;

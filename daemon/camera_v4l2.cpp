@@ -102,11 +102,6 @@ class V4l2Camera final : public StreamingCamera {
     return identity_;
   }
 
-  Status open() {
-    std::lock_guard lock(device_mutex_);
-    return open_locked();
-  }
-
   CameraStats stats() const override {
     std::lock_guard lock(stats_mutex_);
     return stats_;

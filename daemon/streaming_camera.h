@@ -16,6 +16,12 @@ namespace fvv::daemon {
 class StreamingCamera : public Camera {
  public:
   const DaemonConfig::Camera& config() const override { return config_; }
+  // Opens and configures the device (the factories do, so that a wrong address, format or size
+  // is an error before the take; also used to check a config before a take).
+  Status open() {
+    std::lock_guard lock(device_mutex_);
+    return open_locked();
+  }
   // Opens the device if it is not open, starts streaming, forgets the last take
   // (begin_take), then runs run() on the capture thread. kInvalidArgument when started already.
   Status start(FrameSink sink) override;
