@@ -199,6 +199,10 @@ class AravisCamera final : public StreamingCamera {
 
   void close_device() {
     std::lock_guard lock(device_mutex_);
+    close_device_locked();
+  }
+
+  void close_device_locked() {
     stream_off_locked();
     if (camera_) {
       g_object_unref(camera_);
@@ -243,11 +247,7 @@ class AravisCamera final : public StreamingCamera {
             spdlog::warn("camera '{}' ({}) is back; recording again", config_.id, where());
             reconnecting_ = false;
           } else {
-            stream_off_locked();
-            if (camera_) {
-              g_object_unref(camera_);
-              camera_ = nullptr;
-            }
+            close_device_locked();
             lost_ = true;
           }
         }
