@@ -47,17 +47,20 @@ std::string_view to_string(LogKind kind) {
       return "calibration";
     case LogKind::kSilhouettes:
       return "silhouettes";
+    case LogKind::kTrueMasks:
+      return "truth-masks";
   }
   return "unknown";
 }
 
 Result<LogKind> parse_log_kind(std::string_view name) {
   for (LogKind k :
-       {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration, LogKind::kSilhouettes}) {
+       {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration, LogKind::kSilhouettes,
+        LogKind::kTrueMasks}) {
     if (to_string(k) == name) return k;
   }
   return make_error(ErrorCode::kInvalidArgument,
-                    "unknown log '{}': use take, background, calibration or silhouettes", name);
+                    "unknown log '{}': use take, background, calibration, silhouettes or truth-masks", name);
 }
 
 // ---- SessionInfo ---------------------------------------------------------------------------
@@ -473,6 +476,8 @@ std::filesystem::path Session::log_folder(LogKind kind) const {
       return folder_ / "calibration";
     case LogKind::kSilhouettes:
       return folder_ / "silhouettes";
+    case LogKind::kTrueMasks:
+      return truth_folder() / "masks";
   }
   return folder_;
 }
@@ -493,7 +498,9 @@ Result<FrameLogHeader> Session::log_header(std::string_view camera_id, LogKind k
   }
   FrameLogHeader h;
   h.camera_id = c->id;
-  h.format = kind == LogKind::kSilhouettes ? FrameFormat::kMask1 : to_frame_format(c->pixel_format);
+  h.format = kind == LogKind::kSilhouettes || kind == LogKind::kTrueMasks
+                 ? FrameFormat::kMask1
+                 : to_frame_format(c->pixel_format);
   h.width = c->width;
   h.height = c->height;
   return h;
@@ -527,7 +534,7 @@ Result<std::unique_ptr<FrameLogWriter>> Session::create_log(
   FVV_ASSIGN_OR_RETURN(const FrameLogHeader header, log_header(camera_id, kind));
   FVV_ASSIGN_OR_RETURN(const std::filesystem::path path, log_path(camera_id, kind));
   std::error_code ec;
-  std::filesystem::create_directory(log_folder(kind), ec);
+  std::filesystem::create_directories(log_folder(kind), ec);
   if (ec) {
     return make_error(ErrorCode::kIo, "{}: cannot create the folder: {}", log_folder(kind).string(),
                       ec.message());

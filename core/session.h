@@ -128,8 +128,9 @@ enum class LogKind {
   kBackground,   // SESSION/background/<id>.frames
   kCalibration,  // SESSION/calibration/<id>.frames
   kSilhouettes,  // SESSION/silhouettes/<id>.frames (mask1)
+  kTrueMasks,    // SESSION/truth/masks/<id>.frames (mask1; the simulator's, for evaluation)
 };
-// "take", "background", "calibration", "silhouettes".
+// "take", "background", "calibration", "silhouettes", "truth-masks".
 std::string_view to_string(LogKind kind);
 Result<LogKind> parse_log_kind(std::string_view name);
 
@@ -157,7 +158,7 @@ class Session {
   // The simulator's true mask log of a camera, SESSION/truth/masks/<id>.frames (a simulated
   // session only: check that it exists).
   std::filesystem::path true_mask_path(std::string_view camera_id) const {
-    return truth_folder() / "masks" / (std::string(camera_id) + ".frames");
+    return log_folder(LogKind::kTrueMasks) / (std::string(camera_id) + ".frames");
   }
   // The folder that holds the logs of one kind (the session folder itself for kTake).
   std::filesystem::path log_folder(LogKind kind) const;

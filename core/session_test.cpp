@@ -171,6 +171,16 @@ TEST(Session, KnowsTheFolderLayoutAndOpensLogsByCameraId) {
             folder / "calibration" / "cam1.frames");
   EXPECT_EQ(session->log_path("cam2", LogKind::kSilhouettes).value(),
             folder / "silhouettes" / "cam2.frames");
+  EXPECT_EQ(session->log_path("cam2", LogKind::kTrueMasks).value(),
+            folder / "truth" / "masks" / "cam2.frames");
+  EXPECT_EQ(session->true_mask_path("cam2"), folder / "truth" / "masks" / "cam2.frames");
+  EXPECT_EQ(session->log_header("cam2", LogKind::kTrueMasks).value().format, FrameFormat::kMask1);
+  // Every kind's name parses back to it (`fvv export --log NAME`).
+  for (LogKind k : {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration,
+                    LogKind::kSilhouettes, LogKind::kTrueMasks}) {
+    EXPECT_EQ(parse_log_kind(to_string(k)).value(), k) << to_string(k);
+  }
+  EXPECT_FALSE(parse_log_kind("truth").ok());
   EXPECT_EQ(session->calibration_json_path(), folder / "calibration.json");
   EXPECT_EQ(session->truth_folder(), folder / "truth");
   auto unknown = session->log_path("cam9");

@@ -255,8 +255,9 @@ void add_export_command(CLI::App& app, int* exit_code) {
   exp->add_option("--count", args->count, "How many frames (default: all from --first on)")
       ->check(CLI::NonNegativeNumber);
   exp->add_option("--log", args->log,
-                  "Which log: take (default), background, calibration or silhouettes")
-      ->check(CLI::IsMember({"take", "background", "calibration", "silhouettes"}));
+                  "Which log: take (default), background, calibration, silhouettes or "
+                  "truth-masks (a simulated session's true masks)")
+      ->check(CLI::IsMember({"take", "background", "calibration", "silhouettes", "truth-masks"}));
   exp->callback([args, exit_code] { *exit_code = run_export(*args); });
 }
 

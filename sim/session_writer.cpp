@@ -144,10 +144,10 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
   FVV_ASSIGN_OR_RETURN(Session session, Session::create(out, info));
   FVV_TRY(write_calibration(plan.rig, session.calibration_json_path()));
   std::error_code ec;
-  fs::create_directories(session.truth_folder() / "masks", ec);
+  fs::create_directories(session.log_folder(LogKind::kTrueMasks), ec);
   if (ec) {
-    return make_error(ErrorCode::kIo, "{}: cannot create: {}", (session.truth_folder() / "masks").string(),
-                      ec.message());
+    return make_error(ErrorCode::kIo, "{}: cannot create: {}",
+                      session.log_folder(LogKind::kTrueMasks).string(), ec.message());
   }
   // The same truth under truth/, so that `fvv calibrate rig` can replace calibration.json with
   // its estimate and still be compared with the truth.
@@ -202,14 +202,7 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
     FVV_ASSIGN_OR_RETURN(logs[c].take, session.create_log(cid, LogKind::kTake));
     FVV_ASSIGN_OR_RETURN(logs[c].background, session.create_log(cid, LogKind::kBackground));
     FVV_ASSIGN_OR_RETURN(logs[c].calibration, session.create_log(cid, LogKind::kCalibration));
-    FrameLogHeader mh;
-    mh.camera_id = cid;
-    mh.format = FrameFormat::kMask1;
-    mh.width = plan.rig.cameras[c].width();
-    mh.height = plan.rig.cameras[c].height();
-    FVV_ASSIGN_OR_RETURN(logs[c].mask,
-                         FrameLogWriter::create(session.truth_folder() / "masks" / (cid + ".frames"),
-                                                mh));
+    FVV_ASSIGN_OR_RETURN(logs[c].mask, session.create_log(cid, LogKind::kTrueMasks));
   }
 
   // Timing: one trigger sequence through the whole take; per-camera clock offsets and latency.

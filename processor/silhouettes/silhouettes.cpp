@@ -42,6 +42,17 @@ cv::Mat ellipse(int radius) {
   return cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * radius + 1, 2 * radius + 1});
 }
 
+// The simulator's true masks of a camera, for the IoU and the contact sheet's colours: null in a
+// session without them (a real take); an error when they are there but unreadable or not the
+// camera's mask1 log.
+Result<std::unique_ptr<FrameLogReader>> open_true_masks_if_any(const Session& session,
+                                                                const std::string& camera_id) {
+  if (!std::filesystem::exists(session.true_mask_path(camera_id))) {
+    return std::unique_ptr<FrameLogReader>();
+  }
+  return session.open_log(camera_id, LogKind::kTrueMasks);
+}
+
 TruthComparison& add(TruthComparison& c, const BitMask& got, const BitMask& truth) {
   const double v = iou(got, truth);
   c.mean_iou += v;
@@ -442,13 +453,9 @@ Result<CameraResult> run_camera(const CameraJob& job, std::atomic<std::size_t>& 
                       (*take)->header().width, (*take)->header().height);
   }
 
-  std::unique_ptr<FrameLogReader> truth;
-  const fs::path truth_path = session.true_mask_path(job.camera_id);
-  if (fs::exists(truth_path)) {
-    auto r = FrameLogReader::open(truth_path);
-    if (!r.ok()) return r.error();
-    truth = std::move(*r);
-  }
+  auto truth_log = open_true_masks_if_any(session, job.camera_id);
+  if (!truth_log.ok()) return truth_log.error();
+  const std::unique_ptr<FrameLogReader>& truth = *truth_log;
 
   cv::Ptr<cv::BackgroundSubtractorMOG2> mog2;
   if (so.mog2_baseline) {
@@ -608,11 +615,9 @@ Result<cv::Mat> contact_sheet(const Session& session, int frames) {
     if (!take.ok()) return take.error();
     auto sil = session.open_log(cam.id, LogKind::kSilhouettes);
     if (!sil.ok()) return sil.error();
-    std::unique_ptr<FrameLogReader> truth;
-    const fs::path tp = session.true_mask_path(cam.id);
-    if (fs::exists(tp)) {
-      if (auto r = FrameLogReader::open(tp); r.ok()) truth = std::move(*r);
-    }
+    auto truth_log = open_true_masks_if_any(session, cam.id);
+    if (!truth_log.ok()) return truth_log.error();
+    const std::unique_ptr<FrameLogReader>& truth = *truth_log;
     std::vector<cv::Mat> tiles;
     const std::size_t n = (*sil)->frame_count();
     for (int k = 0; k < frames && n > 0; ++k) {

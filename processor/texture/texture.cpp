@@ -22,8 +22,7 @@ namespace fs = std::filesystem;
 Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, const std::string& id,
                                                       const std::string& masks) {
   if (masks == "truth") {
-    const fs::path p = session.true_mask_path(id);
-    auto r = FrameLogReader::open(p);
+    auto r = session.open_log(id, LogKind::kTrueMasks);
     if (!r.ok()) return r.error().with_context("true masks (a simulated session only)");
     return r;
   }

@@ -23,26 +23,29 @@ Result<MaskSource> parse_mask_source(std::string_view name) {
                     "unknown silhouette source '{}': use auto, silhouettes or truth", name);
 }
 
-Result<SilhouetteSource> SilhouetteSource::open(const fs::path& session,
+Result<SilhouetteSource> SilhouetteSource::open(const Session& session,
                                                 const std::vector<Camera>& cameras,
                                                 MaskSource source) {
-  const fs::path silhouettes = session / "silhouettes", truth = session / "truth" / "masks";
+  const auto path_of = [&](MaskSource kind, const Camera& c) {
+    return kind == MaskSource::kSilhouettes
+               ? session.log_folder(LogKind::kSilhouettes) / (c.id() + ".frames")
+               : session.true_mask_path(c.id());
+  };
   if (source == MaskSource::kAuto) {
     source = MaskSource::kSilhouettes;
     for (const Camera& c : cameras) {
-      if (!fs::exists(silhouettes / (c.id() + ".frames"))) source = MaskSource::kTruth;
+      if (!fs::exists(path_of(MaskSource::kSilhouettes, c))) source = MaskSource::kTruth;
     }
   }
   SilhouetteSource s;
   s.folder_name_ = source == MaskSource::kSilhouettes ? "silhouettes" : "truth/masks";
-  const fs::path folder = source == MaskSource::kSilhouettes ? silhouettes : truth;
   for (const Camera& c : cameras) {
-    const fs::path path = folder / (c.id() + ".frames");
+    const fs::path path = path_of(source, c);
     if (!fs::exists(path)) {
       return make_error(ErrorCode::kNotFound,
                         "no silhouettes for camera {}: {} is missing (run `fvv silhouettes {}` "
                         "first)",
-                        c.id(), path.string(), session.string());
+                        c.id(), path.string(), session.folder().string());
     }
     FVV_ASSIGN_OR_RETURN(auto log, FrameLogReader::open(path));
     const FrameLogHeader& h = log->header();
@@ -106,7 +109,7 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   }
   FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
   FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
-  FVV_ASSIGN_OR_RETURN(SilhouetteSource source, SilhouetteSource::open(session, rig.cameras,
+  FVV_ASSIGN_OR_RETURN(SilhouetteSource source, SilhouetteSource::open(s, rig.cameras,
                                                                        options.masks));
   FVV_ASSIGN_OR_RETURN(const int init, init_frame_of(session, options.init_frame));
   const int total = static_cast<int>(source.frame_count());

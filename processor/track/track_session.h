@@ -24,6 +24,7 @@
 #include "core/frame_log.h"
 #include "core/mask.h"
 #include "core/result.h"
+#include "core/session.h"
 #include "processor/track/tracker.h"
 
 namespace fvv::track {
@@ -37,7 +38,7 @@ class SilhouetteSource {
  public:
   // kNotFound naming the camera and file when a log is missing; kCorrupt when the logs disagree
   // in frame count or a log is not mask1 of the camera's size.
-  static Result<SilhouetteSource> open(const std::filesystem::path& session,
+  static Result<SilhouetteSource> open(const Session& session,
                                        const std::vector<Camera>& cameras, MaskSource source);
   std::size_t frame_count() const { return frames_; }
   // The masks of frame i, one per camera. kOutOfRange past the end; read errors as FrameLogReader.

@@ -65,6 +65,12 @@ const Take* take() {
   const Take* t = take();       \
   if (!t) GTEST_SKIP() << "no headless GL context to render the simulated take"
 
+// The take's true masks, through the loader `fvv track --masks truth` uses.
+Result<SilhouetteSource> true_masks(const Take& t, const std::vector<Camera>& cameras) {
+  FVV_ASSIGN_OR_RETURN(Session session, Session::open(t.folder));
+  return SilhouetteSource::open(session, cameras, MaskSource::kTruth);
+}
+
 // Catches: a projection convention that differs from the simulator's (half-pixel shift, a
 // distortion applied the wrong way, rows flipped): at the true pose and shape the energy is only
 // the 1-px disagreement along the silhouette boundary (the simulator's mesh is finer than the
@@ -73,7 +79,7 @@ TEST(TrackerTest, TruePoseFitsTheTrueMasks) {
   REQUIRE_TAKE(t);
   auto rig = read_calibration(t->folder / "calibration.json");
   ASSERT_TRUE(rig.ok());
-  auto source = SilhouetteSource::open(t->folder, rig->cameras, MaskSource::kTruth);
+  auto source = true_masks(*t, rig->cameras);
   ASSERT_TRUE(source.ok()) << source.error().message;
   body::BodyModel model = body::BodyModel::generic({0.35});
   model.set_shape(t->plan.actor_shape);
@@ -132,7 +138,7 @@ TEST(TrackerTest, LostArmIsReinitialized) {
   REQUIRE_TAKE(t);
   auto rig = read_calibration(t->folder / "calibration.json");
   ASSERT_TRUE(rig.ok());
-  auto source = SilhouetteSource::open(t->folder, rig->cameras, MaskSource::kTruth);
+  auto source = true_masks(*t, rig->cameras);
   ASSERT_TRUE(source.ok()) << source.error().message;
   TrackOptions o;
   o.shape_rounds = 1;
@@ -184,7 +190,7 @@ TEST(TrackerTest, PelvisWidthIsFitted) {
   if (!render(*plan, "fvv_track_pelvis_test", &t)) GTEST_SKIP() << "no headless GL context";
   auto rig = read_calibration(t->folder / "calibration.json");
   ASSERT_TRUE(rig.ok());
-  auto source = SilhouetteSource::open(t->folder, rig->cameras, MaskSource::kTruth);
+  auto source = true_masks(*t, rig->cameras);
   ASSERT_TRUE(source.ok()) << source.error().message;
   std::vector<BitMask> masks;
   const int f = t->plan.init_frame;
