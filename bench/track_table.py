@@ -5,8 +5,8 @@ For each clip in ../shared/data/mocap, renders a simulated session (8 cameras, 3
 seed 1: the actor's shape differs from the generic model; 90 frames of the clip after the
 initialization pose, or the whole clip when shorter), extracts its silhouettes with
 `fvv silhouettes`, and runs `fvv track` with the given masks once per configuration in the same
-run — by default one causal pass (`--passes 1 --elbow-twist-limit 0 --no-arm-search`, the
-default until 2026-12-18) as the baseline and `fvv track`'s defaults — then `fvv eval track`
+run — by default one causal pass (`--passes 1 --elbow-twist-limit 0 --no-arm-search --bridge 0`,
+the default until 2026-12-18) as the baseline and `fvv track`'s defaults — then `fvv eval track`
 against the simulator's truth.
 Reported per clip and configuration: mean, 95th percentile and worst joint error (mm), frames
 whose worst joint is over 100 mm, lost frames, and speed: seconds per tracked frame over all
@@ -40,7 +40,8 @@ def main():
     ap.add_argument("--config", action="append", metavar="NAME=ARGS",
                     help="a configuration: a name and `fvv track` arguments (repeatable)")
     a = ap.parse_args()
-    configs = [("1 pass", "--passes 1 --elbow-twist-limit 0 --no-arm-search"), ("default", "")]
+    configs = [("1 pass", "--passes 1 --elbow-twist-limit 0 --no-arm-search --bridge 0"),
+               ("default", "")]
     if a.config:
         configs = [tuple(c.split("=", 1)) if "=" in c else (c, c) for c in a.config]
     clips = sorted(glob.glob(os.path.join(a.data, "mocap", "*", "*.bvh")))

@@ -19,6 +19,7 @@ struct TrackArgs {
   int max_frames = 0;
   int threads = 2;
   int passes = 6;
+  int bridge = 1;
   double lod = 0.35;
   bool no_shape = false;
   bool no_pelvis_width = false;
@@ -35,6 +36,7 @@ int run_track(const TrackArgs& a) {
   o.init_frame = a.init_frame;
   o.max_frames = a.max_frames;
   o.passes = a.passes;
+  o.bridge = a.bridge;
   o.track.threads = a.threads;
   o.track.lod = a.lod;
   o.track.fit_shape = !a.no_shape;
@@ -62,6 +64,9 @@ int run_track(const TrackArgs& a) {
                 {"passes", s->passes},
                 {"arm_search", o.track.arm_search},
                 {"improved_per_pass", s->improved_per_pass},
+                {"bridge", o.bridge},
+                {"bridged", s->bridged},
+                {"bridge_seconds", s->bridge_seconds},
                 {"first_pass_seconds_per_frame", s->first_pass_seconds_per_frame},
                 {"frames_per_second", s->frames_per_second},
                 {"evaluations", s->evaluations},
@@ -73,9 +78,10 @@ int run_track(const TrackArgs& a) {
   }
   std::fprintf(stderr,
                "fvv track: %d frames from %s (initialization at frame %d: %.1f s), %d passes, "
-               "%.3f s per frame (%.2f frames/s; the first pass %.3f s), %lld energy evaluations "
-               "(%.0f/s), %d lost frames, mean energy %.0f px\n  wrote %s and %s\n",
-               s->frames, s->masks.c_str(), s->init_frame, s->init_seconds, s->passes,
+               "%d frames bridged, %.3f s per frame (%.2f frames/s; the first pass %.3f s), "
+               "%lld energy evaluations (%.0f/s), %d lost frames, mean energy %.0f px\n"
+               "  wrote %s and %s\n",
+               s->frames, s->masks.c_str(), s->init_frame, s->init_seconds, s->passes, s->bridged,
                s->seconds_per_frame, s->frames_per_second, s->first_pass_seconds_per_frame,
                static_cast<long long>(s->evaluations), s->evaluations_per_second, s->lost_frames,
                s->mean_energy, s->poses.c_str(), s->bvh.c_str());
@@ -101,6 +107,12 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "keeping the lower-energy fit (1: one causal pass, real time; docs/tracking.md)")
       ->capture_default_str()
       ->check(CLI::Range(1, track::kMaxPasses));
+  cmd->add_option("--bridge", a->bridge,
+                  "After the passes, fit every frame again from between its neighbours' fits, for "
+                  "stretches of up to N wrong frames (0: off; 1 costs 1.1-1.2x the time; "
+                  "docs/tracking.md)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, track::kMaxBridge));
   cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2));
   cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
       ->check(CLI::Range(0.1, 1.0));
@@ -114,7 +126,7 @@ void add_track_command(CLI::App& app, int* exit_code) {
       ->capture_default_str();  // the range: TrackOptions::check
   cmd->add_flag("--no-arm-search", a->no_arm_search,
                 "Skip the search of each arm's whole reach in every frame (1.5x faster, more "
-                "wrists lost; with --passes 1 the real-time mode; docs/tracking.md)");
+                "wrists lost; with --passes 1 --bridge 0 the real-time mode; docs/tracking.md)");
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
 }

@@ -14,9 +14,12 @@ walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), 
   - the error plot PNG exists; `--json` prints one JSON document on stdout;
   - the arms' reach search runs by default and not with `--no-arm-search` (the evaluations it
     adds, and the JSON's arm_search);
-  - passes (the default 6 against `--passes 1`): no frame after the initialization frame ends
-    with a higher energy than the one causal pass gave it, and the JSON says how many ran —
-    catches a later pass overwriting a better fit with a worse one; `--passes 0` is refused;
+  - passes (the default 6 against `--passes 1 --bridge 0`): no frame ends with a higher energy
+    than the one causal pass gave it, and the JSON says how many ran — catches a later pass
+    overwriting a better fit with a worse one; `--passes 0` is refused;
+  - the bridge (the default 1 against `--bridge 0`, both 6 passes): no frame's energy higher, the
+    frames whose energy it lowered are the JSON's `bridged` — catches the bridge keeping a worse
+    fit, or not wired to the command line; `--bridge 4` is refused;
   - bad input: a missing session and `eval track` before `track` fail with one
     "fvv: error: ..." line naming what to do, and a non-zero exit.
 
@@ -82,7 +85,11 @@ def main():
         check(r.returncode != 0 and "--passes" in r.stderr,
               "--passes 0 must be refused naming the option: " + r.stderr)
 
-        r = run([a.fvv, "track", session, "--passes", "1", "--json"])
+        r = run([a.fvv, "track", session, "--bridge", "4"])
+        check(r.returncode != 0 and "--bridge" in r.stderr,
+              "--bridge 4 must be refused naming the option: " + r.stderr)
+
+        r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--json"])
         check(r.returncode == 0, "fvv track --passes 1 failed: " + r.stderr)
         one = json.loads(r.stdout) if r.returncode == 0 else {}
         check(one.get("passes") == 1, "--passes 1 ran %s passes" % one.get("passes"))
@@ -95,7 +102,8 @@ def main():
         # (two arms' reach grids), and the JSON says which ran. (Not its worth: the tracker
         # answers small changes chaotically frame to frame, so one short take cannot show it;
         # docs/tracking.md has the four clips.)
-        r = run([a.fvv, "track", session, "--passes", "1", "--no-arm-search", "--json"])
+        r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--no-arm-search",
+                 "--json"])
         check(r.returncode == 0, "fvv track --no-arm-search failed: " + r.stderr)
         if r.returncode == 0 and one:
             plain = json.loads(r.stdout)
@@ -105,9 +113,26 @@ def main():
             extra = (one["evaluations"] - plain["evaluations"]) / max(1, one["frames"] - 1)
             check(extra > 1000, "the arm search added %.0f evaluations a frame" % extra)
 
+        r = run([a.fvv, "track", session, "--bridge", "0", "--json"])
+        check(r.returncode == 0, "fvv track --bridge 0 failed: " + r.stderr)
+        unbridged = {}
+        if r.returncode == 0:
+            check(json.loads(r.stdout).get("bridged") == 0, "--bridge 0 bridged frames")
+            unbridged = {p["frame"]: p["energy"]
+                         for p in map(json.loads, open(os.path.join(session, "poses.jsonl")))}
+
         r = run([a.fvv, "track", session, "--json"])
         check(r.returncode == 0, "fvv track failed: " + r.stderr)
         summary = json.loads(r.stdout)
+        if unbridged:
+            energy = {p["frame"]: p["energy"]
+                      for p in map(json.loads, open(os.path.join(session, "poses.jsonl")))}
+            higher = [f for f in energy if energy[f] > unbridged.get(f, float("inf"))]
+            lowered = sum(1 for f in energy if energy[f] < unbridged.get(f, -1))
+            check(not higher, "frames %s: higher energy with the bridge than without" % higher)
+            check(summary.get("bridge") == 1 and summary.get("bridged") == lowered,
+                  "bridge %s, bridged %s, but %d frames' energy lowered"
+                  % (summary.get("bridge"), summary.get("bridged"), lowered))
         check(1 < summary["passes"] <= 6 and len(summary["improved_per_pass"]) ==
               summary["passes"] - 1, "passes %s, improved_per_pass %s"
               % (summary["passes"], summary["improved_per_pass"]))

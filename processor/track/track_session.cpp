@@ -1,6 +1,7 @@
 #include "processor/track/track_session.h"
 
 #include <chrono>
+#include <cmath>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -80,6 +81,21 @@ std::uint64_t SilhouetteSource::trigger(std::size_t i) const {
 
 namespace {
 
+// The pose a fraction t of the way from a to b: lengths (the root's position, the limb tips)
+// linearly, angles by the shorter way round.
+body::Pose interpolate_pose(const body::Pose& a, const body::Pose& b, double t) {
+  namespace param = body::param;
+  body::Pose out;
+  for (int p = 0; p < body::kNumPoseParams; ++p) {
+    const bool length =
+        p < 3 || (p >= param::kLArm && p < param::kLHand && (p - param::kLArm) % 4 != 3);
+    double d = b[p] - a[p];
+    if (!length) d = std::remainder(d, 2 * M_PI);
+    out[p] = a[p] + t * d;
+  }
+  return out;
+}
+
 Result<int> init_frame_of(const fs::path& session, int requested) {
   if (requested >= 0) return requested;
   const fs::path actor = session / "truth" / "actor.json";
@@ -106,6 +122,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   if (options.passes < 1 || options.passes > kMaxPasses) {
     return make_error(ErrorCode::kInvalidArgument, "track: passes {} outside 1..{}",
                       options.passes, kMaxPasses);
+  }
+  if (options.bridge < 0 || options.bridge > kMaxBridge) {
+    return make_error(ErrorCode::kInvalidArgument, "track: bridge {} outside 0..{}",
+                      options.bridge, kMaxBridge);
   }
   FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
   FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
@@ -140,6 +160,9 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   int total_steps = frames;  // progress: every pass's frames
   for (int pass = 1; pass < options.passes && last > init + 1; ++pass) {
     total_steps += pass % 2 == 1 ? last - init - 1 : last - init;
+  }
+  if (options.bridge > 0 && last >= 2) {
+    total_steps += last - 1 - (init >= 1 && init < last ? 1 : 0);  // the bridge's frames
   }
   auto report = [&](int steps_done) {
     if (!progress) return;
@@ -190,6 +213,39 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
     summary.improved_per_pass.push_back(improved);
     if (improved == 0) break;  // the next pass would start from the same fits
   }
+  // The bridge: every frame fitted again from between its neighbours' kept fits, keeping the
+  // lower energy. A frame the passes got wrong from both sides — reached from a wrong neighbour
+  // in either time direction — starts there from the poses around it instead. With bridge N,
+  // frame f starts from each place it can take in a stretch of n = 1..N frames between two kept
+  // fits (n = 1: halfway between f - 1 and f + 1).
+  const auto bridge_start = Clock::now();
+  for (int f = 1; f < last && options.bridge > 0; ++f) {
+    if (f == init) continue;
+    FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
+    const auto fit_of = [&](int i) -> FrameFit& { return fits[static_cast<std::size_t>(i)]; };
+    FrameFit& kept = fit_of(f);
+    bool better = false;
+    for (int n = 1; n <= options.bridge; ++n) {
+      for (int k = 1; k <= n; ++k) {  // f is the k-th of the n frames between a and b
+        const int a = f - k, b = f - k + n + 1;
+        if (a < 0 || b > last) continue;
+        const body::Pose start =
+            interpolate_pose(fit_of(a).pose, fit_of(b).pose, static_cast<double>(k) / (n + 1));
+        FVV_ASSIGN_OR_RETURN(FrameFit c, tracker->fit_from(masks, start, fit_of(f - 1).pose));
+        if (c.energy < kept.energy) {
+          c.evaluations += kept.evaluations;
+          c.lost = kept.lost;
+          kept = c;
+          better = true;
+        } else {
+          kept.evaluations += c.evaluations;
+        }
+      }
+    }
+    summary.bridged += better ? 1 : 0;
+    report(++done);
+  }
+  summary.bridge_seconds = std::chrono::duration<double>(Clock::now() - bridge_start).count();
   if (done < total_steps) report(total_steps);  // stopped early: the bar ends full
   summary.track_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
 

@@ -54,6 +54,7 @@ class SilhouetteSource {
 };
 
 inline constexpr int kMaxPasses = 20;  // SessionTrackOptions::passes
+inline constexpr int kMaxBridge = 3;   // SessionTrackOptions::bridge
 
 struct SessionTrackOptions {
   TrackOptions track;
@@ -67,6 +68,11 @@ struct SessionTrackOptions {
   // from the other end, keeping for every frame the lower-energy fit and going on from it; they
   // stop early when a pass improves no frame. docs/tracking.md, "Passes".
   int passes = 6;
+  // After the passes, every frame but the first, the last and the initialization frame is
+  // fitted again from the poses interpolated between its neighbours' fits, the lower energy
+  // kept: for bridge n, from each place it takes among the n frames between two kept fits (1, 2
+  // and 3 frames for 3: 6 fits a frame). 0: off. docs/tracking.md, "Bridge".
+  int bridge = 1;
 };
 
 struct SessionTrackSummary {
@@ -79,6 +85,8 @@ struct SessionTrackSummary {
   double first_pass_seconds_per_frame = 0;
   int passes = 0;                 // passes run (fewer than asked when one improved nothing)
   std::vector<int> improved_per_pass;  // from the second pass on: frames whose fit it improved
+  int bridged = 0;                // frames whose fit the bridge improved
+  double bridge_seconds = 0;      // the bridge (part of track_seconds)
   double seconds_per_frame = 0;
   double frames_per_second = 0;
   std::int64_t evaluations = 0;

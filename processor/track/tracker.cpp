@@ -643,6 +643,17 @@ struct Tracker::Impl {
     set_shape_all(make_shape(*factors));
   }
 
+  // The arms' reach search of a fitted frame (Tracker::track), then root and trunk around them.
+  void search_arms(FrameFit* fit) {
+    bool moved = false;
+    for (int limb : {body::limb::kLArm, body::limb::kRArm}) {
+      if (options.arm_search || !valid_limb(fit->pose, limb)) {
+        moved = reach_search(&fit->pose, limb) || moved;
+      }
+    }
+    if (moved) fit->energy = refine_root_trunk(&fit->pose, ranges(1.0));
+  }
+
   void push_history(const Pose& p) {
     history.push_back(p);
     if (history.size() > 2) history.erase(history.begin());
@@ -811,17 +822,28 @@ Result<FrameFit> Tracker::track(std::span<const BitMask> masks) {
   // Arms only: a leg outside a silhouette is mostly the silhouette stage's doing (feet and
   // shadows are where its masks fail), and a leg re-initialized there folds up into the thigh's
   // silhouette and never unfolds; a frozen leg comes back when the foot reappears.
-  bool moved = false;
-  for (int limb : {body::limb::kLArm, body::limb::kRArm}) {
-    if (m.options.arm_search || !m.valid_limb(fit.pose, limb)) {
-      moved = m.reach_search(&fit.pose, limb) || moved;
-    }
-  }
-  if (moved) fit.energy = m.refine_root_trunk(&fit.pose, m.ranges(1.0));
+  m.search_arms(&fit);
   fit.evaluations = m.evaluations - evals_before;
   m.push_history(fit.pose);
   m.recent.push_back(fit.energy);
   if (m.recent.size() > 9) m.recent.erase(m.recent.begin());
+  return fit;
+}
+
+Result<FrameFit> Tracker::fit_from(std::span<const BitMask> masks, const Pose& start,
+                                   const Pose& before) {
+  Impl& m = *impl_;
+  const std::int64_t evals_before = m.evaluations;
+  FVV_TRY(m.set_masks(masks));
+  const std::vector<Pose> history = m.history;
+  m.history = {before, start};  // the search ranges from the motion between them
+  FrameFit fit;
+  fit.pose = start;
+  m.clamp_reach(&fit.pose);
+  fit.energy = m.fit(&fit.pose, m.ranges(1.0));
+  m.search_arms(&fit);
+  fit.evaluations = m.evaluations - evals_before;
+  m.history = history;
   return fit;
 }
 

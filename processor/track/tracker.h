@@ -48,7 +48,8 @@ struct TrackOptions {
   // Every frame, each arm's whole reach is searched after the hierarchy (the search a lost arm
   // gets), kept where it lowers the energy: on the silhouette stage's masks of the four mocap
   // clips it takes the frames with a joint over 100 mm from 31 to 3, for about 1.5 times the
-  // time (false: the faster search, with `passes` 1 the real-time mode; docs/tracking.md).
+  // time (false: the faster search, with `passes` 1 and no bridge the real-time mode;
+  // docs/tracking.md).
   bool arm_search = true;
   Status check() const;
 };
@@ -88,6 +89,11 @@ class Tracker {
   Result<FrameFit> initialize(std::span<const BitMask> masks, const body::Pose& guess);
   // Fits the next frame (in either time direction) from the last fitted ones.
   Result<FrameFit> track(std::span<const BitMask> masks);
+  // Fits a frame from `start` (not from the history's prediction), with search ranges from the
+  // motion between `before` and `start`: the hierarchy and the arm search as in track(). The
+  // motion history is left as it was.
+  Result<FrameFit> fit_from(std::span<const BitMask> masks, const body::Pose& start,
+                            const body::Pose& before);
   // Restarts the motion history at `fit` (to track the other way from the initialization frame).
   void reset_history(const body::Pose& pose);
   // The same, and the lost-frame test's reference restarted from `fit`'s energy alone, as after

@@ -71,6 +71,36 @@ Result<SilhouetteSource> true_masks(const Take& t, const std::vector<Camera>& ca
   return SilhouetteSource::open(session, cameras, MaskSource::kTruth);
 }
 
+// A tracker initialized on the take's initialization frame (true masks), with a small shape
+// search: the tests that use it are about tracking, not the shape.
+struct Initialized {
+  std::unique_ptr<Tracker> tracker;
+  std::optional<SilhouetteSource> source;
+  FrameFit init;
+  std::vector<BitMask> masks;  // scratch for the test's frames
+  int f = 0;                   // the initialization frame
+};
+void initialize_on_true_masks(const Take& t, Initialized* out) {
+  auto rig = read_calibration(t.folder / "calibration.json");
+  ASSERT_TRUE(rig.ok());
+  auto source = true_masks(t, rig->cameras);
+  ASSERT_TRUE(source.ok()) << source.error().message;
+  TrackOptions o;
+  o.shape_rounds = 1;
+  o.fit_pelvis_width = false;
+  auto tracker = Tracker::create(rig->cameras, o);
+  ASSERT_TRUE(tracker.ok());
+  std::vector<BitMask> masks;
+  ASSERT_TRUE(source->read(static_cast<std::size_t>(t.plan.init_frame), &masks).ok());
+  const body::BodyModel generic = body::BodyModel::generic({o.lod});
+  auto init = (*tracker)->initialize(masks, generic.initialization_pose());
+  ASSERT_TRUE(init.ok()) << init.error().message;
+  out->tracker = std::move(*tracker);
+  out->source = std::move(*source);
+  out->init = *init;
+  out->f = t.plan.init_frame;
+}
+
 // Catches: a projection convention that differs from the simulator's (half-pixel shift, a
 // distortion applied the wrong way, rows flipped): at the true pose and shape the energy is only
 // the 1-px disagreement along the silhouette boundary (the simulator's mesh is finer than the
@@ -136,32 +166,20 @@ TEST(TrackerTest, TracksTheSimulatedTake) {
 // and the next frame must bring the wrist back to the truth.
 TEST(TrackerTest, LostArmIsReinitialized) {
   REQUIRE_TAKE(t);
-  auto rig = read_calibration(t->folder / "calibration.json");
-  ASSERT_TRUE(rig.ok());
-  auto source = true_masks(*t, rig->cameras);
-  ASSERT_TRUE(source.ok()) << source.error().message;
-  TrackOptions o;
-  o.shape_rounds = 1;
-  o.fit_pelvis_width = false;  // the test's budget: the arm, not the shape, is under test
-  auto tracker = Tracker::create(rig->cameras, o);
-  ASSERT_TRUE(tracker.ok());
-  std::vector<BitMask> masks;
-  const int f = t->plan.init_frame;
-  ASSERT_TRUE(source->read(static_cast<std::size_t>(f), &masks).ok());
-  const body::BodyModel generic = body::BodyModel::generic({o.lod});
-  auto init = (*tracker)->initialize(masks, generic.initialization_pose());
-  ASSERT_TRUE(init.ok()) << init.error().message;
-  const body::BodyModel& model = (*tracker)->model();
+  Initialized i;
+  ASSERT_NO_FATAL_FAILURE(initialize_on_true_masks(*t, &i));
+  auto& [tracker, source, init, masks, f] = i;
+  const body::BodyModel& model = tracker->model();
   const int arm = body::limb::kRArm, p0 = body::BodyModel::limb_param_offset(arm);
-  body::Pose lost = init->pose;
+  body::Pose lost = init.pose;
   lost[p0] = 0.9 * (model.limb_upper_length(arm) + model.limb_lower_length(arm));  // +x: right
   lost[p0 + 1] = 0;
   lost[p0 + 2] = 0;
-  (*tracker)->reset_history(lost);
+  tracker->reset_history(lost);
   ASSERT_TRUE(source->read(static_cast<std::size_t>(f + 1), &masks).ok());
-  auto next = (*tracker)->track(masks);
+  auto next = tracker->track(masks);
   ASSERT_TRUE(next.ok()) << next.error().message;
-  body::BodyModel actor = body::BodyModel::generic({o.lod});
+  body::BodyModel actor = body::BodyModel::generic({TrackOptions{}.lod});
   actor.set_shape(t->plan.actor_shape);
   body::JointPositions truth, before, after;
   actor.joint_positions(t->plan.poses[static_cast<std::size_t>(f + 1)], &truth);
@@ -172,6 +190,46 @@ TEST(TrackerTest, LostArmIsReinitialized) {
               1000 * (before[w] - truth[w]).norm(), 1000 * (after[w] - truth[w]).norm());
   EXPECT_GT((before[w] - truth[w]).norm(), 0.3);  // the arm was really lost
   EXPECT_LT((after[w] - truth[w]).norm(), 0.06);
+}
+
+// Catches: Tracker::fit_from (the bridge's refit of a frame from between its neighbours)
+// disturbing the motion history the next track() predicts from — the bridge runs between
+// passes' results and must not change what tracking would do — or keeping a start it cannot
+// improve worse than where it began. Initialized on the initialization frame, frame f + 1 is
+// tracked; then, from the same history, fit_from refits f + 1 starting at that fit (it may only
+// descend) and at a pose with the right arm put out (the arm search brings it back), and
+// tracking f + 1 again gives the very same pose.
+TEST(TrackerTest, FitFromLeavesTheHistoryAlone) {
+  REQUIRE_TAKE(t);
+  Initialized i;
+  ASSERT_NO_FATAL_FAILURE(initialize_on_true_masks(*t, &i));
+  auto& [tracker, source, init, masks, f] = i;
+  ASSERT_TRUE(source->read(static_cast<std::size_t>(f + 1), &masks).ok());
+  auto tracked = tracker->track(masks);
+  ASSERT_TRUE(tracked.ok()) << tracked.error().message;
+
+  tracker->reset_history(init);
+  auto again = tracker->fit_from(masks, tracked->pose, init.pose);
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_LE(again->energy, tracked->energy);
+  const body::BodyModel& model = tracker->model();
+  const int arm = body::limb::kRArm, p0 = body::BodyModel::limb_param_offset(arm);
+  body::Pose out = tracked->pose;
+  out[p0] = 0.9 * (model.limb_upper_length(arm) + model.limb_lower_length(arm));
+  out[p0 + 1] = out[p0 + 2] = 0;
+  auto back = tracker->fit_from(masks, out, init.pose);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  body::JointPositions a, b;
+  model.joint_positions(tracked->pose, &a);
+  model.joint_positions(back->pose, &b);
+  const int w = body::joint::kRWrist;
+  EXPECT_LT((a[w] - b[w]).norm(), 0.06) << "the arm put out was not brought back";
+  EXPECT_LT(back->energy, 2 * tracked->energy);
+
+  auto retracked = tracker->track(masks);
+  ASSERT_TRUE(retracked.ok()) << retracked.error().message;
+  EXPECT_EQ(retracked->pose, tracked->pose) << "fit_from changed the motion history";
+  EXPECT_EQ(retracked->energy, tracked->energy);
 }
 
 // Catches: a session without an initialization frame crashing or guessing silently.
