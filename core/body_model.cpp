@@ -108,6 +108,23 @@ Eigen::Matrix3d frame_rotation(const Eigen::Vector3d& h0, const Eigen::Vector3d&
 std::string_view segment_name(int segment) { return kSegmentNames.at(segment); }
 std::string_view joint_name(int joint) { return kJointNames.at(joint); }
 std::string_view param_name(int param) { return kParamNames.at(param); }
+
+bool is_angle_param(int p) {
+  using namespace param;
+  if (p >= kRootRx && p < kLArm) return true;
+  if (p >= kLArm && p < kLHand) return (p - kLArm) % 4 == 3;  // swivels
+  return p >= kLHand;
+}
+
+Pose blend_poses(const Pose& a, const Pose& b, double w) {
+  Pose out;
+  for (int p = 0; p < kNumPoseParams; ++p) {
+    double d = b[p] - a[p];
+    if (is_angle_param(p)) d = std::remainder(d, 2 * M_PI);
+    out[p] = a[p] + w * d;
+  }
+  return out;
+}
 const std::array<int, kNumEvaluationJoints>& evaluation_joints() { return kEvaluationJoints; }
 int segment_parent(int segment) { return kSegmentParent.at(segment); }
 

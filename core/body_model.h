@@ -70,6 +70,12 @@ using Pose = std::array<double, kNumPoseParams>;
 std::string_view segment_name(int segment);
 std::string_view joint_name(int joint);
 std::string_view param_name(int param);
+// Whether a pose parameter is an angle (radians: the root's and trunk's rotations, the neck, the
+// limbs' swivels, hands and feet) rather than a length (the root's position, the limb tips).
+bool is_angle_param(int param);
+// The pose a fraction w of the way from a to b: lengths linearly, angles along the shorter way
+// round.
+Pose blend_poses(const Pose& a, const Pose& b, double w);
 // The joints reported in every poses file (ARCHITECTURE.md), in that order, as joint indices.
 const std::array<int, kNumEvaluationJoints>& evaluation_joints();
 int find_joint(std::string_view name);  // -1 if unknown

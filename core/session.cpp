@@ -60,7 +60,9 @@ Result<LogKind> parse_log_kind(std::string_view name) {
     if (to_string(k) == name) return k;
   }
   return make_error(ErrorCode::kInvalidArgument,
-                    "unknown log '{}': use take, background, calibration, silhouettes or truth-masks", name);
+                    "unknown log '{}': use take, background, calibration, silhouettes or "
+                    "truth-masks",
+                    name);
 }
 
 // ---- SessionInfo ---------------------------------------------------------------------------

@@ -144,10 +144,10 @@ Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& 
   FVV_ASSIGN_OR_RETURN(Session session, Session::create(out, info));
   FVV_TRY(write_calibration(plan.rig, session.calibration_json_path()));
   std::error_code ec;
-  fs::create_directories(session.log_folder(LogKind::kTrueMasks), ec);
+  fs::create_directories(session.truth_folder(), ec);  // its masks/: Session::create_log
   if (ec) {
-    return make_error(ErrorCode::kIo, "{}: cannot create: {}",
-                      session.log_folder(LogKind::kTrueMasks).string(), ec.message());
+    return make_error(ErrorCode::kIo, "{}: cannot create: {}", session.truth_folder().string(),
+                      ec.message());
   }
   // The same truth under truth/, so that `fvv calibrate rig` can replace calibration.json with
   // its estimate and still be compared with the truth.

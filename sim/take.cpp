@@ -15,24 +15,6 @@ namespace {
 
 using body::Pose;
 
-bool is_angle(int p) {
-  using namespace body::param;
-  if (p >= kRootRx && p < kLArm) return true;
-  if (p >= kLArm && p < kLHand) return (p - kLArm) % 4 == 3;  // swivels
-  return p >= kLHand;
-}
-
-// Linear blend of two poses, angles along the shorter way round.
-Pose blend(const Pose& a, const Pose& b, double w) {
-  Pose out;
-  for (int p = 0; p < body::kNumPoseParams; ++p) {
-    double d = b[p] - a[p];
-    if (is_angle(p)) d = std::remainder(d, 2 * M_PI);
-    out[p] = a[p] + w * d;
-  }
-  return out;
-}
-
 double smoothstep(double x) {
   x = std::clamp(x, 0.0, 1.0);
   return x * x * (3 - 2 * x);
@@ -107,13 +89,13 @@ Result<TakePlan> plan(body::BodyModel actor, std::vector<Pose> motion_poses,
   const int n_hold = std::max(1, static_cast<int>(std::lround(o.hold_s * o.fps)));
   const int n_blend = static_cast<int>(std::lround(o.blend_s * o.fps));
   for (int k = 0; k < n_stand; ++k) out.poses.push_back(stand);
-  for (int k = 1; k <= n_step; ++k) out.poses.push_back(blend(stand, init, smoothstep(double(k) / n_step)));
+  for (int k = 1; k <= n_step; ++k) out.poses.push_back(body::blend_poses(stand, init, smoothstep(double(k) / n_step)));
   out.init_frame = static_cast<int>(out.poses.size()) + n_hold / 2;
   for (int k = 0; k < n_hold; ++k) out.poses.push_back(init);
   out.motion_first_frame = static_cast<int>(out.poses.size());
   for (int k = 0; k < n_motion; ++k) {
     const double w = n_blend > 0 ? smoothstep(double(k + 1) / n_blend) : 1.0;
-    out.poses.push_back(w < 1.0 ? blend(init, motion_poses[k], w) : motion_poses[k]);
+    out.poses.push_back(w < 1.0 ? body::blend_poses(init, motion_poses[k], w) : motion_poses[k]);
   }
 
   // Ground-truth cameras with the colour gains that undo each camera's response.

@@ -1,7 +1,6 @@
 #include "processor/track/track_session.h"
 
 #include <chrono>
-#include <cmath>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -80,21 +79,6 @@ std::uint64_t SilhouetteSource::trigger(std::size_t i) const {
 }
 
 namespace {
-
-// The pose a fraction t of the way from a to b: lengths (the root's position, the limb tips)
-// linearly, angles by the shorter way round.
-body::Pose interpolate_pose(const body::Pose& a, const body::Pose& b, double t) {
-  namespace param = body::param;
-  body::Pose out;
-  for (int p = 0; p < body::kNumPoseParams; ++p) {
-    const bool length =
-        p < 3 || (p >= param::kLArm && p < param::kLHand && (p - param::kLArm) % 4 != 3);
-    double d = b[p] - a[p];
-    if (!length) d = std::remainder(d, 2 * M_PI);
-    out[p] = a[p] + t * d;
-  }
-  return out;
-}
 
 Result<int> init_frame_of(const fs::path& session, int requested) {
   if (requested >= 0) return requested;
@@ -219,10 +203,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   // frame f starts from each place it can take in a stretch of n = 1..N frames between two kept
   // fits (n = 1: halfway between f - 1 and f + 1).
   const auto bridge_start = Clock::now();
+  const auto fit_of = [&](int i) -> FrameFit& { return fits[static_cast<std::size_t>(i)]; };
   for (int f = 1; f < last && options.bridge > 0; ++f) {
     if (f == init) continue;
     FVV_TRY(source.read(static_cast<std::size_t>(f), &masks));
-    const auto fit_of = [&](int i) -> FrameFit& { return fits[static_cast<std::size_t>(i)]; };
     FrameFit& kept = fit_of(f);
     bool better = false;
     for (int n = 1; n <= options.bridge; ++n) {
@@ -230,7 +214,7 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
         const int a = f - k, b = f - k + n + 1;
         if (a < 0 || b > last) continue;
         const body::Pose start =
-            interpolate_pose(fit_of(a).pose, fit_of(b).pose, static_cast<double>(k) / (n + 1));
+            body::blend_poses(fit_of(a).pose, fit_of(b).pose, static_cast<double>(k) / (n + 1));
         FVV_ASSIGN_OR_RETURN(FrameFit c, tracker->fit_from(masks, start, fit_of(f - 1).pose));
         if (c.energy < kept.energy) {
           c.evaluations += kept.evaluations;
