@@ -54,9 +54,7 @@ std::string_view to_string(LogKind kind) {
 }
 
 Result<LogKind> parse_log_kind(std::string_view name) {
-  for (LogKind k :
-       {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration, LogKind::kSilhouettes,
-        LogKind::kTrueMasks}) {
+  for (LogKind k : kLogKinds) {
     if (to_string(k) == name) return k;
   }
   return make_error(ErrorCode::kInvalidArgument,

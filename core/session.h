@@ -27,6 +27,7 @@
 // its id).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -130,6 +131,14 @@ enum class LogKind {
   kSilhouettes,  // SESSION/silhouettes/<id>.frames (mask1)
   kTrueMasks,    // SESSION/truth/masks/<id>.frames (mask1; the simulator's, for evaluation)
 };
+// Every kind, in the order above.
+inline constexpr std::array<LogKind, 5> kLogKinds = {LogKind::kTake, LogKind::kBackground,
+                                                     LogKind::kCalibration, LogKind::kSilhouettes,
+                                                     LogKind::kTrueMasks};
+// The session's own logs: recorded by the daemons or written by the processor (what `fvv
+// inspect` checks and `fvv recover` mends). The simulator's true masks are evaluation data.
+inline constexpr std::array<LogKind, 4> kSessionLogKinds = {
+    LogKind::kTake, LogKind::kBackground, LogKind::kCalibration, LogKind::kSilhouettes};
 // "take", "background", "calibration", "silhouettes", "truth-masks".
 std::string_view to_string(LogKind kind);
 Result<LogKind> parse_log_kind(std::string_view name);

@@ -188,8 +188,7 @@ Result<SessionInspection> inspect_session(const Session& session, const InspectO
   }
   const bool one_host = host_names.size() <= 1;
 
-  for (LogKind kind :
-       {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration, LogKind::kSilhouettes}) {
+  for (LogKind kind : kSessionLogKinds) {
     const std::filesystem::path folder = session.log_folder(kind);
     std::error_code ec;
     if (kind != LogKind::kTake && !std::filesystem::is_directory(folder, ec)) continue;

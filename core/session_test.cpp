@@ -175,9 +175,12 @@ TEST(Session, KnowsTheFolderLayoutAndOpensLogsByCameraId) {
             folder / "truth" / "masks" / "cam2.frames");
   EXPECT_EQ(session->true_mask_path("cam2"), folder / "truth" / "masks" / "cam2.frames");
   EXPECT_EQ(session->log_header("cam2", LogKind::kTrueMasks).value().format, FrameFormat::kMask1);
-  // Every kind's name parses back to it (`fvv export --log NAME`).
-  for (LogKind k : {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration,
-                    LogKind::kSilhouettes, LogKind::kTrueMasks}) {
+  // Every kind's name parses back to it (`fvv export --log NAME`), and kLogKinds (what
+  // parse_log_kind and the CLI's --log list go through) holds every kind.
+  const std::vector<LogKind> all = {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration,
+                                    LogKind::kSilhouettes, LogKind::kTrueMasks};
+  EXPECT_EQ(std::vector<LogKind>(kLogKinds.begin(), kLogKinds.end()), all);
+  for (LogKind k : all) {
     EXPECT_EQ(parse_log_kind(to_string(k)).value(), k) << to_string(k);
   }
   EXPECT_FALSE(parse_log_kind("truth").ok());

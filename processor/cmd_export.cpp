@@ -14,6 +14,7 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 #include <system_error>
+#include <vector>
 #include <sys/wait.h>
 
 #include "core/frame_log.h"
@@ -162,6 +163,13 @@ Status prepare_folder(const fs::path& dir) {
   return {};
 }
 
+// `--log`'s choices: every log kind's name.
+std::vector<std::string> log_kind_names() {
+  std::vector<std::string> names;
+  for (LogKind k : kLogKinds) names.emplace_back(to_string(k));
+  return names;
+}
+
 int run_export(const ExportArgs& args) {
   auto session = Session::open(args.session);
   if (!session.ok()) return report_error(session.error());
@@ -257,7 +265,7 @@ void add_export_command(CLI::App& app, int* exit_code) {
   exp->add_option("--log", args->log,
                   "Which log: take (default), background, calibration, silhouettes or "
                   "truth-masks (a simulated session's true masks)")
-      ->check(CLI::IsMember({"take", "background", "calibration", "silhouettes", "truth-masks"}));
+      ->check(CLI::IsMember(log_kind_names()));
   exp->callback([args, exit_code] { *exit_code = run_export(*args); });
 }
 

@@ -30,8 +30,7 @@ int run_recover(const RecoverArgs& a) {
   std::uint64_t first = UINT64_MAX, last = 0;
   int failures = 0;
   for (const auto& cam : info.cameras) {
-    for (LogKind kind : {LogKind::kTake, LogKind::kBackground, LogKind::kCalibration,
-                         LogKind::kSilhouettes}) {
+    for (LogKind kind : kSessionLogKinds) {
       auto path = session->log_path(cam.id, kind);
       if (!path.ok() || !std::filesystem::exists(*path)) continue;
       auto r = recover(*path);
