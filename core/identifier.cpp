@@ -67,6 +67,26 @@ Status check_identifier(std::string_view what, std::string_view id) {
   return {};
 }
 
+Result<std::filesystem::path> session_relative_path(std::string_view text) {
+  std::filesystem::path out;
+  std::size_t start = 0;
+  int depth = 0;
+  while (start <= text.size()) {
+    const std::size_t slash = text.find('/', start);
+    const std::string_view part =
+        text.substr(start, slash == std::string_view::npos ? std::string_view::npos : slash - start);
+    FVV_TRY(check_identifier("file path component", part));
+    out /= std::string(part);
+    if (++depth > 4) {
+      return make_error(ErrorCode::kInvalidArgument, "file path '{}': more than 4 folders deep",
+                        printable(text));
+    }
+    if (slash == std::string_view::npos) break;
+    start = slash + 1;
+  }
+  return out;
+}
+
 std::string default_take_id() {
   const std::time_t t = std::time(nullptr);
   std::tm tm{};

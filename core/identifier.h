@@ -4,6 +4,7 @@
 // to a folder path and to print.
 #pragma once
 
+#include <filesystem>
 #include <string_view>
 
 #include "core/result.h"
@@ -21,6 +22,12 @@ bool is_identifier(std::string_view id);
 // use letters, digits, '.', '_' or '-' (first character a letter or digit, at most 64 in all)".
 // Non-printable characters are shown as \xNN so that the message is always one printable line.
 Status check_identifier(std::string_view what, std::string_view id);
+
+// A file's path inside a session as the capture daemon's API names it ("cam0.frames",
+// "background/cam0.frames"): '/'-separated identifiers (so no "..", no leading '/', no hidden
+// files), at most 4 deep. kInvalidArgument otherwise. The daemon checks the paths it is asked
+// for with it and the rig coordinator the paths a host lists, before writing them.
+Result<std::filesystem::path> session_relative_path(std::string_view text);
 
 // A session id for a take started now: "take-YYYYMMDD-HHMMSS" (UTC).
 std::string default_take_id();

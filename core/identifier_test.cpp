@@ -46,5 +46,18 @@ TEST(Identifier, ErrorsNameTheThingAndTheCharacter) {
   EXPECT_NE(s.error().message.find("65 characters"), std::string::npos);
 }
 
+// Catches: a session file path that escapes the session folder (the daemon serves and the rig
+// coordinator writes what passes): absolute paths, "..", empty components, hidden files, too deep.
+TEST(Identifier, SessionRelativePathsStayInside) {
+  EXPECT_EQ(session_relative_path("cam0.frames").value(), std::filesystem::path("cam0.frames"));
+  EXPECT_EQ(session_relative_path("background/cam0.frames").value(),
+            std::filesystem::path("background") / "cam0.frames");
+  for (const char* bad : {"", "/etc/passwd", "../x", "a/../b", "a//b", "a/", ".reserve",
+                          "a/b/c/d/e", "a\\b", "a b"}) {
+    EXPECT_FALSE(session_relative_path(bad).ok()) << bad;
+  }
+  EXPECT_TRUE(session_relative_path("a/b/c/d").ok());
+}
+
 }  // namespace
 }  // namespace fvv

@@ -78,24 +78,6 @@ bool constant_time_equal(const std::string& a, const std::string& b) {
   return d == 0;
 }
 
-// A relative path inside a session: components that are identifiers (so no "..", no "/", no
-// hidden files), at most 4 deep.
-Result<fs::path> session_relative_path(const std::string& text) {
-  fs::path out;
-  std::size_t start = 0;
-  int depth = 0;
-  while (start <= text.size()) {
-    const std::size_t slash = text.find('/', start);
-    const std::string part = text.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
-    FVV_TRY(check_identifier("file path component", part));
-    out /= part;
-    if (++depth > 4) return make_error(ErrorCode::kInvalidArgument, "file path '{}': too deep", text);
-    if (slash == std::string::npos) break;
-    start = slash + 1;
-  }
-  return out;
-}
-
 }  // namespace
 
 Result<std::unique_ptr<ApiServer>> ApiServer::create(CaptureHost* host, const DaemonConfig::Api& api) {
@@ -153,8 +135,15 @@ void ApiServer::routes() {
   const std::string token = token_;
   CaptureHost* host = host_;
 
-  // Bearer token on everything but the page itself.
+  // Bearer token on everything but the page itself. Before either, before any body is read: a
+  // chunked body is refused, since the server's body limit (kMaxBody) only applies to a
+  // Content-Length (cpp-httplib 0.11 reads a chunked body whole, whatever its size).
   srv.set_pre_routing_handler([token](const httplib::Request& req, httplib::Response& res) {
+    if (req.has_header("Transfer-Encoding")) {
+      send_error(res, 411, "a request body must come with a Content-Length (chunked bodies are refused)");
+      res.set_header("Connection", "close");
+      return httplib::Server::HandlerResponse::Handled;
+    }
     if (token.empty() || req.path == "/" || req.path == "/index.html") {
       return httplib::Server::HandlerResponse::Unhandled;
     }
@@ -272,12 +261,30 @@ void ApiServer::routes() {
   srv.Get(R"(/v1/sessions/([^/]+)/files/(.+))", [host](const httplib::Request& req, httplib::Response& res) {
     const std::string id = req.matches[1];
     if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
-    auto rel = session_relative_path(req.matches[2]);
+    auto rel = session_relative_path(req.matches[2].str());
     if (!rel.ok()) return send_error(res, 400, rel.error().message);
     const fs::path path = host->config().recording_root / id / *rel;
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) return send_error(res, 404, "no such file in session '" + id + "'");
     const std::uint64_t size = fs::file_size(path, ec);
+    // One range inside the file (what the coordinator sends to resume: "bytes=N-"), else 416:
+    // cpp-httplib 0.11 answers a range past the end with a 206 and a length it cannot send.
+    if (!req.ranges.empty()) {
+      const auto [first, last] = req.ranges.front();
+      const bool fits = req.ranges.size() == 1 && first >= 0 &&
+                        static_cast<std::uint64_t>(first) < size &&
+                        (last == -1 || (last >= first && static_cast<std::uint64_t>(last) < size));
+      if (!fits) {
+        // cpp-httplib would cut the error's body to the asked range and say so in its own
+        // Content-Range; the request is this server's (a non-const object in httplib's request
+        // loop), so its ranges can be dropped for the answer.
+        const_cast<httplib::Request&>(req).ranges.clear();
+        res.set_header("Content-Range", fmt::format("bytes */{}", size));
+        return send_error(res, 416,
+                          fmt::format("range '{}' is not one range inside the file's {} bytes",
+                                      req.get_header_value("Range"), size));
+      }
+    }
     auto file = std::make_shared<std::ifstream>(path, std::ios::binary);
     if (!*file) return send_error(res, 500, "cannot open " + rel->string());
     res.set_content_provider(

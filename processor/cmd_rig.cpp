@@ -92,6 +92,7 @@ int run_status(const RigConfig& rig, const RigArgs& a) {
       std::fprintf(stderr, "  %-12s %-10s %s\n", name.c_str(), "NO", h["error"].get<std::string>().c_str());
       continue;
     }
+    try {
     std::string cams;
     for (const auto& c : h["cameras"]) {
       cams += fmt::format("{} {}/{}/{:.1f}  ", c["id"].get<std::string>(), c["frames"].get<std::uint64_t>(),
@@ -102,6 +103,9 @@ int run_status(const RigConfig& rig, const RigArgs& a) {
                  h["state"].get<std::string>().c_str(), h["session"].get<std::string>().c_str(),
                  h["disk_free_bytes"].get<double>() / 1e9, off,
                  h.value("clock_warning", false) ? " !" : "  ", cams.c_str());
+    } catch (const nlohmann::json::exception& e) {  // a host's status of another shape
+      std::fprintf(stderr, "  %-12s %-10s a status fvv cannot read: %s\n", name.c_str(), "yes", e.what());
+    }
   }
   return finish(s, a.json, s["all_reachable"].get<bool>());
 }
@@ -140,6 +144,7 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
   if (a.session.empty()) {
     return report_error(make_error(ErrorCode::kInvalidArgument, "collect needs --session ID"));
   }
+  if (auto st = check_identifier("--session", a.session); !st.ok()) return report_error(st.error());
   const auto r = rig::collect(rig, a.session, a.out, {}, say);
   for (const auto& [name, h] : r["hosts"].items()) {
     std::fprintf(stderr, "  %-12s %s\n", name.c_str(),

@@ -165,6 +165,12 @@ def test_take_through_the_api(captured, tmp):
         tail = len(whole) - 500
         s, h, part = d.request("GET", "/v1/sessions/api1/files/cam0.frames", headers={"Range": f"bytes={tail}-"})
         check(s == 206 and part == whole[tail:], f"open-ended Range: {s}, {len(part)} bytes")
+        # A range past the end (cpp-httplib alone answers 206 with a length it cannot send).
+        for rng in (f"bytes={len(whole)}-", f"bytes={len(whole) + 10**9}-", f"bytes=0-{len(whole)}",
+                    "bytes=0-9,20-29"):
+            s, h, _ = d.request("GET", "/v1/sessions/api1/files/cam0.frames", headers={"Range": rng})
+            check(s == 416 and h.get("Content-Range") == f"bytes */{len(whole)}",
+                  f"Range {rng} past the end or several is 416: {s} {h.get('Content-Range')}")
         # SIGTERM in the middle of a take: the take ends cleanly, the daemon exits 0.
         d.json("POST", "/v1/takes", json.dumps({"session": "api3"}))
         time.sleep(1.0)
@@ -193,6 +199,23 @@ def test_hostile_input(captured, tmp):
                      "/v1/sessions/x/files/../../session.json", "/v1/sessions/%2e%2e/files/passwd"]:
             s, _, data = d.request("GET", path)
             check(s in (400, 404) and b"root:" not in data, f"{path} is refused: {s}")
+        # A chunked body is refused before it is read (the 64 KiB limit only sees Content-Length):
+        # 200 MiB streamed in chunks used to be read whole into memory.
+        sock = socket.create_connection(("127.0.0.1", d.port))
+        sock.sendall(b"POST /v1/takes HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n"
+                     b"10000\r\n" + b"x" * 0x10000 + b"\r\n")
+        sock.settimeout(10)
+        answer = b""
+        try:
+            while b"\r\n\r\n" not in answer:
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                answer += chunk
+        except (socket.timeout, ConnectionResetError):
+            pass
+        sock.close()
+        check(answer.startswith(b"HTTP/1.1 411"), f"a chunked body is 411: {answer[:40]!r}")
         # Slowloris: a request that never finishes is cut off.
         sock = socket.create_connection(("127.0.0.1", d.port))
         sock.sendall(b"GET /v1/status HTTP/1.1\r\nHost: x\r\n")

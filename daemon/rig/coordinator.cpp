@@ -127,8 +127,9 @@ class HostClient {
         doc = nlohmann::json::object();
       }
       if (res->status >= 400) {
-        const std::string why = doc.is_object() && doc.contains("error") ? doc["error"].get<std::string>()
-                                                                         : res->body.substr(0, 200);
+        const std::string why = doc.is_object() && doc.contains("error") && doc["error"].is_string()
+                                    ? doc["error"].get<std::string>()
+                                    : res->body.substr(0, 200);
         nlohmann::json e = doc;
         return make_error(res->status == 412 ? ErrorCode::kUnsupported
                           : res->status == 409 ? ErrorCode::kBusy
@@ -157,7 +158,17 @@ std::vector<std::pair<std::string, json>> each_host(const RigConfig& rig, const 
   for (std::size_t i = 0; i < rig.hosts.size(); ++i) {
     threads.emplace_back([&, i] {
       HostClient c(rig.hosts[i], o);
-      results[i] = {rig.hosts[i].name, fn(c)};
+      // A host's answer of the wrong shape (a field of another type, a listing without its
+      // files) fails that host, not the command.
+      json r;
+      try {
+        r = fn(c);
+      } catch (const std::exception& e) {
+        r = {{"ok", false},
+             {"reachable", false},
+             {"error", fmt::format("host '{}': an answer fvv cannot read: {}", c.name(), e.what())}};
+      }
+      results[i] = {rig.hosts[i].name, std::move(r)};
     });
   }
   for (auto& t : threads) t.join();
@@ -337,15 +348,37 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
     if (progress) progress(s);
   };
   json hosts = json::object();
+  // Which host delivers each file of the rig's session: two hosts listing the same file (two
+  // hosts configured with one camera id) would overwrite each other's recording.
+  std::map<std::string, std::string> owner;
+  std::mutex owner_mutex;
   for (auto& [name, r] : each_host(rig, o, [&](const HostClient& c) -> json {
          auto listing = c.get("/v1/sessions/" + session + "?crc32c=1");
          if (!listing.ok()) return failure(listing.error());
          std::uint64_t bytes = 0;
          int files = 0;
-         for (const auto& f : (*listing)["files"]) {
-           const std::string path = f["path"].get<std::string>();
+         for (const auto& f : listing->at("files")) {
+           const std::string path = f.at("path").get<std::string>();
+           // A listed path is written below the rig's session folder: only paths the daemon
+           // itself serves (identifiers, no "..", not absolute), and not the folder where the
+           // hosts' own session.json files go.
+           auto rel = session_relative_path(path);
+           if (!rel.ok() || path.rfind("hosts/", 0) == 0) {
+             return failure(make_error(ErrorCode::kCorrupt, "host '{}': lists a file '{}' that is not a session file{}; nothing of it was written",
+                                       c.name(), path, rel.ok() ? "" : " (" + rel.error().message + ")"));
+           }
+           if (path != "session.json") {
+             std::lock_guard lock(owner_mutex);
+             auto [it, fresh] = owner.emplace(path, c.name());
+             if (!fresh && it->second != c.name()) {
+               return failure(make_error(ErrorCode::kInvalidArgument,
+                                         "host '{}': lists {}, which host '{}' delivers too (one camera id on two hosts?); "
+                                         "the second copy was not written",
+                                         c.name(), path, it->second));
+             }
+           }
            const fs::path local = path == "session.json" ? folder / "hosts" / c.name() / "session.json"
-                                                         : folder / path;
+                                                         : folder / *rel;
            if (!f.contains("crc32c")) return failure(make_error(ErrorCode::kIo, "host '{}': no checksum for {}", c.name(), path));
            auto st = c.download(session, path, local, f["bytes"].get<std::uint64_t>(), f["crc32c"].get<std::uint32_t>());
            if (!st.ok()) return failure(st.error());
