@@ -160,4 +160,28 @@ Result<std::uint32_t> file_crc32c(const std::filesystem::path& path) {
   return crc;
 }
 
+Status replace_folder(const std::filesystem::path& staged, const std::filesystem::path& target) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path old = target.parent_path() / ("." + target.filename().string() + ".old");
+  fs::remove_all(old, ec);
+  const bool had = fs::exists(target, ec);
+  if (had) {
+    fs::rename(target, old, ec);
+    if (ec) {
+      return make_error(ErrorCode::kIo, "{}: cannot move it aside for the new one ({}): {}",
+                        target.string(), staged.string(), ec.message());
+    }
+  }
+  fs::rename(staged, target, ec);
+  if (ec) {
+    const std::string why = ec.message();
+    if (had) fs::rename(old, target, ec);
+    return make_error(ErrorCode::kIo, "{}: cannot put {} in its place: {}", target.string(),
+                      staged.string(), why);
+  }
+  fs::remove_all(old, ec);
+  return {};
+}
+
 }  // namespace fvv

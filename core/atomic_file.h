@@ -19,6 +19,12 @@ namespace fvv {
 // otherwise; messages name the path and carry the errno text.
 Status write_file_atomically(const std::filesystem::path& path, std::string_view contents);
 
+// Puts the folder `staged` (complete, written beside `target`: same parent) in place of the
+// folder `target`, so that a failed run that wrote `staged` never touches `target`: `target`
+// (when present) is renamed aside to ".<name>.old", `staged` renamed to `target`, the old one
+// removed; if the second rename fails the old folder is renamed back. kIo naming the paths.
+Status replace_folder(const std::filesystem::path& staged, const std::filesystem::path& target);
+
 // Reads a whole file. kNotFound when it does not exist, kIo when it cannot be read, kOutOfRange
 // when it is larger than `max_bytes` (so that a wrong path to a huge file fails fast).
 Result<std::string> read_file(const std::filesystem::path& path,

@@ -27,6 +27,16 @@ Result<std::pair<int, int>> parse_size(const std::string& s) {
   return std::pair{w, h};
 }
 
+Result<std::pair<int, int>> parse_render_size(const std::string& s) {
+  FVV_ASSIGN_OR_RETURN(const auto size, parse_size(s));
+  if (size.first < 16 || size.second < 16 || size.first > 7680 || size.second > 4320 ||
+      size.first % 2 || size.second % 2) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "--size {}: width and height must be even, 16..7680 x 16..4320", s);
+  }
+  return size;
+}
+
 ProgressBar::ProgressBar(std::string label, std::string unit)
     : label_(std::move(label)), unit_(std::move(unit)), tty_(::isatty(STDERR_FILENO) == 1),
       start_(std::chrono::steady_clock::now()) {}

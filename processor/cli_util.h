@@ -23,6 +23,8 @@ void print_json(const nlohmann::json& doc);
 // "WIDTHxHEIGHT" (e.g. 320x240); kInvalidArgument naming --size otherwise. The range is the
 // caller's to check.
 Result<std::pair<int, int>> parse_size(const std::string& s);
+// A fly-through's --size (fvv render, fvv demo): parse_size, then even and 16..7680 x 16..4320.
+Result<std::pair<int, int>> parse_render_size(const std::string& s);
 
 // A progress bar on stderr for long work: "  LABEL 12/80 [#####     ] 34.1 UNIT/s, 2 s left".
 // On a terminal it redraws one line; elsewhere (a log, a pipe) it prints only the final line.

@@ -237,14 +237,31 @@ Status novel_view_sheet(const fs::path& take, const fs::path& png) {
   return {};
 }
 
+// In a folder fvv demo made: the next demo may empty it.
+constexpr const char* kDemoMarker = ".fvv-demo";
+
 int run_demo(const DemoOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   const fs::path out = fs::absolute(o.out);
   const fs::path studio = out / "studio", rig_dir = out / "rig", logs = out / "logs";
   const fs::path take = out / "take";
   std::error_code ec;
+  // The fly-through's size is checked now, not after minutes of work at the render step.
+  if (auto size = parse_render_size(o.size); !size.ok()) return report_error(size.error());
+  // A demo folder is made again from scratch, but only one that a demo made (its marker file):
+  // an --out that already holds a person's files is refused, never emptied.
+  const fs::path marker = out / kDemoMarker;
+  if (fs::exists(out, ec) && !fs::is_empty(out, ec) && !fs::exists(marker, ec)) {
+    return report_error(make_error(ErrorCode::kInvalidArgument,
+                                   "{} exists and holds files that fvv demo did not write (no {}); "
+                                   "nothing was removed: give a new or empty --out",
+                                   out.string(), kDemoMarker));
+  }
   for (const fs::path& p : {studio, rig_dir, take, logs}) fs::remove_all(p, ec);
   fs::create_directories(logs, ec);
+  if (!ec) {
+    std::ofstream(marker) << "written by fvv demo: its folders here are removed by the next fvv demo --out\n";
+  }
   if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", logs.string(), ec.message()));
   std::fprintf(stderr, "fvv demo: the whole flow on the simulated studio, in %s\n", out.c_str());
   Steps steps(logs);

@@ -80,13 +80,8 @@ class VideoPipe {
 };
 
 int run_render(const RenderArgs& a) {
-  auto size = parse_size(a.size);
+  auto size = parse_render_size(a.size);
   if (!size.ok()) return report_error(size.error());
-  if (size->first < 16 || size->second < 16 || size->first > 7680 || size->second > 4320 ||
-      size->first % 2 || size->second % 2) {
-    return report_error(make_error(ErrorCode::kInvalidArgument,
-                                   "--size {}: width and height must be even, 16..7680 x 16..4320", a.size));
-  }
   fs::path package = a.session;
   if (!fs::exists(package / "package.json")) package = package / "texture";
   auto r = viewer::FreeViewpointRenderer::open(package);

@@ -61,10 +61,27 @@ def test_demo(fvv, tmp):
     check(len(gltf.get("animations", [])) == 1, "the glTF is animated")
 
 
+# Catches: a demo that empties an --out holding a person's files (it removes its own take/,
+# logs/, rig/ and studio/ before it starts), and a bad --size found only minutes later.
+def test_refusals(fvv, tmp):
+    out = os.path.join(tmp, "mine")
+    os.makedirs(os.path.join(out, "take"))
+    with open(os.path.join(out, "take", "notes.txt"), "w") as f:
+        f.write("a person's file\n")
+    r = subprocess.run([fvv, "demo", "--out", out], capture_output=True, text=True, timeout=60)
+    check(r.returncode != 0 and "did not write" in r.stderr, f"a foreign --out is refused: {r.stderr[-300:]}")
+    check(os.path.exists(os.path.join(out, "take", "notes.txt")), "and its files are kept")
+    r = subprocess.run([fvv, "demo", "--out", os.path.join(tmp, "new"), "--size", "0x0"],
+                       capture_output=True, text=True, timeout=60)
+    check(r.returncode != 0 and "--size" in r.stderr and not os.path.exists(os.path.join(tmp, "new", "studio")),
+          f"--size 0x0 is refused before any work: {r.stderr[-300:]}")
+
+
 def main():
     ap = arg_parser()
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
+        test_refusals(a.fvv, tmp)
         test_demo(a.fvv, tmp)
     return finish("demo")
 

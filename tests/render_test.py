@@ -177,6 +177,26 @@ def test_bad_input(fvv, session, tmp):
     r = run(fvv, "render", session, "--out", os.path.join(tmp, "q"), "--size", "321x240")
     check(r.returncode == 2 and "even" in r.stderr, f"an odd size: {r.stderr.strip()}")
 
+    # Catches: a texture run that fails on a damaged take log and leaves the package of the run
+    # before it broken (weights.frames was rewritten before any camera log was opened, so
+    # `fvv render` then found no weights), or leaves its half-written folder behind.
+    damaged = os.path.join(tmp, "damaged")
+    shutil.copytree(session, damaged, ignore=shutil.ignore_patterns("eval"))
+    pkg = os.path.join(damaged, "texture")
+
+    def listing():
+        return {n: (os.path.getsize(os.path.join(pkg, n)), open(os.path.join(pkg, n), "rb").read(4096))
+                for n in sorted(os.listdir(pkg))}
+
+    before = listing()
+    with open(os.path.join(damaged, "cam5.frames"), "r+b") as f:
+        f.truncate(100)
+    r = run(fvv, "texture", damaged, "--poses", os.path.join(damaged, "truth", "poses.jsonl"))
+    check(r.returncode != 0 and "cam5" in r.stderr, f"texture names the damaged log: {r.stderr.strip()[-300:]}")
+    check(listing() == before, "the package of the run before is untouched")
+    check(sorted(os.listdir(damaged)) == sorted(n for n in os.listdir(damaged) if not n.startswith(".")),
+          f"no staging folder is left: {sorted(os.listdir(damaged))}")
+
 
 def main():
     ap = arg_parser()

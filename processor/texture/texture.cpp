@@ -8,6 +8,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "core/atomic_file.h"
 #include "core/fv_package.h"
 #include "core/frame_log.h"
 #include "core/gl/context.h"
@@ -230,7 +231,11 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   const auto start = std::chrono::steady_clock::now();
   const fs::path poses_path = o.poses.empty() ? session.folder() / "poses.jsonl" : o.poses;
   const fs::path shape_path = o.shape.empty() ? session.folder() / "shape.json" : o.shape;
-  const fs::path out = o.out.empty() ? session.folder() / "texture" : o.out;
+  // The package is written beside its folder and put in place when complete: a run that fails
+  // (a damaged log, a cut poses file) leaves the previous package as it was.
+  fs::path final_out = fs::absolute(o.out.empty() ? session.folder() / "texture" : o.out).lexically_normal();
+  if (final_out.filename().empty()) final_out = final_out.parent_path();
+  const fs::path out = final_out.parent_path() / ("." + final_out.filename().string() + ".partial");
   if (!fs::exists(poses_path)) {
     return make_error(ErrorCode::kNotFound, "{}: no poses (run `fvv track {}` first)",
                       poses_path.string(), session.folder().string());
@@ -283,8 +288,18 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   const auto adj = vertex_adjacency(mesh);
 
   std::error_code ec;
+  fs::remove_all(out, ec);  // a failed run's
   fs::create_directories(out, ec);
   if (ec) return make_error(ErrorCode::kIo, "{}: cannot create: {}", out.string(), ec.message());
+  // Removes the staging folder on every way out but success.
+  struct Staging {
+    fs::path path;
+    bool keep = false;
+    ~Staging() {
+      std::error_code e;
+      if (!keep) fs::remove_all(path, e);
+    }
+  } staging{out};
   FrameLogWriterOptions wo;
   wo.codec = FrameCodec::kZstd;
   wo.overwrite = true;
@@ -330,7 +345,7 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   Summary summary;
   summary.vertices = package.vertices;
   summary.cameras = nc;
-  summary.folder = out;
+  summary.folder = final_out;
   std::vector<Eigen::Vector3f> normals;
   std::vector<std::vector<std::uint8_t>> visible(static_cast<std::size_t>(nc));
   std::vector<double> weights(static_cast<std::size_t>(package.vertices) * nc);
@@ -432,6 +447,9 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   package.raw_bytes_per_frame = summary.raw_bytes_per_frame;
   FVV_TRY(write_calibration(rig, out / "calibration.json"));
   FVV_TRY(write_fv_package(package, out));
+  // Every log closed and package.json written: the complete package takes the old one's place.
+  FVV_TRY(replace_folder(out, final_out));
+  staging.keep = true;
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
