@@ -1,5 +1,6 @@
 #include "core/fv_package.h"
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -108,6 +109,9 @@ Result<FvPackage> read_fv_package(const std::filesystem::path& folder) {
     }
     p.session = j->at("session").get<std::string>();
     p.fps = j->at("fps").get<double>();
+    if (!(std::isfinite(p.fps) && p.fps > 0 && p.fps <= 1000)) {
+      return make_error(ErrorCode::kParse, "{}: fps {} is not a frame rate (0 < fps <= 1000)", where, p.fps);
+    }
     p.weighting = j->at("weighting").get<std::string>();
     p.alpha = j->at("alpha").get<double>();
     const json& m = j->at("model");

@@ -68,11 +68,34 @@ int run_child(const std::vector<std::string>& words, const std::string& session)
   return run(args);
 }
 
+// process.json as a previous run wrote it. A file of another shape (edited by hand, cut off)
+// is not trusted: what cannot be read is dropped with a warning naming the file, so those
+// stages run again; nothing of it aborts the run.
 nlohmann::ordered_json read_state(const std::filesystem::path& path) {
   std::ifstream in(path);
   if (!in) return nlohmann::ordered_json::object();
   auto j = nlohmann::ordered_json::parse(in, nullptr, false);
-  return j.is_object() ? j : nlohmann::ordered_json::object();
+  auto warn = [&](const std::string& what) {
+    std::fprintf(stderr, "fvv process: warning: %s: %s; those stages run again\n", path.c_str(), what.c_str());
+  };
+  if (!j.is_object()) {
+    warn("not a JSON object");
+    return nlohmann::ordered_json::object();
+  }
+  if (j.contains("stages") && !j["stages"].is_object()) {
+    warn("\"stages\" is not an object");
+    j.erase("stages");
+  } else if (j.contains("stages")) {
+    std::vector<std::string> bad;
+    for (const auto& [name, entry] : j["stages"].items()) {
+      if (!entry.is_object() || !entry.contains("state") || !entry["state"].is_string()) bad.push_back(name);
+    }
+    for (const auto& name : bad) {
+      warn(fmt::format("stage \"{}\" has no state", name));
+      j["stages"].erase(name);
+    }
+  }
+  return j;
 }
 
 int run_process(CLI::App* root, const ProcessArgs& a) {

@@ -197,6 +197,45 @@ def test_bad_input(fvv, session, tmp):
     check(sorted(os.listdir(damaged)) == sorted(n for n in os.listdir(damaged) if not n.startswith(".")),
           f"no staging folder is left: {sorted(os.listdir(damaged))}")
 
+    # Catches: a calibration.json of another resolution reaching OpenCV (an assertion message) or
+    # rendering silently wrong texture lookups instead of naming the camera and both sizes.
+    other = os.path.join(tmp, "other_size")
+    shutil.copytree(session, other, ignore=shutil.ignore_patterns("eval", "texture"))
+    with open(os.path.join(other, "calibration.json")) as f:
+        calib = json.load(f)
+    cam = next(c for c in calib["cameras"] if c["id"] == "cam2")
+    cam["width"], cam["height"] = 2 * cam["width"], 2 * cam["height"]
+    with open(os.path.join(other, "calibration.json"), "w") as f:
+        json.dump(calib, f)
+    r = run(fvv, "texture", other, "--poses", os.path.join(other, "truth", "poses.jsonl"))
+    check(r.returncode != 0 and "cam2" in r.stderr and "640x480" in r.stderr and "320x240" in r.stderr,
+          f"a calibration of another size names the camera and sizes: {r.stderr.strip()[-300:]}")
+
+    # Catches: a top-down keyframe accepted, then the render aborting half way ("a vertical view
+    # has no up"), and a path time so large that the frame count overflows.
+    top = os.path.join(tmp, "top.txt")
+    with open(top, "w") as f:
+        f.write("0 0  0 0 4  0 0 0.9\n0.5 5  0 0.01 4  0 0 0.9\n")
+    r = run(fvv, "render", session, "--path", top, "--out", os.path.join(tmp, "top"), "--size", "64x48",
+            "--samples", "1")
+    check(r.returncode == 0 and len(os.listdir(os.path.join(tmp, "top"))) >= 8,
+          f"a path straight down renders: {r.stderr.strip()[-300:]}")
+    with open(top, "w") as f:
+        f.write("0 0  3 0 1.6  0 0 0.9\n1e300 5  0 3 1.6  0 0 0.9\n")
+    r = run(fvv, "render", session, "--path", top, "--out", os.path.join(tmp, "top2"))
+    check(r.returncode == 1 and "top.txt:2" in r.stderr, f"a path time of 1e300 s is refused: {r.stderr.strip()}")
+
+    # Catches: a package whose fps is 0 rendering nothing and reporting success.
+    pkg0 = os.path.join(tmp, "fps0")
+    shutil.copytree(os.path.join(session, "texture"), pkg0)
+    with open(os.path.join(pkg0, "package.json")) as f:
+        doc = json.load(f)
+    doc["fps"] = 0
+    with open(os.path.join(pkg0, "package.json"), "w") as f:
+        json.dump(doc, f)
+    r = run(fvv, "render", pkg0, "--out", os.path.join(tmp, "fps0.mp4"))
+    check(r.returncode == 1 and "fps" in r.stderr, f"a package with fps 0 is refused: {r.stderr.strip()[-300:]}")
+
 
 def main():
     ap = arg_parser()

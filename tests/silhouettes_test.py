@@ -102,6 +102,17 @@ def test_process(fvv, session):
     r = run(fvv, "process", session, "--stages", "silhouette")
     check(r.returncode == 2 and "unknown stage" in r.stderr, f"a misspelt stage: {r.stderr.strip()}")
 
+    # Catches: a hand-edited process.json of another shape ending in a JSON library's type
+    # error instead of a warning naming the file (the stage then runs again).
+    for bad in ('{"stages": []}', '{"stages": {"silhouettes": {"state": null}}}', '{"stages": "x"}'):
+        with open(path, "w") as f:
+            f.write(bad)
+        r = run(fvv, "process", session, "--stages", "silhouettes", "--json")
+        state = json.loads(r.stdout) if r.returncode == 0 else {}
+        check(r.returncode == 0 and "process.json" in r.stderr and "warning" in r.stderr and
+              state.get("stages", {}).get("silhouettes", {}).get("state") == "done",
+              f"process.json {bad} is warned about and the stage runs: {r.stderr[-300:]}")
+
 
 def main():
     ap = arg_parser()

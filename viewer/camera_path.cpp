@@ -30,6 +30,11 @@ Result<std::vector<Keyframe>> read_path_file(const std::filesystem::path& path) 
       if (!std::isfinite(x)) return make_error(ErrorCode::kParse, "{}:{}: not finite", path.string(), n);
     }
     if (k.frame < 0) return make_error(ErrorCode::kParse, "{}:{}: negative frame", path.string(), n);
+    if (k.frame > 1e7) return make_error(ErrorCode::kParse, "{}:{}: frame {} is beyond any take", path.string(), n, k.frame);
+    if (std::abs(k.time_s) > kMaxPathSeconds) {
+      return make_error(ErrorCode::kParse, "{}:{}: time {} s: a path spans at most {} s (times in seconds)",
+                        path.string(), n, k.time_s, kMaxPathSeconds);
+    }
     if (!(k.fov_deg > 1 && k.fov_deg < 170)) {
       return make_error(ErrorCode::kParse, "{}:{}: fov_deg must be in (1, 170)", path.string(), n);
     }

@@ -33,8 +33,12 @@ struct Keyframe {
   double fov_deg = 40;
 };
 
+// The longest path a file may give (times within +-1 hour): a fly-through, not a day of video.
+inline constexpr double kMaxPathSeconds = 3600;
+
 // Parses a path file (see the top). kParse naming the line for a malformed line, fewer than
-// two keyframes, or times that do not increase; kNotFound for a missing file.
+// two keyframes, times that do not increase or beyond kMaxPathSeconds, a frame beyond 10^7;
+// kNotFound for a missing file.
 Result<std::vector<Keyframe>> read_path_file(const std::filesystem::path& path);
 
 // Samples keyframes at `fps`, frames clamped to [0, frames - 1].

@@ -695,8 +695,10 @@ Result<Camera> look_at(const std::string& id, int width, int height, double vert
   const Eigen::Vector3d d = target - eye;
   if (d.norm() < 1e-9) return make_error(ErrorCode::kInvalidArgument, "eye and target coincide");
   const Eigen::Vector3d z = d.normalized();
-  const Eigen::Vector3d xr = z.cross(Eigen::Vector3d::UnitZ());
-  if (xr.norm() < 1e-6) return make_error(ErrorCode::kInvalidArgument, "a vertical view has no up");
+  Eigen::Vector3d xr = z.cross(Eigen::Vector3d::UnitZ());
+  // Straight down (or up) the world's up gives no image up: the world's +Y is up in the image
+  // instead (a top view with +X to the right when looking down).
+  if (xr.norm() < 1e-6) xr = z.cross(Eigen::Vector3d::UnitY());
   const Eigen::Vector3d x = xr.normalized();
   const Eigen::Vector3d y = z.cross(x);
   Eigen::Matrix3d R;
