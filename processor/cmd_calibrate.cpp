@@ -274,6 +274,19 @@ int run_rig(const RigArgs& a) {
   }
   std::fprintf(stderr, "  held-out corners: %zu, triangulation error RMS %.2f mm, max %.2f mm\n",
                r->held_out.size(), r->held_out_rms_mm, r->held_out_max_mm);
+  if (r->white_frame < 0) {
+    std::fprintf(stderr, "  warning: no usable view of the white column: every camera's colour gains "
+                 "left at 1 (--white-frame picks the frame)\n");
+  } else {
+    std::string without;
+    for (const auto& cr : r->cameras) {
+      if (cr.white_samples == 0) without += (without.empty() ? "" : ", ") + cr.id;
+    }
+    if (!without.empty()) {
+      std::fprintf(stderr, "  warning: %s saw too little of the white column in frame %d: colour gains "
+                   "left at 1 there (the other cameras' are fitted)\n", without.c_str(), r->white_frame);
+    }
+  }
   std::fprintf(stderr, "  wrote %s\n", out.c_str());
   if (a.json) print_json(rig_report_json(*r, out.string()));
   return 0;

@@ -207,6 +207,32 @@ def simulated_rig(fvv, tmp):
                  "rig: board never found")
 
 
+# Catches: one camera that misses the white column (its calibration log cut before the white
+# frame) costing every camera its colour gains, silently: the others must still match the
+# truth up to one factor per channel, the cut one keep gain 1 and be named.
+def cut_camera_gains(fvv, tmp):
+    s = os.path.join(tmp, "simcut")
+    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1"])
+    if not check(p.returncode == 0, "sim render: exit 0"):
+        return
+    log = os.path.join(s, "calibration", "cam3.frames")
+    os.truncate(log, os.path.getsize(log) // 10)
+    p = run(fvv, ["calibrate", "rig", s, "--json", "--out", os.path.join(tmp, "cut.json")])
+    if not check(p.returncode == 0, f"calibrate rig with cam3's log cut: {p.stderr[-300:]}"):
+        return
+    r = json.loads(p.stdout)
+    truth = {c["id"]: c for c in json.load(open(os.path.join(s, "truth", "calibration.json")))["cameras"]}
+    cams = {c["id"]: c for c in r["cameras"]}
+    check(cams["cam3"]["color_gains"] == [1.0, 1.0, 1.0] and cams["cam3"]["white_samples"] == 0,
+          f"cam3 keeps gain 1: {cams['cam3']['color_gains']}")
+    check("cam3" in p.stderr and "white column" in p.stderr, f"and is named: {p.stderr[-300:]}")
+    ratios = [[a / b for a, b in zip(c["color_gains"], truth[i]["color_gains"])]
+              for i, c in cams.items() if i != "cam3"]
+    mean = [sum(x[k] for x in ratios) / len(ratios) for k in range(3)]
+    spread = max(abs(x[k] / mean[k] - 1) for x in ratios for k in range(3))
+    check(spread < 0.02, f"the other 7 cameras' gains match the truth up to one factor: spread {100 * spread:.2f} %")
+
+
 def disconnected_rig(fvv, tmp):
     # Two cameras facing each other: each sees the held board only from the front when it faces
     # that camera, never both at once.
@@ -261,6 +287,7 @@ def main():
             opencv_left(a.fvv, a.data, tmp)
             heikkila(a.fvv, a.data, tmp)
         simulated_rig(a.fvv, tmp)
+        cut_camera_gains(a.fvv, tmp)
         disconnected_rig(a.fvv, tmp)
     rc = finish("calibrate")
     if rc == 0 and not have_data:

@@ -774,6 +774,15 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
         }
       }
     }
+    // A camera that saw too little of the column (its log cut before the white frame, the
+    // column out of its view) keeps gain 1 and is named; the others are solved without it.
+    constexpr int kMinWhiteSamples = 10;
+    for (int c = 0; c < n_cam; ++c) {
+      if (report.cameras[c].white_samples < kMinWhiteSamples) {
+        std::fill(seen[c].begin(), seen[c].end(), false);
+        report.cameras[c].white_samples = 0;
+      }
+    }
     std::vector<Eigen::Vector3d> log_gain(n_cam, Eigen::Vector3d::Zero());
     std::vector<Eigen::Vector3d> log_l(kAz * kZ, Eigen::Vector3d::Zero());
     for (int iter = 0; iter < 200; ++iter) {
@@ -818,11 +827,12 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
         ++np;
       }
     }
-    bool usable = np > 0;
-    for (int c = 0; c < n_cam; ++c) usable &= report.cameras[c].white_samples >= 10;
-    if (usable) {
+    int with_gains = 0;
+    for (int c = 0; c < n_cam; ++c) with_gains += report.cameras[c].white_samples > 0;
+    if (np > 0 && with_gains >= 2) {
       const Eigen::Vector3d shift = Eigen::Vector3d::Constant(mean_g / nm) - mean_l / np;
       for (int c = 0; c < n_cam; ++c) {
+        if (report.cameras[c].white_samples == 0) continue;  // gain 1, named in the report
         const Eigen::Vector3d g = (log_gain[c] + shift).array().exp().matrix();
         report.cameras[c].white_linear_rgb = g.cwiseInverse() * std::exp(mean_g / nm);
         FVV_TRY(report.rig.cameras[c].set_color_gains(g));

@@ -92,7 +92,7 @@ struct RigCameraReport {
   // angle-axis sigma) and centre (mm, norm).
   double sd_fx = 0, sd_fy = 0, sd_cx = 0, sd_cy = 0, sd_rotation_deg = 0, sd_translation_mm = 0;
   Eigen::Vector3d white_linear_rgb = Eigen::Vector3d::Zero();  // mean of the white column
-  int white_samples = 0;
+  int white_samples = 0;  // 0: too few patches of the white column seen; gains left at 1
   std::vector<RigObservationIssue> rejected;
 };
 
