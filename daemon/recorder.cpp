@@ -31,14 +31,50 @@ struct Recorder::Impl {
   std::chrono::steady_clock::time_point last_drop_report{};
   std::uint64_t drops_since_report = 0;
   std::thread writer;
+  std::chrono::milliseconds flush_after{0};
+  // Writer thread only: when each log got its first frame not yet handed to the kernel.
+  using Clock = std::chrono::steady_clock;
+  std::vector<Clock::time_point> unflushed_since;
+
+  // A write error stops the recording (later frames are dropped and counted).
+  void fail(int camera, const Status& s) {
+    if (status.ok()) {
+      status = s;
+      spdlog::error("recorder: writing camera '{}' failed, recording stops: {}",
+                    stats.cameras[camera].id, s.error().message);
+    }
+  }
+
+  // Hands every log's frames older than flush_after to the kernel (writer thread).
+  void flush_old(Clock::time_point now) {
+    for (std::size_t c = 0; c < logs.size(); ++c) {
+      if (unflushed_since[c] == Clock::time_point{} || now - unflushed_since[c] < flush_after) continue;
+      unflushed_since[c] = {};
+      Status s = logs[c]->flush();
+      if (!s.ok()) {
+        std::lock_guard lock(mutex);
+        fail(static_cast<int>(c), s);
+      }
+    }
+  }
 
   void run() {
+    unflushed_since.assign(logs.size(), Clock::time_point{});
     for (;;) {
       std::size_t b = 0;
       {
         std::unique_lock lock(mutex);
-        ready.wait(lock, [&] { return !queue.empty() || done; });
-        if (queue.empty()) return;
+        if (flush_after.count() > 0) {
+          ready.wait_for(lock, flush_after / 2, [&] { return !queue.empty() || done; });
+        } else {
+          ready.wait(lock, [&] { return !queue.empty() || done; });
+        }
+        if (queue.empty() && done) return;
+        if (queue.empty()) {
+          lock.unlock();
+          flush_old(Clock::now());
+          continue;
+        }
         b = queue.front();
         queue.pop_front();
         stats.queued = queue.size();
@@ -47,6 +83,11 @@ struct Recorder::Impl {
       const std::size_t bytes = headers[buf.camera].frame_bytes();
       Status s = status.ok() ? logs[buf.camera]->append(buf.meta, std::span<const std::uint8_t>(buf.data.get(), bytes))
                              : status;
+      if (s.ok() && flush_after.count() > 0) {
+        const auto now = Clock::now();
+        if (unflushed_since[buf.camera] == Clock::time_point{}) unflushed_since[buf.camera] = now;
+        flush_old(now);
+      }
       std::lock_guard lock(mutex);
       RecorderCameraStats& cs = stats.cameras[buf.camera];
       if (s.ok()) {
@@ -55,11 +96,7 @@ struct Recorder::Impl {
         cs.trigger_indices.push_back(buf.meta.trigger_index);
       } else {
         ++cs.dropped;
-        if (status.ok()) {
-          status = s;
-          spdlog::error("recorder: writing camera '{}' failed, recording stops: {}", cs.id,
-                        s.error().message);
-        }
+        fail(buf.camera, s);
       }
       free_list.push_back(b);
     }
@@ -101,6 +138,7 @@ Result<std::unique_ptr<Recorder>> Recorder::create(const Session& session,
     m.free_list.push_back(count - 1 - i);
   }
   m.stats.buffers = count;
+  m.flush_after = o.flush_after;
   m.writer = std::thread([&m] { m.run(); });
   return r;
 }

@@ -7,6 +7,7 @@
 // it, later frames are counted as dropped, and every frame written before it stays readable.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -23,6 +24,10 @@ struct RecorderOptions {
   std::size_t pool_bytes = 256u << 20;         // all frame buffers together
   bool o_direct = false;                       // frame logs opened with O_DIRECT
   std::size_t write_buffer_bytes = 4u << 20;   // per log: bytes gathered into one write
+  // A log's gathered bytes go to the kernel at the latest this long after its first unwritten
+  // frame, full buffer or not: a daemon killed (SIGKILL, a crash) loses at most this much of a
+  // slow camera's take, which `fvv recover` cannot bring back. 0: only when the buffer is full.
+  std::chrono::milliseconds flush_after{200};
 };
 
 struct RecorderCameraStats {

@@ -86,6 +86,36 @@ TEST(Recorder, RecordsEveryPulseOfTwoSimCameras) {
   }
 }
 
+// Catches: frames of a slow camera held in the log's write buffer (4 MiB: minutes of a small
+// camera's take) that a daemon killed mid-take would lose although the API counted them: 10
+// small frames, and 0.5 s later, with the take still open, every one is in the file (read
+// as `fvv recover` would, the index rebuilt from the records).
+TEST(Recorder, FramesReachTheFileWithinFlushAfter) {
+  testing::TempDir dir("fvv_recorder");
+  auto session = make_session(dir.path() / "take1", {"cam0"}, 64, 48);
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  RecorderOptions ro;
+  ro.pool_bytes = 1u << 20;
+  ro.flush_after = std::chrono::milliseconds(100);
+  auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 64, 48}}, ro);
+  ASSERT_TRUE(rec.ok()) << rec.error().message;
+  std::vector<std::uint8_t> px(64 * 48, 7);
+  for (std::uint64_t i = 0; i < 10; ++i) {
+    FrameRecordMeta m;
+    m.trigger_index = i;
+    (*rec)->submit(0, m, px);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  {
+    auto log = FrameLogReader::open(*session->log_path("cam0", LogKind::kTake));
+    ASSERT_TRUE(log.ok()) << log.error().message;
+    EXPECT_TRUE((*log)->report().index_rebuilt);
+    EXPECT_EQ((*log)->frame_count(), 10u);
+  }
+  ASSERT_TRUE((*rec)->finish().ok());
+}
+
 // Catches: a recorder that blocks the camera thread when the disk is slow (submit must return
 // at once), or that loses frames without counting them: with a pool of only 4 buffers and a
 // burst of 2,000 frames from one thread, frames written + frames dropped = frames submitted,
