@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cerrno>
 #include <cmath>
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <set>
@@ -382,14 +383,34 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
   const RecorderStats rs = t.recorder->stats();
   SessionInfo info = t.session->info();
   info.state = failure.ok() ? SessionState::kComplete : SessionState::kAborted;
-  std::uint64_t first = UINT64_MAX, last = 0;
-  for (const auto& c : rs.cameras) {
-    if (!c.trigger_indices.empty()) {
-      first = std::min(first, c.trigger_indices.front());
-      last = std::max(last, c.trigger_indices.back());
+  // What is on disk per camera: the trigger indices its log holds (a write error loses frames
+  // the recorder had accepted into the write buffer), else the recorder's count.
+  std::vector<std::vector<std::uint64_t>> on_disk_indices(rs.cameras.size());
+  for (std::size_t i = 0; i < rs.cameras.size(); ++i) {
+    on_disk_indices[i] = rs.cameras[i].trigger_indices;
+    if (auto path = t.session->log_path(rs.cameras[i].id, LogKind::kTake); path.ok()) {
+      if (auto log = FrameLogReader::open(*path); log.ok()) {
+        on_disk_indices[i].clear();
+        for (std::size_t f = 0; f < (*log)->frame_count(); ++f) {
+          on_disk_indices[i].push_back((*log)->meta(f).trigger_index);
+        }
+      }
     }
   }
-  if (ts.pulses > 0) last = std::max(last, ts.last_index);
+  // The take's pulses: from the trigger's schedule (its first and last, delivered or missing),
+  // widened by any camera frame outside it, so pulses no camera recorded count too.
+  std::uint64_t first = UINT64_MAX, last = 0;
+  if (ts.pulses > 0 || !ts.missing.empty()) {
+    first = ts.first_index;
+    last = ts.last_index;
+    for (std::uint64_t k : ts.missing) last = std::max(last, k);
+  }
+  for (const auto& c : rs.cameras) {
+    if (!c.trigger_indices.empty()) {
+      first = std::min(first, *std::min_element(c.trigger_indices.begin(), c.trigger_indices.end()));
+      last = std::max(last, *std::max_element(c.trigger_indices.begin(), c.trigger_indices.end()));
+    }
+  }
   info.counts.triggers = first == UINT64_MAX ? 0 : last - first + 1;
   nlohmann::ordered_json report;
   report["session"] = t.session->folder().string();
@@ -407,11 +428,7 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
   for (std::size_t i = 0; i < rs.cameras.size(); ++i) {
     const auto& c = rs.cameras[i];
     const CameraStats cst = cameras_[i]->stats();
-    // What is on disk: a write error can lose frames the recorder had buffered.
-    std::uint64_t on_disk = c.frames;
-    if (auto path = t.session->log_path(c.id, LogKind::kTake); path.ok()) {
-      if (auto log = FrameLogReader::open(*path); log.ok()) on_disk = (*log)->frame_count();
-    }
+    const std::uint64_t on_disk = on_disk_indices[i].size();
     const std::uint64_t submitted = c.frames + c.dropped;
     info.counts.cameras[c.id] = {on_disk, submitted - std::min(submitted, on_disk) + cst.lost};
     report["cameras"][c.id] = {
@@ -420,7 +437,7 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
         {"lost_by_camera", cst.lost},
         {"disconnects", cst.disconnects},
         {"missing_pulses", first == UINT64_MAX ? std::vector<std::uint64_t>{}
-                                               : missing_indices(c.trigger_indices, first, last)},
+                                               : missing_indices(on_disk_indices[i], first, last)},
         {"bytes", c.bytes}};
   }
   if (auto st = t.session->update(info); !st.ok() && failure.ok()) failure = st;

@@ -175,22 +175,24 @@ def test_long_take(fvv, captured, tmp, seconds):
 
 
 # Catches: pulses the line did not carry that go unreported, or are reported under the wrong
-# index: the sim trigger leaves out pulses 5 and 17; both cameras must report exactly those,
-# and fvv inspect must find exactly those gaps.
+# index: the sim trigger leaves out pulses 0, 1, 5 and 17; both cameras must report exactly
+# those (the take's first pulses too: the take starts at the trigger's first pulse, not at the
+# first frame a camera got), and fvv inspect must find the gaps inside the logs.
 def test_missing_pulses(fvv, captured, tmp):
     root = os.path.join(tmp, "miss")
     os.makedirs(root)
     cfg = write_config(tmp, root, [("cam0", "mono8", 320, 240), ("cam1", "rgb8", 320, 240)], 30)
     r = run([captured, "--config", cfg, "--record", "1.5", "--session", "gaps", "--json",
-             "--sim-missing-pulses", "5", "17"])
+             "--sim-missing-pulses", "0", "1", "5", "17"])
     if not check(r.returncode == 0, f"take with missing pulses exits 0: {r.stderr}"):
         return
     rep = json.loads(r.stdout)
     for cid in ("cam0", "cam1"):
-        missing = rep["cameras"][cid]["missing_pulses"]
-        check(missing == [5, 17] or (len(missing) == 2 and missing[1] - missing[0] == 12),
-              f"{cid}: the two left-out pulses reported, got {missing}")
-    check(rep["trigger_missing"] == [5, 17], f"the trigger reports pulses 5 and 17, got {rep['trigger_missing']}")
+        c = rep["cameras"][cid]
+        check(c["missing_pulses"] == [0, 1, 5, 17], f"{cid}: the four left-out pulses reported, got {c['missing_pulses']}")
+        check(rep["triggers"] == c["frames"] + 4, f"{cid}: the take's {rep['triggers']} pulses are its "
+              f"{c['frames']} frames and the 4 missing")
+    check(rep["trigger_missing"] == [0, 1, 5, 17], f"the trigger reports pulses 0, 1, 5 and 17, got {rep['trigger_missing']}")
     doc = inspect(fvv, os.path.join(root, "gaps"))
     if doc:
         for cid, log in take_logs(doc).items():
@@ -232,7 +234,12 @@ def test_kill_and_recover(fvv, captured, tmp):
             check(log["frames"] == scanned[cid], f"{cid}: {log['frames']} frames kept of {scanned[cid]} intact")
             check(log["bad_record_count"] == 0 and log["tail_garbage_bytes"] == 0 and not log["index"]["rebuilt"],
                   f"{cid}: whole again after recover ({log['index']}, {log['tail_garbage_bytes']} tail bytes)")
-            check(log["missing_count"] == 0, f"{cid}: no gap inside what was recorded")
+            # The kill cuts each log at its own last flush (at most 0.2 s old, the recorder's
+            # flush_after): a shorter log's tail counts as missing, but nothing inside it.
+            inside = [m for m in log["missing"] if m[0] <= log["last_trigger"]]
+            check(not inside, f"{cid}: no gap inside what was recorded: {log['missing']}")
+            check(log["missing_count"] <= 15, f"{cid}: at most 0.5 s of its tail lost in the kill: "
+                  f"{log['missing_count']} pulses")
             check(after["counts"]["cameras"][cid]["frames"] == scanned[cid], f"{cid}: counts updated")
     again = run([fvv, "recover", session, "--json"])
     check(again.returncode == 0 and json.loads(again.stdout)["changed"] is False, "recover twice changes nothing")

@@ -72,6 +72,7 @@ Status TriggerThread::launch(std::function<void()> body) {
 void TriggerThread::deliver(const Pulse& p, double jitter_us) {
   for (const auto& cb : callbacks_) cb(p);
   std::lock_guard lock(mutex_);
+  note_index(p.index);
   ++stats_.pulses;
   stats_.last_index = p.index;
   if (jitter_us >= 0) {
@@ -82,8 +83,14 @@ void TriggerThread::deliver(const Pulse& p, double jitter_us) {
   }
 }
 
+void TriggerThread::note_index(std::uint64_t index) {
+  const bool first = stats_.pulses == 0 && stats_.missing.empty();
+  stats_.first_index = first ? index : std::min(stats_.first_index, index);
+}
+
 void TriggerThread::record_missing(std::uint64_t index) {
   std::lock_guard lock(mutex_);
+  note_index(index);
   stats_.missing.push_back(index);
 }
 

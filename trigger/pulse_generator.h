@@ -51,6 +51,7 @@ class TriggerThread : public Trigger {
   void update(const std::function<void(TriggerStats&)>& fn);
 
  private:
+  void note_index(std::uint64_t index);  // first_index; mutex_ held
   std::vector<PulseCallback> callbacks_;
   std::atomic<bool> stop_{false};
   mutable std::mutex mutex_;

@@ -48,6 +48,8 @@ struct TriggerOptions {
 struct TriggerStats {
   std::uint64_t pulses = 0;            // pulses delivered
   std::uint64_t last_index = 0;        // index of the last pulse delivered
+  // The lowest index of the take's schedule seen, delivered or missing (0 until either is).
+  std::uint64_t first_index = 0;
   std::vector<std::uint64_t> missing;  // indices of the schedule the line did not carry
   // Generators: |edge written - schedule|; listeners: |interval - whole periods|; microseconds.
   double jitter_mean_us = 0;
