@@ -125,9 +125,23 @@ void CaptureHost::on_frame(int camera, const FrameRecordMeta& meta,
 }
 
 Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
-  std::lock_guard lock(mutex_);
   *report = nlohmann::ordered_json::object();
-  if (take_) return make_error(ErrorCode::kBusy, "preflight: a take is running ('{}')", last_session_);
+  // The checks take about 3 s (disk, then the cameras on the trigger): they run without the
+  // host's lock, so status, metrics and the watchdog go on; a take or a second preflight is
+  // refused meanwhile (kBusy), which is what keeps the cameras and trigger this thread's.
+  {
+    std::lock_guard lock(mutex_);
+    if (take_) return make_error(ErrorCode::kBusy, "preflight: a take is running ('{}')", last_session_);
+    if (preflight_running_) return make_error(ErrorCode::kBusy, "preflight: another preflight is running");
+    preflight_running_ = true;
+  }
+  struct Running {
+    CaptureHost* host;
+    ~Running() {
+      std::lock_guard lock(host->mutex_);
+      host->preflight_running_ = false;
+    }
+  } running{this};
   Status first_failure;
   auto verdict = [&](const char* name, bool ok, nlohmann::ordered_json detail, Status failure) {
     detail["ok"] = ok;
@@ -250,6 +264,9 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
   if (take_) {
     return make_error(ErrorCode::kBusy, "a take is running (session '{}'): stop it first",
                       last_session_);
+  }
+  if (preflight_running_) {
+    return make_error(ErrorCode::kBusy, "a preflight is running (about 3 s): start the take after it");
   }
   FVV_TRY(check_identifier("session id", session_id));
   auto t = std::make_unique<Take>();
@@ -452,6 +469,7 @@ nlohmann::ordered_json CaptureHost::status() const {
   nlohmann::ordered_json s;
   s["host"] = config_.name;
   s["state"] = take_ ? "recording" : "idle";
+  s["preflight_running"] = preflight_running_;
   s["session"] = last_session_;
   s["uptime_s"] = (monotonic_ns() - started_ns_) / 1e9;
   s["realtime_ns"] = realtime_ns();  // for the coordinator's clock-offset estimate

@@ -50,7 +50,8 @@ class CaptureHost {
   // 1 s of every camera streaming on the trigger (every camera at least 80 % of the pulses, the
   // trigger at its rate within 10 %). The report lists each check with what it measured;
   // the status is the first failed check (kNoSpace, kUnsupported for a slow disk, kTimeout for a
-  // silent camera or trigger), naming it. kBusy while a take runs.
+  // silent camera or trigger), naming it. kBusy while a take or another preflight runs. The
+  // host's lock is not held meanwhile (status and the watchdog go on); start_take is kBusy.
   Status preflight(double seconds, nlohmann::ordered_json* report);
 
   // kInvalidArgument for a bad session id, kBusy while a take runs (naming it); kNoSpace
@@ -87,6 +88,7 @@ class CaptureHost {
   std::vector<std::unique_ptr<Camera>> cameras_;
   mutable std::mutex mutex_;
   std::unique_ptr<Take> take_;
+  bool preflight_running_ = false;  // under mutex_; no take starts meanwhile
   std::string last_session_;
   std::optional<nlohmann::ordered_json> pending_report_;  // a take that ended in poll()
   struct Preview {

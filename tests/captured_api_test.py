@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -116,6 +117,24 @@ def test_take_through_the_api(captured, tmp):
         check(s == 200 and pf["ok"] and all(pf[k]["ok"] for k in ("disk_space", "write_speed", "trigger", "cameras")),
               f"preflight of 10 s: {s} {pf}")
         check(s == 200 and pf["cameras"]["frames"]["cam0"] >= 24, f"the cameras streamed in the preflight: {pf}")
+        # Catches: a preflight that holds the host for its 3 s (status, metrics and the systemd
+        # watchdog's main loop all wait on it; six at once kept the watchdog silent for 10 s), and
+        # two preflights or a take and a preflight at once on the same cameras.
+        first = {}
+        th = threading.Thread(target=lambda: first.update(r=d.json("POST", "/v1/preflight", json.dumps({"seconds": 10}))))
+        th.start()
+        time.sleep(0.5)
+        t0 = time.time()
+        s, mid = d.json("GET", "/v1/status")
+        waited = time.time() - t0
+        check(s == 200 and mid.get("preflight_running") is True and waited < 1.0,
+              f"status answers during a preflight ({waited:.2f} s): {s} {mid.get('preflight_running') if mid else None}")
+        s, body = d.json("POST", "/v1/preflight", json.dumps({"seconds": 10}))
+        check(s == 409 and "another preflight" in body.get("error", ""), f"a second preflight at once is 409: {s} {body}")
+        s, body = d.json("POST", "/v1/takes", json.dumps({"session": "during"}))
+        check(s == 409 and "preflight" in body.get("error", ""), f"a take during a preflight is 409: {s} {body}")
+        th.join(timeout=30)
+        check(first.get("r", (0,))[0] == 200, f"the first preflight passes: {first.get('r')}")
         s, pf = d.json("POST", "/v1/preflight", json.dumps({"seconds": 86400 * 10}))
         check(s == 400, f"a preflight beyond a day is 400: {s}")
         s, pf = d.json("POST", "/v1/preflight", json.dumps({"seconds": 86400}))
