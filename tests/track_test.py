@@ -28,6 +28,7 @@ Usage: track_test.py --fvv BIN --data DATADIR   (exit 77 = skipped: no mocap dat
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -48,6 +49,17 @@ def check(cond, msg):
 
 def run(cmd, **kw):
     return subprocess.run(cmd, capture_output=True, text=True, **kw)
+
+
+def damage_record(path, k):
+    """Flips a byte of record k's pixels in a closed frame log (docs/frame_log.md: the footer
+    gives the index, whose entries give each record's offset); returns the record's trigger."""
+    b = bytearray(open(path, "rb").read())
+    index_offset = struct.unpack_from("<Q", b, len(b) - 32 + 8)[0]
+    _, offset, trigger = struct.unpack_from("<QQQ", b, index_offset + 96 + 24 * k)
+    b[offset + 96 + 20] ^= 0xFF
+    open(path, "wb").write(bytes(b))
+    return trigger
 
 
 def main():
@@ -168,6 +180,35 @@ def main():
         check(e["all"]["p95_mm"] < 150, "p95 joint error %.1f mm >= 150" % e["all"]["p95_mm"])
         check(os.path.getsize(e["plot"]) > 1000, "error plot missing: " + e["plot"])
         check(sorted(e["per_joint"]) == sorted(EVAL_JOINTS), "per-joint keys")
+
+        # Catches: masks of different pulses fitted together when the cameras' logs lack
+        # different records (a damaged take record is left out of that camera's silhouettes:
+        # reading by position shifted the others against it), poses labelled with the wrong
+        # frame or trigger, and eval matching them by position.
+        damaged = os.path.join(tmp, "damaged")
+        shutil.copytree(session, damaged, ignore=lambda d, names: [n for n in names if d == session and n in
+                                                                   ("poses.jsonl", "motion.bvh", "silhouettes")])
+        init = json.load(open(os.path.join(session, "truth", "actor.json")))["init_frame"]
+        lost = {damage_record(os.path.join(damaged, "cam0.frames"), init + 2)}
+        for c in range(1, 8):
+            lost.add(damage_record(os.path.join(damaged, "cam%d.frames" % c), init + 4))
+        r = run([a.fvv, "silhouettes", damaged, "--no-contact-sheet"])
+        check(r.returncode == 0, "silhouettes of the damaged take: " + r.stderr[-300:])
+        r = run([a.fvv, "track", damaged, "--passes", "1", "--bridge", "0", "--no-arm-search", "--json"])
+        check(r.returncode == 0 and "lacks 1" in r.stderr,
+              "track of the damaged take warns of the pulses missing: " + r.stderr[-400:])
+        if r.returncode == 0:
+            frame_of = {t["trigger"]: t["frame"] for t in truth}
+            got = [json.loads(l) for l in open(os.path.join(damaged, "poses.jsonl"))]
+            check(not lost & {p["trigger"] for p in got} and len(got) == len(truth) - 2,
+                  "the two pulses some camera lacks are left out: %s" % sorted(lost))
+            check(all(frame_of[p["trigger"]] == p["frame"] for p in got),
+                  "every pose carries its pulse's take frame number")
+            r = run([a.fvv, "eval", "track", damaged, "--json"])
+            ev = json.loads(r.stdout) if r.returncode == 0 else {}
+            check(ev.get("frames") == len(truth) - 2 and ev["all"]["mean_mm"] < 60,
+                  "eval matches the poses by trigger: %s frames, mean %s mm %s"
+                  % (ev.get("frames"), ev.get("all", {}).get("mean_mm"), r.stderr[-300:]))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 1 if failures else 0

@@ -79,17 +79,19 @@ Result<TrackEvaluation> evaluate_track(const fs::path& session, const fs::path& 
   }
   FVV_ASSIGN_OR_RETURN(const std::vector<PoseRecord> a, read_poses_jsonl(tracked));
   FVV_ASSIGN_OR_RETURN(const std::vector<PoseRecord> b, read_poses_jsonl(truth));
-  std::map<int, const PoseRecord*> by_frame;
-  for (const PoseRecord& r : b) by_frame[r.frame] = &r;
+  // Matched by trigger index, the pulse both were recorded on: a tracked frame number counts
+  // only the pulses every camera recorded (track_session.h, SilhouetteSource).
+  std::map<std::uint64_t, const PoseRecord*> by_trigger;
+  for (const PoseRecord& r : b) by_trigger[r.trigger] = &r;
   TrackEvaluation e;
   std::vector<double> all;
   std::array<std::vector<double>, body::kNumEvaluationJoints> joints;
   double worst = -1;
   for (const PoseRecord& r : a) {
-    const auto it = by_frame.find(r.frame);
-    if (it == by_frame.end()) continue;
+    const auto it = by_trigger.find(r.trigger);
+    if (it == by_trigger.end()) continue;
     TrackEvaluation::Frame f;
-    f.frame = r.frame;
+    f.frame = it->second->frame;  // the take's frame number
     for (int j = 0; j < body::kNumEvaluationJoints; ++j) {
       const double mm = 1000.0 * (r.joints[j] - it->second->joints[j]).norm();
       all.push_back(mm);

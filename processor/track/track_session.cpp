@@ -1,11 +1,15 @@
 #include "processor/track/track_session.h"
 
+#include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <map>
+#include <set>
 
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
+#include "core/log.h"
 #include "core/bvh.h"
 #include "core/fv_package.h"
 #include "core/poses_io.h"
@@ -53,12 +57,53 @@ Result<SilhouetteSource> SilhouetteSource::open(const Session& session,
       return make_error(ErrorCode::kCorrupt, "{}: expected a {}x{} mask1 log for camera {}",
                         path.string(), c.width(), c.height(), c.id());
     }
-    if (!s.logs_.empty() && log->frame_count() != s.frames_) {
-      return make_error(ErrorCode::kCorrupt, "{}: {} frames, but {} has {}", path.string(),
-                        log->frame_count(), cameras[0].id(), s.frames_);
-    }
-    s.frames_ = log->frame_count();
     s.logs_.push_back(std::move(log));
+  }
+  // The frames are the pulses every camera's log holds, in trigger order: a log that lacks a
+  // record (a damaged take record the silhouette stage skipped, a cut log) must not shift the
+  // others' masks against it, which reading by position did.
+  std::vector<std::vector<std::pair<std::uint64_t, std::size_t>>> by_trigger(s.logs_.size());
+  for (std::size_t c = 0; c < s.logs_.size(); ++c) {
+    const FrameLogReader& log = *s.logs_[c];
+    for (std::size_t f = 0; f < log.frame_count(); ++f) by_trigger[c].push_back({log.meta(f).trigger_index, f});
+    std::sort(by_trigger[c].begin(), by_trigger[c].end());
+  }
+  std::size_t most = 0;
+  if (!by_trigger.empty()) {
+    for (const auto& [trigger, row] : by_trigger[0]) {
+      std::vector<std::size_t> rows = {row};
+      for (std::size_t c = 1; c < by_trigger.size(); ++c) {
+        auto it = std::lower_bound(by_trigger[c].begin(), by_trigger[c].end(),
+                                   std::pair<std::uint64_t, std::size_t>{trigger, 0});
+        if (it == by_trigger[c].end() || it->first != trigger) break;
+        rows.push_back(it->second);
+      }
+      if (rows.size() != by_trigger.size()) continue;
+      if (!s.triggers_.empty() && s.triggers_.back() == trigger) continue;  // a repeated index
+      s.triggers_.push_back(trigger);
+      s.rows_.push_back(std::move(rows));
+    }
+    for (const auto& t : by_trigger) most = std::max(most, t.size());
+  }
+  s.frames_ = s.triggers_.size();
+  if (s.frames_ < most) {
+    std::set<std::uint64_t> any;
+    for (const auto& t : by_trigger) {
+      for (const auto& e : t) any.insert(e.first);
+    }
+    std::string lacking;
+    for (std::size_t c = 0; c < by_trigger.size(); ++c) {
+      std::size_t have = 0;
+      for (std::size_t k = 0; k < by_trigger[c].size(); ++k) {
+        have += k == 0 || by_trigger[c][k].first != by_trigger[c][k - 1].first;
+      }
+      if (have < any.size()) {
+        lacking += fmt::format("{}{} lacks {}", lacking.empty() ? "" : ", ", cameras[c].id(), any.size() - have);
+      }
+    }
+    spdlog::warn("{}: the cameras' logs hold different pulses ({}): the {} pulses every camera has "
+                 "are tracked, of {}",
+                 s.folder_name_, lacking, s.frames_, any.size());
   }
   return s;
 }
@@ -69,14 +114,19 @@ Status SilhouetteSource::read(std::size_t i, std::vector<BitMask>* out) const {
   }
   out->resize(logs_.size());
   for (std::size_t c = 0; c < logs_.size(); ++c) {
-    FVV_ASSIGN_OR_RETURN((*out)[c], logs_[c]->read_mask(i));
+    FVV_ASSIGN_OR_RETURN((*out)[c], logs_[c]->read_mask(rows_[i][c]));
   }
   return {};
 }
 
-std::uint64_t SilhouetteSource::trigger(std::size_t i) const {
-  return logs_[0]->meta(i).trigger_index;
+std::uint64_t SilhouetteSource::trigger(std::size_t i) const { return triggers_[i]; }
+
+std::optional<std::size_t> SilhouetteSource::frame_of_trigger(std::uint64_t trigger) const {
+  auto it = std::lower_bound(triggers_.begin(), triggers_.end(), trigger);
+  if (it == triggers_.end() || *it != trigger) return std::nullopt;
+  return static_cast<std::size_t>(it - triggers_.begin());
 }
+
 
 namespace {
 
@@ -115,11 +165,36 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
   FVV_ASSIGN_OR_RETURN(SilhouetteSource source, SilhouetteSource::open(s, rig.cameras,
                                                                        options.masks));
-  FVV_ASSIGN_OR_RETURN(const int init, init_frame_of(session, options.init_frame));
+  FVV_ASSIGN_OR_RETURN(const int take_init, init_frame_of(session, options.init_frame));
   const int total = static_cast<int>(source.frame_count());
+  // The initialization frame is a take frame (as `fvv export` numbers the first camera's take
+  // log); the tracked frames are the pulses every camera has, so it is found by its trigger.
+  int init = take_init;
+  // Take frame number of each trigger (poses.jsonl's "frame", as the truth and `fvv export`
+  // number the take).
+  std::map<std::uint64_t, int> take_frame_of;
+  if (!rig.cameras.empty()) {
+    auto take = s.open_log(rig.cameras.front().id(), LogKind::kTake, {.verify_payloads = false});
+    if (take.ok()) {
+      for (std::size_t f = 0; f < (*take)->frame_count(); ++f) {
+        take_frame_of.emplace((*take)->meta(f).trigger_index, static_cast<int>(f));
+      }
+    }
+    if (take.ok() && take_init >= 0 && static_cast<std::size_t>(take_init) < (*take)->frame_count()) {
+      const std::uint64_t trigger = (*take)->meta(static_cast<std::size_t>(take_init)).trigger_index;
+      const auto f = source.frame_of_trigger(trigger);
+      if (!f) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "initialization frame {} (trigger {}) is not in every camera's {}: pass "
+                          "--init-frame with a frame every camera recorded",
+                          take_init, trigger, source.folder_name());
+      }
+      init = static_cast<int>(*f);
+    }
+  }
   if (init < 0 || init >= total) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "initialization frame {} outside the session's {} frames", init, total);
+                      "initialization frame {} outside the session's {} frames", take_init, total);
   }
   const int last = options.max_frames > 0 ? std::min(total - 1, init + options.max_frames) : total - 1;
   double fps = 15;
@@ -239,9 +314,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   for (int f = 0; f < frames; ++f) {
     const FrameFit& fit = fits[static_cast<std::size_t>(f)];
     PoseRecord r;
-    r.frame = f;
     r.trigger = source.trigger(static_cast<std::size_t>(f));
-    r.time_s = f / fps;
+    const auto take_frame = take_frame_of.find(r.trigger);
+    r.frame = take_frame != take_frame_of.end() ? take_frame->second : f;
+    r.time_s = r.frame / fps;
     r.params = fit.pose;
     r.compute_joints(tracker->model());
     r.energy = static_cast<double>(fit.energy);

@@ -15,6 +15,7 @@
 // sessions); with neither, kInvalidArgument says to pass --init-frame.
 #pragma once
 
+#include <optional>
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -36,19 +37,25 @@ Result<MaskSource> parse_mask_source(std::string_view name);
 // The per-camera silhouette logs of a session, frame by frame, in calibration.json's camera order.
 class SilhouetteSource {
  public:
-  // kNotFound naming the camera and file when a log is missing; kCorrupt when the logs disagree
-  // in frame count or a log is not mask1 of the camera's size.
+  // kNotFound naming the camera and file when a log is missing; kCorrupt when a log is not mask1
+  // of the camera's size. The frames are the trigger indices that every camera's log holds, in
+  // order (a warning names the cameras when the logs differ: only the common pulses are tracked).
   static Result<SilhouetteSource> open(const Session& session,
                                        const std::vector<Camera>& cameras, MaskSource source);
   std::size_t frame_count() const { return frames_; }
-  // The masks of frame i, one per camera. kOutOfRange past the end; read errors as FrameLogReader.
+  // The masks of frame i, one per camera, all of one pulse. kOutOfRange past the end; read
+  // errors as FrameLogReader.
   Status read(std::size_t i, std::vector<BitMask>* out) const;
-  // Trigger index of frame i (from the first camera's log).
+  // Trigger index of frame i.
   std::uint64_t trigger(std::size_t i) const;
+  // The frame that holds `trigger`, if every camera has it.
+  std::optional<std::size_t> frame_of_trigger(std::uint64_t trigger) const;
   const std::string& folder_name() const { return folder_name_; }  // "silhouettes" or "truth/masks"
 
  private:
   std::vector<std::unique_ptr<FrameLogReader>> logs_;
+  std::vector<std::uint64_t> triggers_;         // of each frame, increasing
+  std::vector<std::vector<std::size_t>> rows_;  // [frame][camera]: the record in that log
   std::size_t frames_ = 0;
   std::string folder_name_;
 };
