@@ -259,9 +259,10 @@ void add_export_command(CLI::App& app, int* exit_code) {
       ->required()
       ->check(CLI::IsMember({"png", "ppm", "mkv"}));
   exp->add_option("--out", args->out, "Output folder (created if missing)")->required();
-  exp->add_option("--first", args->first, "First frame number to export (default 0)");
+  exp->add_option("--first", args->first, "First frame number to export (default 0)")
+      ->check(kNonNegative);
   exp->add_option("--count", args->count, "How many frames (default: all from --first on)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   exp->add_option("--log", args->log,
                   "Which log: take (default), background, calibration, silhouettes or "
                   "truth-masks (a simulated session's true masks)")

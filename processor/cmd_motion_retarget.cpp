@@ -98,7 +98,7 @@ void add_motion_retarget(CLI::App& app, int* exit_code) {
   cmd->add_option("--fps", args->fps, "Output sample rate (default: the file's)")
       ->check(CLI::Range(0.0, 1000.0));
   cmd->add_option("--frames", args->frames, "Only the first N output samples (0 = all)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--gltf", args->gltf, "Write the retargeted model as animated glTF (.glb)");
   cmd->add_option("--bvh", args->bvh, "Write the model's motion as BVH");
   cmd->add_option("--bvh-up", args->bvh_up, "Up axis of the written BVH: y (cm, Blender) or z (m)")

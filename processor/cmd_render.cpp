@@ -82,6 +82,17 @@ class VideoPipe {
 int run_render(const RenderArgs& a) {
   auto size = parse_render_size(a.size);
   if (!size.ok()) return report_error(size.error());
+  std::string ext = fs::path(a.out).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  // An --out that names another video kind would otherwise become a folder of PNG frames.
+  for (const char* video : {".mkv", ".avi", ".mov", ".webm", ".m4v", ".gif"}) {
+    if (ext == video) {
+      return report_error(make_error(ErrorCode::kInvalidArgument,
+                                     "--out {}: fvv render writes .mp4 videos (H.264) or a folder "
+                                     "of PNG frames; {} is neither",
+                                     a.out, ext));
+    }
+  }
   fs::path package = a.session;
   if (!fs::exists(package / "package.json")) package = package / "texture";
   auto r = viewer::FreeViewpointRenderer::open(package);
@@ -123,7 +134,7 @@ int run_render(const RenderArgs& a) {
     keys = *k;
   }
   const auto samples = viewer::sample_path(keys, fps, frames);
-  const bool mp4 = fs::path(a.out).extension() == ".mp4";
+  const bool mp4 = ext == ".mp4";
   std::unique_ptr<VideoPipe> video;
   if (mp4) {
     auto v = VideoPipe::open(a.out, size->first, size->second, fps);

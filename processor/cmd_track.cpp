@@ -98,10 +98,10 @@ void add_track_command(CLI::App& app, int* exit_code) {
       ->check(CLI::IsMember({"auto", "silhouettes", "truth"}));
   cmd->add_option("--init-frame", a->init_frame,
                   "Frame with the initialization pose (default: truth/actor.json)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--frames", a->max_frames,
                   "Track at most this many frames after the initialization frame (0: all)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--passes", a->passes,
                   "Tracking passes, alternately backward and forward over the take, each frame "
                   "keeping the lower-energy fit (1: one causal pass, real time; docs/tracking.md)")

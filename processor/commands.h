@@ -11,6 +11,17 @@
 
 namespace fvv::cli {
 
+// A check for counts and frame numbers: "--first: must be 0 or more, got -5" (CLI11's own
+// NonNegativeNumber prints the range up to DBL_MAX).
+inline const CLI::Validator kNonNegative(
+    [](std::string& v) -> std::string {
+      char* end = nullptr;
+      const double x = std::strtod(v.c_str(), &end);
+      if (end == v.c_str() || *end != '\0') return "expected a number, got " + v;
+      return x < 0 ? "must be 0 or more, got " + v : std::string();
+    },
+    "NONNEGATIVE");
+
 using CommandAdder = void (*)(CLI::App& app, int* exit_code);
 
 // Registered subcommands with their position in `fvv --help` (ARCHITECTURE.md's order).

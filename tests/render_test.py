@@ -149,6 +149,13 @@ def test_composite(fvv, session, tmp):
         check(reds > 800, f"the box is drawn in its material's red: {reds} red pixels")
     r = run(fvv, "render", session, "--out", os.path.join(tmp, "x"), "--add", f"{session}@one,two")
     check(r.returncode == 2 and "SESSION@X,Y" in r.stderr, f"a malformed placement: {r.stderr.strip()}")
+    # Catches: a placement with trailing text read as its leading numbers ("1,2x" as 1,2).
+    r = run(fvv, "render", session, "--out", os.path.join(tmp, "x"), "--add", f"{session}@1,2x")
+    check(r.returncode == 2 and "SESSION@X,Y" in r.stderr, f"a placement with trailing text: {r.stderr.strip()}")
+    # Catches: --out fly.mkv (or .MP4 in capitals) silently becoming a folder of PNG frames.
+    r = run(fvv, "render", session, "--out", os.path.join(tmp, "fly.mkv"))
+    check(r.returncode == 2 and ".mp4" in r.stderr and not os.path.exists(os.path.join(tmp, "fly.mkv")),
+          f"an .mkv --out is refused: {r.stderr.strip()}")
     r = run(fvv, "render", session, "--out", os.path.join(tmp, "y"), "--scene", os.path.join(tmp, "none.obj"))
     check(r.returncode == 1 and "none.obj" in r.stderr, f"a missing scene file: {r.stderr.strip()}")
 

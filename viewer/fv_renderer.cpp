@@ -595,9 +595,24 @@ Result<std::pair<fs::path, Placement>> parse_placed(const std::string& s) {
   fs::path folder = s.substr(0, at);
   if (at != std::string::npos) {
     const std::string where = s.substr(at + 1);
-    char extra = 0;
-    const int n = std::sscanf(where.c_str(), "%lf,%lf,%lf%c", &p.x, &p.y, &p.heading_deg, &extra);
-    if (n != 2 && n != 3) {
+    // Two or three finite numbers separated by commas, nothing else ("1,2x" is not 1,2).
+    std::vector<double> v;
+    bool whole = true;
+    for (std::size_t start = 0; whole && start <= where.size();) {
+      const std::size_t comma = std::min(where.find(',', start), where.size());
+      const std::string part = where.substr(start, comma - start);
+      char* end = nullptr;
+      const double x = std::strtod(part.c_str(), &end);
+      whole = !part.empty() && end == part.c_str() + part.size() && std::isfinite(x);
+      v.push_back(x);
+      start = comma + 1;
+    }
+    if (whole && (v.size() == 2 || v.size() == 3)) {
+      p.x = v[0];
+      p.y = v[1];
+      if (v.size() == 3) p.heading_deg = v[2];
+    }
+    if (!whole || (v.size() != 2 && v.size() != 3)) {
       return make_error(ErrorCode::kInvalidArgument,
                         "--add {}: expected SESSION@X,Y or SESSION@X,Y,HEADING_DEG (metres, degrees)", s);
     }
