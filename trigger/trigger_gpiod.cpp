@@ -163,8 +163,25 @@ class GpiodListener final : public detail::TriggerThread {
       if (w == 0 || gpiod_line_event_read(line_.get(), &ev) != 0) continue;
       if (ev.event_type != GPIOD_LINE_EVENT_RISING_EDGE) continue;
       const std::int64_t t = static_cast<std::int64_t>(ev.ts.tv_sec) * 1'000'000'000 + ev.ts.tv_nsec;
-      if (t < not_before_ns) continue;
+      // With a scheduled start (the rig's), pulse k is due at start + k periods on the
+      // generator's clock: edges are numbered by that schedule, within half a period, so a
+      // listener whose clock lags the generator host's (by more than the edge latency, which
+      // dropped pulse 0 and numbered every later one a pulse low) or a generator that started
+      // late (pulse k first) keep the rig's numbering. Without a start the first edge is 0.
+      if (not_before_ns != 0 && t < not_before_ns - static_cast<std::int64_t>(period_ns / 2)) continue;
       double jitter_us = -1;
+      if (first && not_before_ns != 0) {
+        const double k = std::round(static_cast<double>(t - not_before_ns) / period_ns);
+        index = k > 0 ? static_cast<std::uint64_t>(k) : 0;
+        constexpr std::uint64_t kMostListed = 100'000;  // an hour at 30 Hz
+        for (std::uint64_t i = 0; i < std::min(index, kMostListed); ++i) record_missing(i);
+        if (index > kMostListed) {
+          update([&](TriggerStats& st) {
+            st.warning = fmt::format("the first edge came {} pulses after the scheduled start; only "
+                                     "the first {} are listed missing", index, kMostListed);
+          });
+        }
+      }
       if (!first) {
         const double periods = static_cast<double>(t - last_ns) / period_ns;
         if (periods < 0.5) continue;  // a glitch, not a pulse
