@@ -23,6 +23,16 @@
 namespace fvv::trigger {
 namespace {
 
+// A listener on line 5 of the fake chip at 100 Hz.
+TriggerOptions listener_options() {
+  TriggerOptions o;
+  o.role = TriggerRole::kListener;
+  o.rate_hz = 100;
+  o.chip = "/dev/gpiochip0";
+  o.line = 5;
+  return o;
+}
+
 class GpiodTrigger : public ::testing::Test {
  protected:
   fvv::hwtest::UmockdevBed bed_;
@@ -103,12 +113,7 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
 // pulse, timing pulses by read time instead of the kernel's timestamp, missing pulses that are
 // not reported by index (or that shift every later index), and a listener on the wrong line.
 TEST_F(GpiodTrigger, ListenerCountsRisingEdgesByKernelTimestamp) {
-  TriggerOptions o;
-  o.role = TriggerRole::kListener;
-  o.rate_hz = 100;
-  o.chip = "/dev/gpiochip0";
-  o.line = 5;
-  auto trig = create_trigger("gpiod", o);
+  auto trig = create_trigger("gpiod", listener_options());
   ASSERT_TRUE(trig.ok()) << trig.error().message;
   std::mutex m;
   std::vector<Pulse> got;
@@ -179,12 +184,7 @@ TEST_F(GpiodTrigger, ListenerCountsRisingEdgesByKernelTimestamp) {
 // that starts 3 periods late (its first pulse is 3: pulses 0-2 are missing, not renumbered).
 void scheduled_listener(fvv::hwtest::FakeGpioChip& chip_, std::int64_t offset_ns, std::uint64_t first_pulse) {
   {
-    TriggerOptions o;
-    o.role = TriggerRole::kListener;
-    o.rate_hz = 100;
-    o.chip = "/dev/gpiochip0";
-    o.line = 5;
-    auto trig = create_trigger("gpiod", o);
+    auto trig = create_trigger("gpiod", listener_options());
     ASSERT_TRUE(trig.ok()) << trig.error().message;
     std::mutex m;
     std::vector<std::uint64_t> got;
