@@ -25,6 +25,7 @@
 #include "core/clock.h"
 #include "core/log.h"
 #include "daemon/camera.h"
+#include "daemon/frame_id.h"
 #include "daemon/streaming_camera.h"
 
 namespace fvv::daemon {
@@ -181,7 +182,7 @@ class AravisCamera final : public StreamingCamera {
     }
     arv_camera_start_acquisition(camera_, err.out());
     if (err) return fail("AcquisitionStart", err);
-    anchored_ = false;
+    ids_.restart();
     last_frame_ns_ = monotonic_ns();
     return {};
   }
@@ -283,28 +284,14 @@ class AravisCamera final : public StreamingCamera {
     last_frame_ns_ = arrival_mono;
     if (!have_pulse_) return;  // before the take's first pulse
     const std::uint64_t id = arv_buffer_get_frame_id(buffer);
-    std::uint64_t index = 0;
-    if (!anchored_) {
-      anchored_ = true;
-      base_index_ = latest_pulse_index_;
-      index = base_index_;
-      unwrapped_ = 0;
-    } else {
-      std::uint64_t step = 0;
-      if (id > last_id_) {
-        step = id - last_id_;
-      } else {
-        // A 16-bit wrap (GigE Vision skips id 0) or a 64-bit id that went back: take it as a wrap.
-        step = id + 65536 - last_id_ - (last_id_ > 0 && id >= 1 ? 1 : 0);
-      }
-      if (step > 1) {
-        std::lock_guard lock(mutex_);
-        stats_.lost += step - 1;
-      }
-      unwrapped_ += step;
-      index = base_index_ + unwrapped_;
+    std::uint64_t lost = 0;
+    const auto next = ids_.next(id, latest_pulse_index_, &lost);
+    if (lost > 0) {
+      std::lock_guard lock(mutex_);
+      stats_.lost += lost;
     }
-    last_id_ = id;
+    if (!next) return;  // the same frame delivered again
+    const std::uint64_t index = *next;
     // The image part (multipart-aware); the whole buffer for a plain image payload.
     size_t size = 0;
     const void* data = arv_buffer_get_image_data(buffer, &size);
@@ -334,10 +321,10 @@ class AravisCamera final : public StreamingCamera {
   std::size_t payload_ = 0;
   std::string serial_;
   std::atomic<bool> lost_{false}, have_pulse_{false};
-  bool reconnecting_ = false, anchored_ = false;
+  bool reconnecting_ = false;
   std::atomic<std::uint64_t> latest_pulse_index_{0};
   std::atomic<std::int64_t> latest_pulse_ns_{0}, last_frame_ns_{0};
-  std::uint64_t base_index_ = 0, unwrapped_ = 0, last_id_ = 0;
+  FrameIdIndexer ids_;  // the handler thread's
   CameraStats stats_;
 };
 
