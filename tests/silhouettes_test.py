@@ -84,6 +84,14 @@ def test_bad_input(fvv, session, tmp):
           f"a camera without background frames is named: {r.stderr.strip()}")
     check(not os.path.exists(os.path.join(broken, "silhouettes", "cam3.frames")),
           "no silhouette log for the camera that failed")
+    # Catches: a failed run that leaves the camera's log of an earlier run beside the others'
+    # new ones (the tracker would then fit masks made with other settings, or of another take).
+    stale = os.path.join(tmp, "stale")
+    shutil.copytree(session, stale)
+    os.remove(os.path.join(stale, "background", "cam3.frames"))
+    r = run(fvv, "silhouettes", stale, "--no-contact-sheet")
+    check(r.returncode == 1 and not os.path.exists(os.path.join(stale, "silhouettes", "cam3.frames")),
+          f"the failed camera's earlier log is removed: {r.stderr.strip()[-200:]}")
 
 
 # Catches: `fvv process` that does not record its stages, runs a finished stage again (it must

@@ -593,6 +593,15 @@ Result<SessionResult> extract_session(const Session& session, const SessionOptio
   worker();
   for (auto& th : pool) th.join();
 
+  // A camera that failed keeps no log of an earlier run beside the others' new ones.
+  for (std::size_t j = 0; j < jobs.size(); ++j) {
+    if (results[j]->ok() || !options.write) continue;
+    if (auto p = session.log_path(jobs[j].camera_id, LogKind::kSilhouettes); p.ok()) {
+      std::error_code ec;
+      std::filesystem::remove(*p, ec);
+      std::filesystem::remove(p->string() + ".partial", ec);
+    }
+  }
   SessionResult out;
   for (auto& r : results) {
     if (!r->ok()) return r->error();
