@@ -93,6 +93,11 @@ Result<std::unique_ptr<ApiServer>> ApiServer::create(CaptureHost* host, const Da
   }
   s->server_ = std::make_unique<httplib::Server>();
   httplib::Server& srv = *s->server_;
+  // cpp-httplib 0.11's read timeout is per read, not per request: a client that sends a byte
+  // every few seconds holds a worker for as long as it likes. 32 workers (not the default 8)
+  // keep the API answering through a few such clients; docs/captured.md says how to fence the
+  // port off for the rest.
+  srv.new_task_queue = [] { return new httplib::ThreadPool(32); };
   srv.set_payload_max_length(kMaxBody);
   srv.set_read_timeout(5, 0);
   srv.set_write_timeout(10, 0);
