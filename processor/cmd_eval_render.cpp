@@ -75,15 +75,13 @@ int run_eval_render(const EvalRenderArgs& a) {
   if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", work.string(), ec.message()));
   const int n = std::min<int>(a.frames, static_cast<int>(poses->size()));
   {
-    std::ifstream in(poses_path);
-    std::vector<std::string> lines;
-    for (std::string line; std::getline(in, line);) {
-      if (!line.empty()) lines.push_back(line);
-    }
-    std::ofstream out(work / "poses.jsonl");
+    // From the parsed records (a blank or whitespace line in the file shifted raw lines).
+    std::vector<PoseRecord> picked;
+    const std::size_t m = poses->size();
     for (int i = 0; i < n; ++i) {
-      out << lines[static_cast<std::size_t>(i) * (lines.size() - 1) / std::max(1, n - 1 + (n == 1))] << "\n";
+      picked.push_back((*poses)[static_cast<std::size_t>(i) * (m - 1) / std::max(1, n - 1 + (n == 1))]);
     }
+    if (auto st = write_poses_jsonl(picked, work / "poses.jsonl"); !st.ok()) return report_error(st.error());
   }
   auto rig = read_calibration(session->calibration_json_path());
   if (!rig.ok()) return report_error(rig.error());

@@ -146,6 +146,9 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
   }
   if (auto st = check_identifier("--session", a.session); !st.ok()) return report_error(st.error());
   const auto r = rig::collect(rig, a.session, a.out, {}, say);
+  if (!r.contains("hosts")) {  // nothing was asked of the hosts (the output folder)
+    return report_error(make_error(ErrorCode::kIo, "fvv rig collect: {}", r.value("error", std::string("failed"))));
+  }
   for (const auto& [name, h] : r["hosts"].items()) {
     std::fprintf(stderr, "  %-12s %s\n", name.c_str(),
                  h["ok"].get<bool>() ? fmt::format("{} files, {:.1f} MB, host state {}", h["files"].get<int>(),

@@ -342,6 +342,11 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
   const fs::path folder = out_root / session;
   std::error_code ec;
   fs::create_directories(folder / "hosts", ec);
+  if (ec) {
+    out["ok"] = false;
+    out["error"] = fmt::format("{}: cannot create: {}", (folder / "hosts").string(), ec.message());
+    return out;
+  }
   std::mutex say_mutex;
   auto say = [&](const std::string& s) {
     std::lock_guard lock(say_mutex);
