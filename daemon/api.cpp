@@ -272,23 +272,29 @@ void ApiServer::routes() {
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) return send_error(res, 404, "no such file in session '" + id + "'");
     const std::uint64_t size = fs::file_size(path, ec);
-    // One range inside the file (what the coordinator sends to resume: "bytes=N-"), else 416:
-    // cpp-httplib 0.11 answers a range past the end with a 206 and a length it cannot send.
+    // One range (the coordinator resumes with "bytes=N-"): an end past the file is clamped to
+    // it, a suffix range ("bytes=-N") is the last N bytes; a start past the end, or several
+    // ranges, is 416. cpp-httplib 0.11 alone answered a start past the end with a 206 and a
+    // length it could not send. The request is this server's (a non-const object in httplib's
+    // request loop), so its range can be set to what is sent.
     if (!req.ranges.empty()) {
-      const auto [first, last] = req.ranges.front();
-      const bool fits = req.ranges.size() == 1 && first >= 0 &&
-                        static_cast<std::uint64_t>(first) < size &&
-                        (last == -1 || (last >= first && static_cast<std::uint64_t>(last) < size));
-      if (!fits) {
-        // cpp-httplib would cut the error's body to the asked range and say so in its own
-        // Content-Range; the request is this server's (a non-const object in httplib's request
-        // loop), so its ranges can be dropped for the answer.
-        const_cast<httplib::Request&>(req).ranges.clear();
+      auto& ranges = const_cast<httplib::Request&>(req).ranges;
+      const auto n = static_cast<std::int64_t>(size);
+      auto [first, last] = ranges.front();
+      if (first == -1 && last > 0) {  // suffix
+        first = std::max<std::int64_t>(0, n - last);
+        last = n - 1;
+      } else if (first >= 0 && (last == -1 || last >= n)) {
+        last = n - 1;
+      }
+      if (ranges.size() != 1 || first < 0 || first >= n || last < first) {
+        ranges.clear();  // the error's body is sent whole
         res.set_header("Content-Range", fmt::format("bytes */{}", size));
         return send_error(res, 416,
                           fmt::format("range '{}' is not one range inside the file's {} bytes",
                                       req.get_header_value("Range"), size));
       }
+      ranges.front() = {first, last};
     }
     auto file = std::make_shared<std::ifstream>(path, std::ios::binary);
     if (!*file) return send_error(res, 500, "cannot open " + rel->string());

@@ -29,7 +29,8 @@ class FrameIdIndexer {
       *lost += id - last_id_ - 1;
       index_ += id - last_id_;
     } else if (last_id_ >= kWrapZone && last_id_ <= 65535 && id < 65536 - kWrapZone) {
-      const std::uint64_t step = id + 65535 - last_id_;  // 65535 -> 1 is one step
+      // 65535 -> 1 is one step (id 0 is never sent; a camera that sends it: 65535 -> 0 one step).
+      const std::uint64_t step = id == 0 ? 65536 - last_id_ : id + 65535 - last_id_;
       *lost += step - 1;
       index_ += step;
     } else {

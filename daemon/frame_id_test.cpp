@@ -22,6 +22,11 @@ TEST(FrameIdIndexer, DuplicatesWrapsGapsAndRestarts) {
   EXPECT_EQ(ids.next(1, 104, &lost), 107u);  // restarted: never on or before 106
   EXPECT_EQ(ids.next(2, 108, &lost), 108u);
   EXPECT_EQ(lost, 2u);
+  ids.restart();
+  EXPECT_EQ(ids.next(65535, 150, &lost), 150u);
+  EXPECT_EQ(ids.next(0, 151, &lost), 151u);  // a camera that does send id 0
+  EXPECT_EQ(ids.next(1, 152, &lost), 152u);
+  EXPECT_EQ(lost, 2u);
   ids.restart();  // a new stream anchors on the latest pulse again
   EXPECT_EQ(ids.next(7, 200, &lost), 200u);
   EXPECT_EQ(ids.next(8, 201, &lost), 201u);

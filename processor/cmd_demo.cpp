@@ -251,7 +251,9 @@ int run_demo(const DemoOptions& o) {
   // A demo folder is made again from scratch, but only one that a demo made (its marker file):
   // an --out that already holds a person's files is refused, never emptied.
   const fs::path marker = out / kDemoMarker;
-  if (fs::exists(out, ec) && !fs::is_empty(out, ec) && !fs::exists(marker, ec)) {
+  // (A demo folder from before the marker: its summary.json and logs/.)
+  const bool older_demo = fs::exists(out / "summary.json", ec) && fs::is_directory(logs, ec);
+  if (fs::exists(out, ec) && !fs::is_empty(out, ec) && !fs::exists(marker, ec) && !older_demo) {
     return report_error(make_error(ErrorCode::kInvalidArgument,
                                    "{} exists and holds files that fvv demo did not write (no {}); "
                                    "nothing was removed: give a new or empty --out",

@@ -123,12 +123,15 @@ def test_take_through_the_api(captured, tmp):
         first = {}
         th = threading.Thread(target=lambda: first.update(r=d.json("POST", "/v1/preflight", json.dumps({"seconds": 10}))))
         th.start()
-        time.sleep(0.5)
-        t0 = time.time()
-        s, mid = d.json("GET", "/v1/status")
-        waited = time.time() - t0
-        check(s == 200 and mid.get("preflight_running") is True and waited < 1.0,
-              f"status answers during a preflight ({waited:.2f} s): {s} {mid.get('preflight_running') if mid else None}")
+        running, waited, deadline = False, 0.0, time.time() + 2.5
+        while time.time() < deadline and not running:  # until the preflight has begun
+            t0 = time.time()
+            s, mid = d.json("GET", "/v1/status")
+            waited = max(waited, time.time() - t0)
+            running = s == 200 and mid.get("preflight_running") is True
+            time.sleep(0.05)
+        check(running and waited < 1.0,
+              f"status answers during a preflight (slowest {waited:.2f} s; seen running: {running})")
         s, body = d.json("POST", "/v1/preflight", json.dumps({"seconds": 10}))
         check(s == 409 and "another preflight" in body.get("error", ""), f"a second preflight at once is 409: {s} {body}")
         s, body = d.json("POST", "/v1/takes", json.dumps({"session": "during"}))
@@ -184,12 +187,17 @@ def test_take_through_the_api(captured, tmp):
         tail = len(whole) - 500
         s, h, part = d.request("GET", "/v1/sessions/api1/files/cam0.frames", headers={"Range": f"bytes={tail}-"})
         check(s == 206 and part == whole[tail:], f"open-ended Range: {s}, {len(part)} bytes")
-        # A range past the end (cpp-httplib alone answers 206 with a length it cannot send).
-        for rng in (f"bytes={len(whole)}-", f"bytes={len(whole) + 10**9}-", f"bytes=0-{len(whole)}",
-                    "bytes=0-9,20-29"):
+        # A start past the end (cpp-httplib alone answers 206 with a length it cannot send), or
+        # several ranges: 416. An end past the file is clamped, a suffix range is the tail.
+        for rng in (f"bytes={len(whole)}-", f"bytes={len(whole) + 10**9}-", "bytes=0-9,20-29"):
             s, h, _ = d.request("GET", "/v1/sessions/api1/files/cam0.frames", headers={"Range": rng})
             check(s == 416 and h.get("Content-Range") == f"bytes */{len(whole)}",
                   f"Range {rng} past the end or several is 416: {s} {h.get('Content-Range')}")
+        s, h, part = d.request("GET", "/v1/sessions/api1/files/cam0.frames",
+                               headers={"Range": f"bytes={tail}-{len(whole) + 1000}"})
+        check(s == 206 and part == whole[tail:], f"an end past the file is clamped: {s}, {len(part)} bytes")
+        s, h, part = d.request("GET", "/v1/sessions/api1/files/cam0.frames", headers={"Range": "bytes=-300"})
+        check(s == 206 and part == whole[-300:], f"a suffix range is the last bytes: {s}, {len(part)} bytes")
         # SIGTERM in the middle of a take: the take ends cleanly, the daemon exits 0.
         d.json("POST", "/v1/takes", json.dumps({"session": "api3"}))
         time.sleep(1.0)

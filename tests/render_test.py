@@ -204,6 +204,16 @@ def test_bad_input(fvv, session, tmp):
     check(sorted(os.listdir(damaged)) == sorted(n for n in os.listdir(damaged) if not n.startswith(".")),
           f"no staging folder is left: {sorted(os.listdir(damaged))}")
 
+    # Catches: a package written over a folder of other files (the package replaces its folder
+    # whole: `--out SESSION` would have removed the take).
+    mine = os.path.join(tmp, "mine")
+    os.makedirs(mine)
+    with open(os.path.join(mine, "notes.txt"), "w") as f:
+        f.write("a person's file\n")
+    r = run(fvv, "texture", session, "--poses", os.path.join(session, "truth", "poses.jsonl"), "--out", mine)
+    check(r.returncode != 0 and "package.json" in r.stderr and os.path.exists(os.path.join(mine, "notes.txt")),
+          f"texture --out a folder of other files is refused: {r.stderr.strip()[-200:]}")
+
     # Catches: a calibration.json of another resolution reaching OpenCV (an assertion message) or
     # rendering silently wrong texture lookups instead of naming the camera and both sizes.
     other = os.path.join(tmp, "other_size")

@@ -83,6 +83,12 @@ void TriggerThread::deliver(const Pulse& p, double jitter_us) {
   }
 }
 
+std::int64_t default_start_realtime_ns() {
+  // The next whole 100 ms at least 50 ms from now: the pulse thread is running by then.
+  const std::int64_t step = 100'000'000;
+  return ((realtime_ns() + 50'000'000) / step + 1) * step;
+}
+
 void TriggerThread::note_index(std::uint64_t index) {
   const bool first = stats_.pulses == 0 && stats_.missing.empty();
   stats_.first_index = first ? index : std::min(stats_.first_index, index);
@@ -102,10 +108,7 @@ void TriggerThread::update(const std::function<void(TriggerStats&)>& fn) {
 Status PulseGenerator::start(std::int64_t start_realtime_ns) {
   FVV_TRY(open_output());
   std::int64_t start = start_realtime_ns != 0 ? start_realtime_ns : o_.start_realtime_ns;
-  if (start == 0) {
-    const std::int64_t step = 100'000'000;
-    start = (realtime_ns() / step + 1) * step;
-  }
+  if (start == 0) start = detail::default_start_realtime_ns();
   const std::int64_t start_mono = monotonic_from_realtime(start);
   FVV_TRY(launch([this, start_mono] { run(start_mono); }));
   opened_ = true;
@@ -130,11 +133,13 @@ void PulseGenerator::run(std::int64_t start_ns) {
   auto rise_due = [&](std::uint64_t k) {
     return start_ns + static_cast<std::int64_t>(std::llround(static_cast<double>(k) * period_ns));
   };
-  // A schedule that started before now (a daemon armed late) continues at the next pulse.
+  // A schedule that started before now (a daemon armed late) continues at the next pulse; the
+  // pulses it was too late for are the take's too: missing.
   std::uint64_t k = 0;
   if (const std::int64_t now = monotonic_ns(); now > start_ns) {
     k = static_cast<std::uint64_t>(std::ceil(static_cast<double>(now - start_ns) / period_ns));
   }
+  for (std::uint64_t i = 0; i < k; ++i) record_missing(i);
   bool gone = false;
   std::int64_t next_reopen_ns = 0;
   auto try_reopen = [&](std::uint64_t k_next) {

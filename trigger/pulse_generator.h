@@ -33,6 +33,10 @@ std::string request_realtime_priority(int priority);
 // The CLOCK_MONOTONIC time of the CLOCK_REALTIME instant `realtime_ns` (both ns).
 std::int64_t monotonic_from_realtime(std::int64_t realtime_ns);
 
+// Without a given start: when a schedule's first pulse is due (CLOCK_REALTIME), the next whole
+// 100 ms that is at least 50 ms away.
+std::int64_t default_start_realtime_ns();
+
 // What every backend's pulse thread shares: subscribers, the stats under a mutex, the thread.
 // A subclass's destructor must call stop() first (its device goes before this base).
 class TriggerThread : public Trigger {

@@ -24,10 +24,7 @@ class SimTrigger final : public detail::TriggerThread {
 
   Status start(std::int64_t start_realtime_ns) override {
     std::int64_t start = start_realtime_ns != 0 ? start_realtime_ns : o_.start_realtime_ns;
-    if (start == 0) {
-      const std::int64_t step = 100'000'000;
-      start = (realtime_ns() / step + 1) * step;
-    }
+    if (start == 0) start = detail::default_start_realtime_ns();
     return launch([this, start] { run(start); });
   }
 
@@ -38,6 +35,7 @@ class SimTrigger final : public detail::TriggerThread {
     std::uint64_t k = 0;
     const std::int64_t now = realtime_ns();
     if (now > start_ns) k = static_cast<std::uint64_t>(std::ceil((now - start_ns) / period_ns));
+    for (std::uint64_t i = 0; i < k; ++i) record_missing(i);  // the take's, too late for
     while (!stopping()) {
       const std::int64_t due = start_ns + static_cast<std::int64_t>(std::llround(k * period_ns));
       timespec ts{static_cast<time_t>(due / 1'000'000'000), static_cast<long>(due % 1'000'000'000)};

@@ -248,6 +248,17 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   fs::path final_out = fs::absolute(o.out.empty() ? session.folder() / "texture" : o.out).lexically_normal();
   if (final_out.filename().empty()) final_out = final_out.parent_path();
   const fs::path out = final_out.parent_path() / ("." + final_out.filename().string() + ".partial");
+  {
+    // The package replaces its folder whole: only a folder that holds a package (or nothing).
+    std::error_code ec;
+    if (fs::exists(final_out, ec) &&
+        !(fs::is_directory(final_out, ec) && (fs::is_empty(final_out, ec) || fs::exists(final_out / "package.json", ec)))) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "{} holds files that are not a free-viewpoint package (no package.json); "
+                        "the package replaces its folder whole: give --out a new or empty folder",
+                        final_out.string());
+    }
+  }
   if (!fs::exists(poses_path)) {
     return make_error(ErrorCode::kNotFound, "{}: no poses (run `fvv track {}` first)",
                       poses_path.string(), session.folder().string());

@@ -167,8 +167,9 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
                                                                        options.masks));
   FVV_ASSIGN_OR_RETURN(const int take_init, init_frame_of(session, options.init_frame));
   const int total = static_cast<int>(source.frame_count());
-  // The initialization frame is a take frame (as `fvv export` numbers the first camera's take
-  // log); the tracked frames are the pulses every camera has, so it is found by its trigger.
+  // The initialization frame is a take frame number (the first camera's take log's, as `fvv
+  // export` numbers it); the tracked frames are the pulses every camera has, so it is found by
+  // its trigger.
   int init = take_init;
   // Take frame number of each trigger (poses.jsonl's "frame", as the truth and `fvv export`
   // number the take).
@@ -177,11 +178,14 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
     auto take = s.open_log(rig.cameras.front().id(), LogKind::kTake, {.verify_payloads = false});
     if (take.ok()) {
       for (std::size_t f = 0; f < (*take)->frame_count(); ++f) {
-        take_frame_of.emplace((*take)->meta(f).trigger_index, static_cast<int>(f));
+        take_frame_of.emplace((*take)->meta(f).trigger_index, static_cast<int>((*take)->info(f).frame_number));
       }
     }
-    if (take.ok() && take_init >= 0 && static_cast<std::size_t>(take_init) < (*take)->frame_count()) {
-      const std::uint64_t trigger = (*take)->meta(static_cast<std::size_t>(take_init)).trigger_index;
+    const auto init_row = take.ok() && take_init >= 0
+                              ? (*take)->find_by_frame_number(static_cast<std::uint64_t>(take_init))
+                              : std::nullopt;
+    if (init_row) {
+      const std::uint64_t trigger = (*take)->meta(*init_row).trigger_index;
       const auto f = source.frame_of_trigger(trigger);
       if (!f) {
         return make_error(ErrorCode::kInvalidArgument,
