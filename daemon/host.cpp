@@ -1,6 +1,7 @@
 #include "daemon/host.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
 
@@ -17,6 +18,7 @@
 #include "core/frame_log.h"
 #include "core/identifier.h"
 #include "core/log.h"
+#include "core/session_recover.h"
 
 namespace fvv::daemon {
 namespace {
@@ -89,6 +91,40 @@ Result<std::unique_ptr<CaptureHost>> CaptureHost::create(const DaemonConfig& con
     FVV_ASSIGN_OR_RETURN(auto cam, create_camera(c, h->trigger_.get()));
     h->cameras_.push_back(std::move(cam));
     h->previews_.push_back(std::make_unique<Preview>());
+  }
+  // One daemon per recording root (two would write each other's sessions, and the recovery
+  // below would cut a live take of the other's); held until the daemon exits.
+  std::error_code ec;
+  std::filesystem::create_directories(config.recording_root, ec);
+  const std::filesystem::path lock_path = config.recording_root / ".fvv-captured.lock";
+  h->root_lock_ = UniqueFd(::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644));
+  if (!h->root_lock_.valid()) {
+    return make_error(ErrorCode::kIo, "{}: cannot open: {}", lock_path.string(), std::strerror(errno));
+  }
+  if (::flock(h->root_lock_.get(), LOCK_EX | LOCK_NB) != 0) {
+    return make_error(ErrorCode::kBusy,
+                      "another fvv-captured records into {} (it holds {}): give each daemon its own "
+                      "daemon.recording_root",
+                      config.recording_root.string(), lock_path.string());
+  }
+  // Takes a crash left "recording" (kill -9, a power cut: systemd has restarted us) are made
+  // whole now, as `fvv recover` would, so that they can be collected.
+  for (const auto& folder : sessions_left_recording(config.recording_root)) {
+    auto s = Session::open(folder);
+    if (!s.ok()) continue;
+    auto r = recover_session(*s);
+    if (!r.ok()) {
+      spdlog::error("session {}: left recording by a crash; recovering it failed: {} (run `fvv "
+                    "recover {}`)", folder.string(), r.error().message, folder.string());
+      continue;
+    }
+    std::size_t repaired = 0;
+    for (const auto& l : r->logs) repaired += l.changed;
+    spdlog::warn("session {}: left recording by a crash (killed mid-take?): recovered, {} of {} "
+                 "logs repaired{}",
+                 folder.string(), repaired, r->logs.size(),
+                 r->failures ? fmt::format(", {} could not be (run `fvv recover`)", r->failures) : "");
+    h->recovered_at_start_.push_back(s->info().id);
   }
   return h;
 }
@@ -470,6 +506,7 @@ nlohmann::ordered_json CaptureHost::status() const {
   s["host"] = config_.name;
   s["state"] = take_ ? "recording" : "idle";
   s["preflight_running"] = preflight_running_;
+  s["recovered_at_start"] = recovered_at_start_;
   s["session"] = last_session_;
   s["uptime_s"] = (monotonic_ns() - started_ns_) / 1e9;
   s["realtime_ns"] = realtime_ns();  // for the coordinator's clock-offset estimate

@@ -26,6 +26,7 @@
 #include "core/image.h"
 #include "core/result.h"
 #include "core/session.h"
+#include "core/unique_fd.h"
 #include "daemon/camera.h"
 #include "daemon/recorder.h"
 #include "trigger/trigger.h"
@@ -89,6 +90,8 @@ class CaptureHost {
   mutable std::mutex mutex_;
   std::unique_ptr<Take> take_;
   bool preflight_running_ = false;  // under mutex_; no take starts meanwhile
+  UniqueFd root_lock_;                       // flock on recording_root/.fvv-captured.lock
+  std::vector<std::string> recovered_at_start_;  // sessions a crash had left recording
   std::string last_session_;
   std::optional<nlohmann::ordered_json> pending_report_;  // a take that ended in poll()
   struct Preview {

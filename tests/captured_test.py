@@ -199,6 +199,42 @@ def test_missing_pulses(fvv, captured, tmp):
             check(log["missing"] == [[5, 5], [17, 17]], f"inspect {cid}: gaps at 5 and 17, got {log['missing']}")
 
 
+def start_take(captured, cfg, root, session, min_bytes):
+    """A 60 s take in the background, returned once cam0's log holds `min_bytes` (or after 20 s)."""
+    p = subprocess.Popen([captured, "--config", cfg, "--record", "60", "--session", session],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log0 = os.path.join(root, session, "cam0.frames")
+    deadline = time.time() + 20
+    while time.time() < deadline and (not os.path.exists(log0) or os.path.getsize(log0) < min_bytes):
+        time.sleep(0.1)
+    return p
+
+
+# Catches: a daemon restarted after a crash (systemd does) that leaves the crashed take in state
+# "recording" with no index, uncollectable until a person runs fvv recover; and two daemons on
+# one recording root (each would write into the other's sessions, and the start-up recovery
+# would cut the other's live take).
+def test_restart_recovers(fvv, captured, tmp):
+    root = os.path.join(tmp, "restart")
+    os.makedirs(root)
+    cfg = write_config(tmp, root, [("cam0", "mono8", 320, 240), ("cam1", "mono8", 320, 240)], 30)
+    p = start_take(captured, cfg, root, "crashed", 40 * 320 * 240)
+    r = run([captured, "--config", cfg, "--record", "1", "--session", "second"])
+    check(r.returncode != 0 and "another fvv-captured" in r.stderr,
+          f"a second daemon on the same root is refused: {r.stderr[-300:]}")
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    r = run([captured, "--config", cfg, "--record", "1", "--session", "next", "--json"])
+    check(r.returncode == 0 and "crashed" in r.stderr and "recovered" in r.stderr,
+          f"the restarted daemon says it recovered the crashed take: {r.stderr[-400:]}")
+    doc = inspect(fvv, os.path.join(root, "crashed"))
+    if doc:
+        check(doc["state"] == "recovered", f"the crashed take is marked recovered: {doc['state']}")
+        for cid, log in take_logs(doc).items():
+            check(log["frames"] >= 30 and not log["index"]["rebuilt"], f"{cid}: {log['frames']} frames, indexed again")
+        check(not os.path.exists(os.path.join(root, "crashed", ".fvv-reserve")), "its reserve file is gone")
+
+
 # Catches: a crash that loses frames that were on disk, or a recovery that keeps torn records:
 # the daemon is killed with SIGKILL mid-take; fvv recover must keep exactly the frames a
 # scanning reader finds intact, mark the session recovered, and change nothing when run again.
@@ -206,12 +242,7 @@ def test_kill_and_recover(fvv, captured, tmp):
     root = os.path.join(tmp, "crash")
     os.makedirs(root)
     cfg = write_config(tmp, root, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
-    p = subprocess.Popen([captured, "--config", cfg, "--record", "60", "--session", "crash"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    log0 = os.path.join(root, "crash", "cam0.frames")
-    deadline = time.time() + 20
-    while time.time() < deadline and (not os.path.exists(log0) or os.path.getsize(log0) < 20 * 640 * 480):
-        time.sleep(0.1)
+    p = start_take(captured, cfg, root, "crash", 20 * 640 * 480)
     time.sleep(0.7)
     p.send_signal(signal.SIGKILL)
     p.wait()
@@ -285,6 +316,7 @@ def main():
         for name, fn in [("check", lambda d: test_check(args.captured, d, source_dir)),
                          ("missing", lambda d: test_missing_pulses(args.fvv, args.captured, d)),
                          ("crash", lambda d: test_kill_and_recover(args.fvv, args.captured, d)),
+                         ("restart", lambda d: test_restart_recovers(args.fvv, args.captured, d)),
                          ("full", lambda d: test_full_disk(args.fvv, args.captured, d)),
                          ("preflight", lambda d: test_preflight_refuses(args.captured, d)),
                          ("studio", lambda d: test_studio_playback(args.fvv, args.captured, d)),

@@ -1,0 +1,73 @@
+#include "core/session_recover.h"
+
+#include <algorithm>
+#include <system_error>
+
+#include "core/frame_log.h"
+
+namespace fvv {
+
+Result<SessionRecovery> recover_session(Session& session) {
+  SessionInfo info = session.info();
+  SessionRecovery out;
+  out.state_before = info.state;
+  std::uint64_t first = UINT64_MAX, last = 0;
+  for (const auto& cam : info.cameras) {
+    for (LogKind kind : kSessionLogKinds) {
+      auto path = session.log_path(cam.id, kind);
+      if (!path.ok() || !std::filesystem::exists(*path)) continue;
+      LogRecovery l;
+      l.camera_id = cam.id;
+      l.kind = kind;
+      l.path = *path;
+      auto r = recover(*path);
+      if (!r.ok()) {
+        ++out.failures;
+        l.error = r.error().message;
+        out.logs.push_back(std::move(l));
+        continue;
+      }
+      out.changed |= r->changed;
+      l.changed = r->changed;
+      l.frames = r->frames;
+      l.truncated_bytes = r->truncated_bytes;
+      l.bad_records = r->bad_records.size();
+      out.logs.push_back(std::move(l));
+      if (kind == LogKind::kTake) {
+        auto log = FrameLogReader::open(*path);
+        if (log.ok()) {
+          info.counts.cameras[cam.id].frames = (*log)->frame_count();
+          if ((*log)->frame_count() > 0) {
+            first = std::min(first, (*log)->meta(0).trigger_index);
+            last = std::max(last, (*log)->meta((*log)->frame_count() - 1).trigger_index);
+          }
+        }
+      }
+    }
+  }
+  // The space fvv-captured holds back during a take (daemon/host.cpp).
+  std::error_code ec;
+  std::filesystem::remove(session.folder() / ".fvv-reserve", ec);
+  if (out.changed || info.state == SessionState::kRecording) {
+    info.state = SessionState::kRecovered;
+    if (first != UINT64_MAX) info.counts.triggers = std::max(info.counts.triggers, last - first + 1);
+    FVV_TRY(session.update(info));
+  }
+  out.state = info.state;
+  return out;
+}
+
+std::vector<std::filesystem::path> sessions_left_recording(const std::filesystem::path& root) {
+  std::vector<std::filesystem::path> out;
+  std::error_code ec;
+  for (auto it = std::filesystem::directory_iterator(root, ec); !ec && it != std::filesystem::directory_iterator();
+       it.increment(ec)) {
+    if (!it->is_directory(ec) || !std::filesystem::exists(it->path() / "session.json", ec)) continue;
+    auto s = Session::open(it->path());
+    if (s.ok() && s->info().state == SessionState::kRecording) out.push_back(it->path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace fvv
