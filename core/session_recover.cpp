@@ -57,16 +57,16 @@ Result<SessionRecovery> recover_session(Session& session) {
   return out;
 }
 
-std::vector<std::filesystem::path> sessions_left_recording(const std::filesystem::path& root) {
-  std::vector<std::filesystem::path> out;
+std::vector<Session> sessions_left_recording(const std::filesystem::path& root) {
+  std::vector<Session> out;
   std::error_code ec;
   for (auto it = std::filesystem::directory_iterator(root, ec); !ec && it != std::filesystem::directory_iterator();
        it.increment(ec)) {
     if (!it->is_directory(ec) || !std::filesystem::exists(it->path() / "session.json", ec)) continue;
     auto s = Session::open(it->path());
-    if (s.ok() && s->info().state == SessionState::kRecording) out.push_back(it->path());
+    if (s.ok() && s->info().state == SessionState::kRecording) out.push_back(std::move(*s));
   }
-  std::sort(out.begin(), out.end());
+  std::sort(out.begin(), out.end(), [](const Session& a, const Session& b) { return a.folder() < b.folder(); });
   return out;
 }
 

@@ -41,6 +41,6 @@ Result<SessionRecovery> recover_session(Session& session);
 
 // The sessions directly under `root` whose session.json says "recording" (fvv-captured, at start,
 // when no take of its own runs: each was left by a crash).
-std::vector<std::filesystem::path> sessions_left_recording(const std::filesystem::path& root);
+std::vector<Session> sessions_left_recording(const std::filesystem::path& root);
 
 }  // namespace fvv

@@ -5,11 +5,11 @@
 #include <sys/statvfs.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
-#include <cmath>
-#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <set>
 #include <thread>
@@ -109,22 +109,21 @@ Result<std::unique_ptr<CaptureHost>> CaptureHost::create(const DaemonConfig& con
   }
   // Takes a crash left "recording" (kill -9, a power cut: systemd has restarted us) are made
   // whole now, as `fvv recover` would, so that they can be collected.
-  for (const auto& folder : sessions_left_recording(config.recording_root)) {
-    auto s = Session::open(folder);
-    if (!s.ok()) continue;
-    auto r = recover_session(*s);
+  for (Session& s : sessions_left_recording(config.recording_root)) {
+    const std::string folder = s.folder().string();
+    auto r = recover_session(s);
     if (!r.ok()) {
       spdlog::error("session {}: left recording by a crash; recovering it failed: {} (run `fvv "
-                    "recover {}`)", folder.string(), r.error().message, folder.string());
+                    "recover {}`)", folder, r.error().message, folder);
       continue;
     }
     std::size_t repaired = 0;
     for (const auto& l : r->logs) repaired += l.changed;
     spdlog::warn("session {}: left recording by a crash (killed mid-take?): recovered, {} of {} "
                  "logs repaired{}",
-                 folder.string(), repaired, r->logs.size(),
+                 folder, repaired, r->logs.size(),
                  r->failures ? fmt::format(", {} could not be (run `fvv recover`)", r->failures) : "");
-    h->recovered_at_start_.push_back(s->info().id);
+    h->recovered_at_start_.push_back(s.info().id);
   }
   return h;
 }

@@ -261,10 +261,8 @@ int run_demo(const DemoOptions& o) {
   }
   for (const fs::path& p : {studio, rig_dir, take, logs}) fs::remove_all(p, ec);
   fs::create_directories(logs, ec);
-  if (!ec) {
-    std::ofstream(marker) << "written by fvv demo: its folders here are removed by the next fvv demo --out\n";
-  }
   if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", logs.string(), ec.message()));
+  std::ofstream(marker) << "written by fvv demo: its folders here are removed by the next fvv demo --out\n";
   std::fprintf(stderr, "fvv demo: the whole flow on the simulated studio, in %s\n", out.c_str());
   Steps steps(logs);
 

@@ -146,10 +146,23 @@ def rotation_deg(A, B):
     return math.degrees(math.acos(max(-1.0, min(1.0, (tr - 1) / 2))))
 
 
+def sim_session(fvv, tmp, name, *extra):
+    """A one-frame simulated session tmp/name (its calibration take), or None when rendering failed."""
+    s = os.path.join(tmp, name)
+    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1", *extra])
+    return s if check(p.returncode == 0, f"sim render {' '.join(extra)}: exit 0") else None
+
+
+def gain_spread(ratios):
+    """How far per-camera gain ratios (estimate / truth, per channel) stray from one factor per
+    channel: the largest relative difference from the channel's mean ratio."""
+    mean = [sum(r_[k] for r_ in ratios) / len(ratios) for k in range(3)]
+    return max(abs(r_[k] / mean[k] - 1) for r_ in ratios for k in range(3))
+
+
 def simulated_rig(fvv, tmp):
-    s = os.path.join(tmp, "simcal")
-    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1"])
-    if not check(p.returncode == 0, "sim render: exit 0"):
+    s = sim_session(fvv, tmp, "simcal")
+    if not s:
         return
     truth_path = os.path.join(s, "truth", "calibration.json")
     check(os.path.exists(truth_path), "the simulator writes truth/calibration.json")
@@ -171,8 +184,7 @@ def simulated_rig(fvv, tmp):
         check(c["rms_px"] < 0.3, f"{c['id']}: RMS {c['rms_px']:.3f} px < 0.3")
         ratios.append([a / b for a, b in zip(c["color_gains"], t["color_gains"])])
         print(f"  {c['id']}: centre {dc:5.1f} mm, rotation {dr:.3f} deg, RMS {c['rms_px']:.3f} px", file=sys.stderr)
-    mean = [sum(r_[k] for r_ in ratios) / len(ratios) for k in range(3)]
-    spread = max(abs(r_[k] / mean[k] - 1) for r_ in ratios for k in range(3))
+    spread = gain_spread(ratios)
     check(spread < 0.02, f"colour gains match the truth up to one factor per channel: spread {100 * spread:.2f} %")
     # Held-out corners against the TRUE corners of their frame (truth/calibration_targets.json).
     # The simulator's held-board poses are reflections (det R = -1: its board y runs down while
@@ -211,9 +223,8 @@ def simulated_rig(fvv, tmp):
 # frame) costing every camera its colour gains, silently: the others must still match the
 # truth up to one factor per channel, the cut one keep gain 1 and be named.
 def cut_camera_gains(fvv, tmp):
-    s = os.path.join(tmp, "simcut")
-    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1"])
-    if not check(p.returncode == 0, "sim render: exit 0"):
+    s = sim_session(fvv, tmp, "simcut")
+    if not s:
         return
     log = os.path.join(s, "calibration", "cam3.frames")
     os.truncate(log, os.path.getsize(log) // 10)
@@ -228,17 +239,15 @@ def cut_camera_gains(fvv, tmp):
     check("cam3" in p.stderr and "white column" in p.stderr, f"and is named: {p.stderr[-300:]}")
     ratios = [[a / b for a, b in zip(c["color_gains"], truth[i]["color_gains"])]
               for i, c in cams.items() if i != "cam3"]
-    mean = [sum(x[k] for x in ratios) / len(ratios) for k in range(3)]
-    spread = max(abs(x[k] / mean[k] - 1) for x in ratios for k in range(3))
+    spread = gain_spread(ratios)
     check(spread < 0.02, f"the other 7 cameras' gains match the truth up to one factor: spread {100 * spread:.2f} %")
 
 
 def disconnected_rig(fvv, tmp):
     # Two cameras facing each other: each sees the held board only from the front when it faces
     # that camera, never both at once.
-    s = os.path.join(tmp, "simcal2")
-    p = run(fvv, ["sim", "render", "--motion", "builtin", "--out", s, "--frames", "1", "--cameras", "2"])
-    if check(p.returncode == 0, "sim render --cameras 2: exit 0"):
+    s = sim_session(fvv, tmp, "simcal2", "--cameras", "2")
+    if s:
         expect_error(fvv, ["calibrate", "rig", s, "--out", os.path.join(tmp, "x.json")],
                      "no board view is shared between cam1 and cam0", "rig: cameras not connected")
 

@@ -100,6 +100,17 @@ void TriggerThread::record_missing(std::uint64_t index) {
   stats_.missing.push_back(index);
 }
 
+void TriggerThread::record_missing_before(std::uint64_t k) {
+  constexpr std::uint64_t kMostListed = 100'000;  // an hour at 30 Hz
+  for (std::uint64_t i = 0; i < std::min(k, kMostListed); ++i) record_missing(i);
+  if (k > kMostListed) {
+    update([&](TriggerStats& st) {
+      st.warning = fmt::format("the first pulse came {} pulses after the scheduled start; only "
+                               "the first {} are listed missing", k, kMostListed);
+    });
+  }
+}
+
 void TriggerThread::update(const std::function<void(TriggerStats&)>& fn) {
   std::lock_guard lock(mutex_);
   fn(stats_);
@@ -139,7 +150,7 @@ void PulseGenerator::run(std::int64_t start_ns) {
   if (const std::int64_t now = monotonic_ns(); now > start_ns) {
     k = static_cast<std::uint64_t>(std::ceil(static_cast<double>(now - start_ns) / period_ns));
   }
-  for (std::uint64_t i = 0; i < k; ++i) record_missing(i);
+  record_missing_before(k);
   bool gone = false;
   std::int64_t next_reopen_ns = 0;
   auto try_reopen = [&](std::uint64_t k_next) {

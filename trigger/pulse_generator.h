@@ -52,6 +52,9 @@ class TriggerThread : public Trigger {
   // Delivers pulse `p` to the subscribers and counts it; `jitter_us` < 0: not measured.
   void deliver(const Pulse& p, double jitter_us);
   void record_missing(std::uint64_t index);
+  // Pulses 0..k-1 of the schedule missing (a generator started late, a listener's first edge at
+  // pulse k); at most 100,000 are listed, with a warning beyond.
+  void record_missing_before(std::uint64_t k);
   void update(const std::function<void(TriggerStats&)>& fn);
 
  private:

@@ -173,14 +173,7 @@ class GpiodListener final : public detail::TriggerThread {
       if (first && not_before_ns != 0) {
         const double k = std::round(static_cast<double>(t - not_before_ns) / period_ns);
         index = k > 0 ? static_cast<std::uint64_t>(k) : 0;
-        constexpr std::uint64_t kMostListed = 100'000;  // an hour at 30 Hz
-        for (std::uint64_t i = 0; i < std::min(index, kMostListed); ++i) record_missing(i);
-        if (index > kMostListed) {
-          update([&](TriggerStats& st) {
-            st.warning = fmt::format("the first edge came {} pulses after the scheduled start; only "
-                                     "the first {} are listed missing", index, kMostListed);
-          });
-        }
+        record_missing_before(index);
       }
       if (!first) {
         const double periods = static_cast<double>(t - last_ns) / period_ns;

@@ -183,40 +183,38 @@ TEST_F(GpiodTrigger, ListenerCountsRisingEdgesByKernelTimestamp) {
 // "before" the start (it was dropped and every later pulse numbered one low); and a generator
 // that starts 3 periods late (its first pulse is 3: pulses 0-2 are missing, not renumbered).
 void scheduled_listener(fvv::hwtest::FakeGpioChip& chip_, std::int64_t offset_ns, std::uint64_t first_pulse) {
-  {
-    auto trig = create_trigger("gpiod", listener_options());
-    ASSERT_TRUE(trig.ok()) << trig.error().message;
-    std::mutex m;
-    std::vector<std::uint64_t> got;
-    (*trig)->subscribe([&](const Pulse& p) {
-      std::lock_guard l(m);
-      got.push_back(p.index);
-    });
-    const std::int64_t start_mono = monotonic_ns() + 50'000'000;
-    const std::int64_t start_real = start_mono + (realtime_ns() - monotonic_ns());
-    ASSERT_TRUE((*trig)->start(start_real).ok());
-    {
-      std::lock_guard lock(chip_.mutex);
-      ASSERT_FALSE(chip_.event_requests.empty());
-    }
-    for (std::uint64_t k = first_pulse; k < 10; ++k) {
-      gpioevent_data ev{};
-      ev.timestamp = static_cast<std::uint64_t>(start_mono + static_cast<std::int64_t>(k) * 10'000'000 + offset_ns);
-      ev.id = GPIOEVENT_EVENT_RISING_EDGE;
-      ASSERT_EQ(::write(chip_.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
-    }
-    for (int i = 0; i < 100 && (*trig)->stats().pulses < 10 - first_pulse; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    (*trig)->stop();
-    const TriggerStats st = (*trig)->stats();
-    std::vector<std::uint64_t> want, missing;
-    for (std::uint64_t k = 0; k < 10; ++k) (k < first_pulse ? missing : want).push_back(k);
+  auto trig = create_trigger("gpiod", listener_options());
+  ASSERT_TRUE(trig.ok()) << trig.error().message;
+  std::mutex m;
+  std::vector<std::uint64_t> got;
+  (*trig)->subscribe([&](const Pulse& p) {
     std::lock_guard l(m);
-    EXPECT_EQ(got, want) << "clock offset " << offset_ns << " ns, first pulse " << first_pulse;
-    EXPECT_EQ(st.missing, missing);
-    EXPECT_EQ(st.first_index, 0u);
+    got.push_back(p.index);
+  });
+  const std::int64_t start_mono = monotonic_ns() + 50'000'000;
+  const std::int64_t start_real = start_mono + (realtime_ns() - monotonic_ns());
+  ASSERT_TRUE((*trig)->start(start_real).ok());
+  {
+    std::lock_guard lock(chip_.mutex);
+    ASSERT_FALSE(chip_.event_requests.empty());
   }
+  for (std::uint64_t k = first_pulse; k < 10; ++k) {
+    gpioevent_data ev{};
+    ev.timestamp = static_cast<std::uint64_t>(start_mono + static_cast<std::int64_t>(k) * 10'000'000 + offset_ns);
+    ev.id = GPIOEVENT_EVENT_RISING_EDGE;
+    ASSERT_EQ(::write(chip_.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
+  }
+  for (int i = 0; i < 100 && (*trig)->stats().pulses < 10 - first_pulse; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  (*trig)->stop();
+  const TriggerStats st = (*trig)->stats();
+  std::vector<std::uint64_t> want, missing;
+  for (std::uint64_t k = 0; k < 10; ++k) (k < first_pulse ? missing : want).push_back(k);
+  std::lock_guard l(m);
+  EXPECT_EQ(got, want) << "clock offset " << offset_ns << " ns, first pulse " << first_pulse;
+  EXPECT_EQ(st.missing, missing);
+  EXPECT_EQ(st.first_index, 0u);
 }
 
 TEST_F(GpiodTrigger, ScheduledListenerWithALaggingClock) { scheduled_listener(chip_, -2'000'000, 0); }

@@ -35,7 +35,7 @@ class SimTrigger final : public detail::TriggerThread {
     std::uint64_t k = 0;
     const std::int64_t now = realtime_ns();
     if (now > start_ns) k = static_cast<std::uint64_t>(std::ceil((now - start_ns) / period_ns));
-    for (std::uint64_t i = 0; i < k; ++i) record_missing(i);  // the take's, too late for
+    record_missing_before(k);  // the take's, too late for
     while (!stopping()) {
       const std::int64_t due = start_ns + static_cast<std::int64_t>(std::llround(k * period_ns));
       timespec ts{static_cast<time_t>(due / 1'000'000'000), static_cast<long>(due % 1'000'000'000)};

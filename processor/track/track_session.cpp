@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
-#include "core/log.h"
 #include "core/bvh.h"
 #include "core/fv_package.h"
+#include "core/log.h"
 #include "core/poses_io.h"
 #include "core/retarget.h"
 #include "core/session.h"
@@ -61,14 +61,17 @@ Result<SilhouetteSource> SilhouetteSource::open(const Session& session,
   }
   // The frames are the pulses every camera's log holds, in trigger order: a log that lacks a
   // record (a damaged take record the silhouette stage skipped, a cut log) must not shift the
-  // others' masks against it, which reading by position did.
+  // others' masks against it, which reading by position did. Per camera: (trigger, record),
+  // sorted, one record per trigger (the first).
   std::vector<std::vector<std::pair<std::uint64_t, std::size_t>>> by_trigger(s.logs_.size());
   for (std::size_t c = 0; c < s.logs_.size(); ++c) {
     const FrameLogReader& log = *s.logs_[c];
-    for (std::size_t f = 0; f < log.frame_count(); ++f) by_trigger[c].push_back({log.meta(f).trigger_index, f});
-    std::sort(by_trigger[c].begin(), by_trigger[c].end());
+    auto& t = by_trigger[c];
+    for (std::size_t f = 0; f < log.frame_count(); ++f) t.push_back({log.meta(f).trigger_index, f});
+    std::sort(t.begin(), t.end());
+    t.erase(std::unique(t.begin(), t.end(), [](const auto& a, const auto& b) { return a.first == b.first; }),
+            t.end());
   }
-  std::size_t most = 0;
   if (!by_trigger.empty()) {
     for (const auto& [trigger, row] : by_trigger[0]) {
       std::vector<std::size_t> rows = {row};
@@ -79,26 +82,21 @@ Result<SilhouetteSource> SilhouetteSource::open(const Session& session,
         rows.push_back(it->second);
       }
       if (rows.size() != by_trigger.size()) continue;
-      if (!s.triggers_.empty() && s.triggers_.back() == trigger) continue;  // a repeated index
       s.triggers_.push_back(trigger);
       s.rows_.push_back(std::move(rows));
     }
-    for (const auto& t : by_trigger) most = std::max(most, t.size());
   }
   s.frames_ = s.triggers_.size();
-  if (s.frames_ < most) {
-    std::set<std::uint64_t> any;
-    for (const auto& t : by_trigger) {
-      for (const auto& e : t) any.insert(e.first);
-    }
+  std::set<std::uint64_t> any;
+  for (const auto& t : by_trigger) {
+    for (const auto& e : t) any.insert(e.first);
+  }
+  if (s.frames_ < any.size()) {
     std::string lacking;
     for (std::size_t c = 0; c < by_trigger.size(); ++c) {
-      std::size_t have = 0;
-      for (std::size_t k = 0; k < by_trigger[c].size(); ++k) {
-        have += k == 0 || by_trigger[c][k].first != by_trigger[c][k - 1].first;
-      }
-      if (have < any.size()) {
-        lacking += fmt::format("{}{} lacks {}", lacking.empty() ? "" : ", ", cameras[c].id(), any.size() - have);
+      if (by_trigger[c].size() < any.size()) {
+        lacking += fmt::format("{}{} lacks {}", lacking.empty() ? "" : ", ", cameras[c].id(),
+                               any.size() - by_trigger[c].size());
       }
     }
     spdlog::warn("{}: the cameras' logs hold different pulses ({}): the {} pulses every camera has "
@@ -126,7 +124,6 @@ std::optional<std::size_t> SilhouetteSource::frame_of_trigger(std::uint64_t trig
   if (it == triggers_.end() || *it != trigger) return std::nullopt;
   return static_cast<std::size_t>(it - triggers_.begin());
 }
-
 
 namespace {
 

@@ -15,9 +15,9 @@
 // sessions); with neither, kInvalidArgument says to pass --init-frame.
 #pragma once
 
-#include <optional>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
