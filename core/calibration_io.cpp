@@ -431,4 +431,16 @@ Status export_opencv_yaml(const CameraRig& rig, const std::filesystem::path& pat
   return write_file_atomically(path, text);
 }
 
+Status check_log_size(const FrameLogReader& log, const Camera& camera) {
+  const FrameLogHeader& h = log.header();
+  if (static_cast<int>(h.width) != camera.width() || static_cast<int>(h.height) != camera.height()) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "camera '{}': calibration.json gives {}x{} pixels but {} holds {}x{} frames "
+                      "(a calibration of another rig or resolution: run `fvv calibrate rig`)",
+                      camera.id(), camera.width(), camera.height(), log.path().string(), h.width,
+                      h.height);
+  }
+  return {};
+}
+
 }  // namespace fvv

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "core/camera.h"
+#include "core/frame_log.h"
 #include "core/result.h"
 
 namespace fvv {
@@ -69,5 +70,9 @@ Status write_calibration(const CameraRig& rig, const std::filesystem::path& path
 // Errors: kInvalidArgument for a rig that fails check(), kInternal if OpenCV throws, file errors
 // as write_file_atomically.
 Status export_opencv_yaml(const CameraRig& rig, const std::filesystem::path& path);
+
+// kInvalidArgument when `log`'s frames are not `camera`'s calibrated size (a calibration.json of
+// another rig or resolution): the message names the camera, both sizes, the log and what to run.
+Status check_log_size(const FrameLogReader& log, const Camera& camera);
 
 }  // namespace fvv

@@ -103,7 +103,7 @@ int run_eval_render(const EvalRenderArgs& a) {
     masks = std::move(*m);
   }
   for (const FrameLogReader* log : {take->get(), masks.get()}) {
-    if (auto st = texture::check_log_size(*log, view); !st.ok()) return report_error(st.error());
+    if (auto st = check_log_size(*log, view); !st.ok()) return report_error(st.error());
   }
   auto sub_poses = read_poses_jsonl(work / "poses.jsonl");
   if (!sub_poses.ok()) return report_error(sub_poses.error());

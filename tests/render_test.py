@@ -9,7 +9,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser, check, finish, write_true_shape  # noqa: E402
+from testlib import arg_parser, check, double_calibrated_size, finish, write_true_shape  # noqa: E402
 
 
 def run(*args, timeout=300):
@@ -218,12 +218,7 @@ def test_bad_input(fvv, session, tmp):
     # rendering silently wrong texture lookups instead of naming the camera and both sizes.
     other = os.path.join(tmp, "other_size")
     shutil.copytree(session, other, ignore=shutil.ignore_patterns("eval", "texture"))
-    with open(os.path.join(other, "calibration.json")) as f:
-        calib = json.load(f)
-    cam = next(c for c in calib["cameras"] if c["id"] == "cam2")
-    cam["width"], cam["height"] = 2 * cam["width"], 2 * cam["height"]
-    with open(os.path.join(other, "calibration.json"), "w") as f:
-        json.dump(calib, f)
+    double_calibrated_size(other, "cam2")
     r = run(fvv, "texture", other, "--poses", os.path.join(other, "truth", "poses.jsonl"))
     check(r.returncode != 0 and "cam2" in r.stderr and "640x480" in r.stderr and "320x240" in r.stderr,
           f"a calibration of another size names the camera and sizes: {r.stderr.strip()[-300:]}")

@@ -33,6 +33,18 @@ def write_true_shape(session):
         json.dump({"bone_scale": actor["bone_scale"], "bezier": actor["bezier"]}, f)
 
 
+def double_calibrated_size(session, camera):
+    """Doubles `camera`'s width and height in SESSION/calibration.json (a calibration of another
+    resolution than the session's logs), for the tests that the stages name the mismatch."""
+    path = os.path.join(session, "calibration.json")
+    with open(path) as f:
+        calib = json.load(f)
+    cam = next(c for c in calib["cameras"] if c["id"] == camera)
+    cam["width"], cam["height"] = 2 * cam["width"], 2 * cam["height"]
+    with open(path, "w") as f:
+        json.dump(calib, f)
+
+
 def arg_parser(doc=None, captured_required=False, data_required=False):
     """The command line every script test takes (tests/CMakeLists.txt passes all three):
     --fvv BINARY, --captured BINARY (the capture daemon), --data DIR (../shared/data). A test

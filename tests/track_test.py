@@ -34,7 +34,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser  # noqa: E402
+from testlib import arg_parser, double_calibrated_size  # noqa: E402
 
 EVAL_JOINTS = ["pelvis", "neck", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder",
                "r_elbow", "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle"]
@@ -100,6 +100,16 @@ def main():
         r = run([a.fvv, "track", session, "--bridge", "4"])
         check(r.returncode != 0 and "--bridge" in r.stderr,
               "--bridge 4 must be refused naming the option: " + r.stderr)
+
+        # Catches: a calibration.json of another resolution than the masks fitted anyway (the
+        # projections land on the wrong pixels) or refused without naming the camera and sizes.
+        other = os.path.join(tmp, "other_size")
+        shutil.copytree(session, other)
+        double_calibrated_size(other, "cam5")
+        r = run([a.fvv, "track", other, "--passes", "1"])
+        check(r.returncode != 0 and "cam5" in r.stderr and "640x480" in r.stderr and "320x240" in r.stderr,
+              "a calibration of another size names the camera and both sizes: " + r.stderr.strip()[-300:])
+        shutil.rmtree(other)
 
         r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--json"])
         check(r.returncode == 0, "fvv track --passes 1 failed: " + r.stderr)

@@ -35,18 +35,6 @@ Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, co
   return r;
 }
 
-Status check_log_size(const FrameLogReader& log, const Camera& camera) {
-  const FrameLogHeader& h = log.header();
-  if (static_cast<int>(h.width) != camera.width() || static_cast<int>(h.height) != camera.height()) {
-    return make_error(ErrorCode::kInvalidArgument,
-                      "camera '{}': calibration.json gives {}x{} pixels but {} holds {}x{} frames "
-                      "(a calibration of another rig or resolution: run `fvv calibrate rig`)",
-                      camera.id(), camera.width(), camera.height(), log.path().string(), h.width,
-                      h.height);
-  }
-  return {};
-}
-
 std::vector<std::vector<std::uint32_t>> vertex_adjacency(const body::Mesh& mesh) {
   std::vector<std::vector<std::uint32_t>> adj(mesh.vertices.size());
   for (const auto& t : mesh.triangles) {

@@ -111,8 +111,4 @@ Result<Summary> texture_session(const Session& session, const Options& options);
 Result<std::unique_ptr<FrameLogReader>> open_mask_log(const Session& session, const std::string& id,
                                                       const std::string& masks);
 
-// kInvalidArgument when `log`'s frames are not `camera`'s calibrated size (calibration.json of
-// another rig or resolution): the message names the camera, both sizes and what to run.
-Status check_log_size(const FrameLogReader& log, const Camera& camera);
-
 }  // namespace fvv::texture

@@ -10,6 +10,7 @@
 
 #include "core/atomic_file.h"
 #include "core/bvh.h"
+#include "core/calibration_io.h"
 #include "core/fv_package.h"
 #include "core/log.h"
 #include "core/poses_io.h"
@@ -52,11 +53,11 @@ Result<SilhouetteSource> SilhouetteSource::open(const Session& session,
                         c.id(), path.string(), session.folder().string());
     }
     FVV_ASSIGN_OR_RETURN(auto log, FrameLogReader::open(path));
-    const FrameLogHeader& h = log->header();
-    if (h.format != FrameFormat::kMask1 || h.width != c.width() || h.height != c.height()) {
-      return make_error(ErrorCode::kCorrupt, "{}: expected a {}x{} mask1 log for camera {}",
-                        path.string(), c.width(), c.height(), c.id());
+    if (log->header().format != FrameFormat::kMask1) {
+      return make_error(ErrorCode::kCorrupt, "{}: expected a mask1 log for camera {}",
+                        path.string(), c.id());
     }
+    FVV_TRY(check_log_size(*log, c));
     s.logs_.push_back(std::move(log));
   }
   // The frames are the pulses every camera's log holds, in trigger order: a log that lacks a
