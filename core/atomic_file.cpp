@@ -47,7 +47,13 @@ class TempFile {
 
 }  // namespace
 
-Status write_file_atomically(const std::filesystem::path& path, std::string_view contents) {
+StagedPath::~StagedPath() {
+  std::error_code ec;
+  if (!keep_) std::filesystem::remove_all(path_, ec);
+}
+
+Status write_file_atomically(const std::filesystem::path& path, std::string_view contents,
+                             bool durable) {
   if (path.filename().empty()) {
     return make_error(ErrorCode::kInvalidArgument, "'{}' names a folder, not a file",
                       path.string());
@@ -76,10 +82,11 @@ Status write_file_atomically(const std::filesystem::path& path, std::string_view
     p += n;
     left -= static_cast<std::size_t>(n);
   }
-  if (::fsync(fd) != 0) return errno_error(errno, "fsync", path);
+  if (durable && ::fsync(fd) != 0) return errno_error(errno, "fsync", path);
   if (const int err = temp.close(); err != 0) return errno_error(err, "close", path);
   if (::rename(name.data(), path.c_str()) != 0) return errno_error(errno, "rename", path);
   temp.keep();
+  if (!durable) return {};
   // Make the rename itself durable.
   const int dir = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir >= 0) {

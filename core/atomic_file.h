@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <string>
 #include <string_view>
+#include <utility>
 
 #include "core/result.h"
 
@@ -16,14 +17,32 @@ namespace fvv {
 // temporary file in the same folder ("<name>.tmp.XXXXXX", created 0644 minus umask), which is
 // fsync'ed and renamed over `path`; then the folder is fsync'ed. The temporary file is removed on
 // failure. Errors: kNotFound when the folder does not exist, kNoSpace when the disk is full, kIo
-// otherwise; messages name the path and carry the errno text.
-Status write_file_atomically(const std::filesystem::path& path, std::string_view contents);
+// otherwise; messages name the path and carry the errno text. With `durable` false the two
+// fsyncs are left out (a picture among hundreds: still never torn, but a power cut may lose it).
+Status write_file_atomically(const std::filesystem::path& path, std::string_view contents,
+                             bool durable = true);
 
 // Puts the folder `staged` (complete, written beside `target`: same parent) in place of the
 // folder `target`, so that a failed run that wrote `staged` never touches `target`: `target`
 // (when present) is renamed aside to ".<name>.old", `staged` renamed to `target`, the old one
 // removed; if the second rename fails the old folder is renamed back. kIo naming the paths.
 Status replace_folder(const std::filesystem::path& staged, const std::filesystem::path& target);
+
+// A file or folder being written under a temporary name: removed (recursively) when this goes
+// out of scope unless keep() was called once it is complete and in place, so that a command
+// that fails half way leaves nothing behind.
+class StagedPath {
+ public:
+  explicit StagedPath(std::filesystem::path path) : path_(std::move(path)) {}
+  StagedPath(const StagedPath&) = delete;
+  StagedPath& operator=(const StagedPath&) = delete;
+  ~StagedPath();
+  void keep() { keep_ = true; }
+
+ private:
+  std::filesystem::path path_;
+  bool keep_ = false;
+};
 
 // Reads a whole file. kNotFound when it does not exist, kIo when it cannot be read, kOutOfRange
 // when it is larger than `max_bytes` (so that a wrong path to a huge file fails fast).

@@ -65,19 +65,6 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-// A token or line from the file, made safe to put inside a one-line error message: at most 40
-// characters, non-printable bytes shown as '?'.
-std::string quote(std::string_view s) {
-  std::string out = "'";
-  size_t n = std::min<size_t>(s.size(), 40);
-  for (size_t i = 0; i < n; ++i) {
-    unsigned char c = static_cast<unsigned char>(s[i]);
-    out += (c >= 0x20 && c < 0x7f) ? static_cast<char>(c) : '?';
-  }
-  if (s.size() > n) out += "...";
-  return out + "'";
-}
-
 // Parses a whole token as a finite double ("+1.5", ".25", "-3e2"; not "nan", "inf", "1,5").
 std::optional<double> parse_double(std::string_view t) {
   if (!t.empty() && t[0] == '+') {

@@ -1,7 +1,12 @@
 #include "core/image.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cstring>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "core/atomic_file.h"
 
 namespace fvv {
 namespace {
@@ -188,6 +193,29 @@ Result<Image> demosaic(const Image& bayer) {
                       to_string(bayer.format));
   }
   return convert(bayer, PixelFormat::kRgb8);
+}
+
+Status write_picture(const std::filesystem::path& path, const cv::Mat& bgr) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext != ".png" && ext != ".jpg" && ext != ".jpeg") {
+    return make_error(ErrorCode::kInvalidArgument, "{}: a picture is named .png or .jpg",
+                      path.string());
+  }
+  std::vector<std::uint8_t> bytes;
+  try {
+    if (!cv::imencode(ext, bgr, bytes)) {
+      return make_error(ErrorCode::kInternal, "{}: OpenCV could not encode the picture",
+                        path.string());
+    }
+  } catch (const cv::Exception& e) {
+    return make_error(ErrorCode::kInternal, "{}: OpenCV could not encode the picture: {}",
+                      path.string(), e.what());
+  }
+  return write_file_atomically(
+      path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()),
+      /*durable=*/false);
 }
 
 }  // namespace fvv

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <opencv2/core/mat.hpp>
 #include <span>
 #include <string_view>
@@ -61,6 +62,12 @@ cv::Mat as_mat(const Image& image);
 // type, an empty or non-2-D Mat, or a size outside Image's limits.
 Result<Image> image_from_mat(const cv::Mat& mat, PixelFormat format,
                              ChannelOrder order = ChannelOrder::kRgb);
+
+// Writes a picture for a person to look at (8-bit, 1 or 3 channels in B, G, R order, as OpenCV
+// takes them) as PNG or JPEG by the extension (either case), atomically (write_file_atomically,
+// not fsync'ed). kInvalidArgument naming the extensions for any other name, kIo / kNotFound /
+// kNoSpace with the errno text when it cannot be written (cv::imwrite says neither).
+Status write_picture(const std::filesystem::path& path, const cv::Mat& bgr);
 
 // Converts between formats, always into a new tight image:
 //   Bayer -> rgb8:  bilinear demosaicing (cv::cvtColor, COLOR_Bayer*2RGB); needs at least 2x2.

@@ -5,12 +5,15 @@
 #include <cstring>
 #include <fstream>
 #include <numeric>
+#include <sstream>
+#include <cctype>
 
 #include <opencv2/imgproc.hpp>
 
 // TinyGLTF is built as a library by Debian (libtinygltf.so); no implementation macros here.
 #include <tiny_gltf.h>
 
+#include "core/atomic_file.h"
 #include "core/srgb.h"
 
 namespace fvv::body {
@@ -119,10 +122,22 @@ Status write_obj(const Mesh& mesh, const std::filesystem::path& path) {
   return {};
 }
 
+Result<bool> gltf_is_binary(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext == ".glb") return true;
+  if (ext == ".gltf") return false;
+  return make_error(ErrorCode::kInvalidArgument,
+                    "{}: a glTF file is named .glb (binary) or .gltf (JSON with the buffer inside)",
+                    path.string());
+}
+
 Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fps,
                   const std::filesystem::path& path,
                   std::span<const std::array<float, 3>> vertex_colors) {
   if (poses.empty()) return make_error(ErrorCode::kInvalidArgument, "no poses to write");
+  FVV_ASSIGN_OR_RETURN(const bool binary, gltf_is_binary(path));
   if (!vertex_colors.empty() &&
       vertex_colors.size() != static_cast<std::size_t>(model.num_vertices())) {
     return make_error(ErrorCode::kInvalidArgument,
@@ -265,13 +280,16 @@ Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fp
     m.animations.push_back(anim);
   }
 
-  const bool binary = path.extension() == ".glb";
+  // Serialized into memory and written through write_file_atomically: tinygltf's own file
+  // writer reports success for a .glb it could not open or write (its stream writes are not
+  // checked), and a failed write must not leave half a file where a good one was.
   tinygltf::TinyGLTF writer;
-  if (!writer.WriteGltfSceneToFile(&m, path.string(), /*embedImages=*/true,
-                                   /*embedBuffers=*/true, /*prettyPrint=*/!binary, binary)) {
-    return io_error(path, "write glTF");
+  std::ostringstream bytes;
+  if (!writer.WriteGltfSceneToStream(&m, bytes, /*prettyPrint=*/!binary, binary)) {
+    return make_error(ErrorCode::kInternal, "{}: tinygltf could not serialize the model",
+                      path.string());
   }
-  return {};
+  return write_file_atomically(path, bytes.view());
 }
 
 cv::Mat render_preview(const BodyModel& model, const Pose& pose, int width, int height,

@@ -20,7 +20,8 @@ Status write_obj(const Mesh& mesh, const std::filesystem::path& path);
 // Writes the model as glTF 2.0: one node per segment in the skeleton's hierarchy, each carrying
 // its rigid segment mesh, under a root node that turns fvv's +Z-up world into glTF's +Y up.
 // With more than one pose the poses become an animation at `fps` (node rotations, pelvis
-// translation). Binary (.glb) when the path ends in .glb, else .gltf with an embedded buffer.
+// translation). Binary when the path ends in .glb, JSON with an embedded buffer for .gltf (either
+// case; gltf_is_binary); written atomically (write_file_atomically).
 // With `vertex_colors` (linear RGB per model vertex, segment meshes one after the other, e.g.
 // baked from a free-viewpoint package) each mesh carries them as COLOR_0 under a white material;
 // otherwise every segment has its display colour. kInvalidArgument when the count differs from
@@ -28,6 +29,10 @@ Status write_obj(const Mesh& mesh, const std::filesystem::path& path);
 Status write_gltf(const BodyModel& model, std::span<const Pose> poses, double fps,
                   const std::filesystem::path& path,
                   std::span<const std::array<float, 3>> vertex_colors = {});
+
+// true for a .glb path, false for .gltf (the extension in any case); kInvalidArgument naming
+// both for any other name, so that a command can refuse it before its work.
+Result<bool> gltf_is_binary(const std::filesystem::path& path);
 
 // A display colour per segment (linear RGB in [0, 1]): skin, shirt, trousers, shoes.
 std::array<float, 3> segment_color(int segment);

@@ -1,5 +1,7 @@
 #include "core/result.h"
 
+#include <algorithm>
+
 namespace fvv {
 
 const char* to_string(ErrorCode code) {
@@ -17,6 +19,17 @@ const char* to_string(ErrorCode code) {
     case ErrorCode::kInternal: return "internal error";
   }
   return "unknown";
+}
+
+std::string quote(std::string_view text, std::size_t max_chars) {
+  std::string out = "'";
+  const std::size_t n = std::min(text.size(), max_chars);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    out += (c >= 0x20 && c < 0x7f) ? static_cast<char>(c) : '?';
+  }
+  if (text.size() > n) out += "...";
+  return out + "'";
 }
 
 }  // namespace fvv

@@ -5,7 +5,9 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <cstddef>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <variant>
 
@@ -45,6 +47,11 @@ template <typename... Args>
 Error make_error(ErrorCode code, fmt::format_string<Args...> format, Args&&... args) {
   return Error{code, fmt::format(format, std::forward<Args>(args)...)};
 }
+
+// Text from a file or a command line made safe to put inside a one-line error message: in single
+// quotes, at most `max_chars` characters ("..." after), non-printable bytes (a byte-order mark,
+// a carriage return, binary) shown as '?'.
+std::string quote(std::string_view text, std::size_t max_chars = 40);
 
 // Wraps an Error so that `return unexpected(err)` reads as in std::expected.
 struct Unexpected {

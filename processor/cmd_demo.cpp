@@ -233,7 +233,7 @@ Status novel_view_sheet(const fs::path& take, const fs::path& png) {
   cv::hconcat(top, t);
   cv::hconcat(bottom, b);
   cv::vconcat(t, b, sheet);
-  if (!cv::imwrite(png.string(), sheet)) return make_error(ErrorCode::kIo, "{}: cannot write", png.string());
+  FVV_TRY(write_picture(png, sheet));
   return {};
 }
 

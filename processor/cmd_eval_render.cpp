@@ -211,7 +211,7 @@ int run_eval_render(const EvalRenderArgs& a) {
     cv::Mat pic;
     cv::vconcat(rows, pic);
     const std::string out = a.picture.empty() ? (work / "side_by_side.png").string() : a.picture;
-    if (!cv::imwrite(out, pic)) return report_error(make_error(ErrorCode::kIo, "{}: cannot write", out));
+    if (auto st = write_picture(out, pic); !st.ok()) return report_error(st.error());
     doc["picture"] = out;
     std::fprintf(stderr, "  side by side: %s\n", out.c_str());
   }

@@ -56,14 +56,7 @@ Status write_png(const fs::path& path, const FrameLogReader& log, std::size_t i)
       out = as_mat(image).clone();
     }
   }
-  bool ok = false;
-  try {
-    ok = cv::imwrite(path.string(), out);
-  } catch (const cv::Exception& e) {
-    return make_error(ErrorCode::kIo, "{}: cannot write the PNG: {}", path.string(), e.what());
-  }
-  if (!ok) return make_error(ErrorCode::kIo, "{}: cannot write the PNG", path.string());
-  return {};
+  return write_picture(path, out);
 }
 
 // ppm: the stored bytes as binary Netpbm, nothing converted: rgb8 as P6 (.ppm); mono8 and the

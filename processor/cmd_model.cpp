@@ -90,6 +90,9 @@ int run_export(const ModelOptions& o) {
     return report_error(make_error(ErrorCode::kInvalidArgument,
                                    "nothing to export: give --obj, --gltf and/or --preview"));
   }
+  if (!o.gltf.empty()) {  // before the work: a misnamed output is refused now, not after it
+    if (auto b = body::gltf_is_binary(o.gltf); !b.ok()) return report_error(b.error().with_context("--gltf"));
+  }
   BodyModel model = BodyModel::generic({o.resolution});
   std::optional<FvPackage> package;
   std::vector<std::array<float, 3>> colors;
@@ -153,17 +156,7 @@ int run_export(const ModelOptions& o) {
   }
   if (!o.preview.empty()) {
     const cv::Mat img = body::render_preview(model, *pose, 800, 600, colors);
-    bool ok = false;
-    try {
-      ok = cv::imwrite(o.preview, img);
-    } catch (const cv::Exception& e) {
-      return report_error(make_error(ErrorCode::kIo, "{}: {}", o.preview, e.what()));
-    }
-    if (!ok) {
-      return report_error(make_error(ErrorCode::kIo,
-                                     "{}: cannot write the picture (is the extension .png or .jpg?)",
-                                     o.preview));
-    }
+    if (auto st = write_picture(o.preview, img); !st.ok()) return report_error(st.error());
     std::fprintf(stderr, "wrote %s\n", o.preview.c_str());
   }
   return 0;

@@ -38,6 +38,9 @@ int run_retarget(const RetargetArgs& a) {
   }
   auto bvh_up = motion::parse_up_axis(a.bvh_up);
   if (!bvh_up.ok()) return report_error(bvh_up.error().with_context("--bvh-up"));
+  if (!a.gltf.empty()) {
+    if (auto b = body::gltf_is_binary(a.gltf); !b.ok()) return report_error(b.error().with_context("--gltf"));
+  }
   auto motion = motion::read_bvh(a.file, read_options);
   if (!motion.ok()) return report_error(motion.error());
 

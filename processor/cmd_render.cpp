@@ -2,6 +2,8 @@
 // free-viewpoint package (viewer/fv_renderer.h) rendered headless, written as an H.264 MP4
 // through ffmpeg or as numbered PNGs.
 #include <algorithm>
+#include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
@@ -13,6 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/atomic_file.h"
 #include "core/image.h"
 #include "core/session.h"
 #include "processor/cli_util.h"
@@ -133,18 +136,58 @@ int run_render(const RenderArgs& a) {
     if (!k.ok()) return report_error(k.error());
     keys = *k;
   }
-  const auto samples = viewer::sample_path(keys, fps, frames);
-  const bool mp4 = ext == ".mp4";
-  std::unique_ptr<VideoPipe> video;
-  if (mp4) {
-    auto v = VideoPipe::open(a.out, size->first, size->second, fps);
-    if (!v.ok()) return report_error(v.error());
-    video = std::move(*v);
-  } else {
-    std::error_code ec;
-    fs::create_directories(a.out, ec);
-    if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", a.out, ec.message()));
+  if (const double last = std::max_element(keys.begin(), keys.end(), [](const auto& x, const auto& y) {
+        return x.frame < y.frame;
+      })->frame; std::lround(last) > frames - 1) {
+    std::fprintf(stderr, "fvv render: warning: --path %s shows take frames up to %ld but the take "
+                 "has %d (0..%d): the later ones show its last frame\n", a.path.c_str(),
+                 std::lround(last), frames, frames - 1);
   }
+  const auto samples = viewer::sample_path(keys, fps, frames);
+  // Every view is checked before anything is written (the path file's own check covers the
+  // built-in paths too), and the first frame is rendered before the output is opened: a render
+  // that fails must not have replaced a good video or folder of frames.
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const auto& s = samples[i];
+    if (auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target); !view.ok()) {
+      return report_error(view.error().with_context(
+          fmt::format("--path {}: output frame {} ({:.3f} s)", a.path, i, static_cast<double>(i) / fps)));
+    }
+  }
+  const bool mp4 = ext == ".mp4";
+  const fs::path out = fs::absolute(a.out).lexically_normal();
+  if (out.filename().empty()) {
+    return report_error(make_error(ErrorCode::kInvalidArgument, "--out {}: name a video or a folder", a.out));
+  }
+  // Written beside the output under a hidden name and renamed into place when complete.
+  const fs::path staged = out.parent_path() / ("." + out.filename().string() + ".partial" + (mp4 ? ".mp4" : ""));
+  std::error_code ec;
+  if (mp4) {
+    if (fs::is_directory(out, ec)) {
+      return report_error(make_error(ErrorCode::kInvalidArgument, "--out {} is a folder, not a video", a.out));
+    }
+  } else if (fs::exists(out, ec)) {
+    if (!fs::is_directory(out, ec)) {
+      return report_error(make_error(ErrorCode::kInvalidArgument,
+                                     "--out {} is a file: name a folder for the PNG frames, or OUT.mp4",
+                                     a.out));
+    }
+    // Replaced as a whole (no frame of an earlier, longer render is left among the new ones),
+    // so only a folder of frames fvv render wrote.
+    for (const auto& e : fs::directory_iterator(out, ec)) {
+      const std::string name = e.path().filename().string();
+      const bool frame = name.size() == 10 && name.ends_with(".png") &&
+                         std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); });
+      if (!frame) {
+        return report_error(make_error(ErrorCode::kInvalidArgument,
+                                       "--out {} holds {}, which is not a rendered frame: fvv render "
+                                       "replaces a folder of frames as a whole; name a new or empty folder",
+                                       a.out, name));
+      }
+    }
+  }
+  fs::remove_all(staged, ec);  // a failed run's
+  StagedPath staging(staged);
   viewer::RenderSettings settings;
   settings.floor = !a.no_floor;
   settings.samples = a.samples;
@@ -163,6 +206,7 @@ int run_render(const RenderArgs& a) {
   };
   Image image;  // reused: the loop allocates nothing per frame
   cv::Mat bgr;
+  std::unique_ptr<VideoPipe> video;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const auto& s = samples[i];
     auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target);
@@ -174,20 +218,36 @@ int run_render(const RenderArgs& a) {
     render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
     render_cpu_s += cpu_now() - c0;
     if (!rendered.ok()) return report_error(rendered.error());
+    if (i == 0) {  // the first frame rendered: open the output
+      if (mp4) {
+        auto v = VideoPipe::open(staged, size->first, size->second, fps);
+        if (!v.ok()) return report_error(v.error());
+        video = std::move(*v);
+      } else {
+        fs::create_directories(staged, ec);
+        if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", staged.string(), ec.message()));
+      }
+    }
     if (video) {
       if (auto st = video->write(image); !st.ok()) return report_error(st.error());
     } else {
       cv::cvtColor(as_mat(image), bgr, cv::COLOR_RGB2BGR);
-      const fs::path p = fs::path(a.out) / fmt::format("{:06d}.png", i);
-      if (!cv::imwrite(p.string(), bgr)) {
-        return report_error(make_error(ErrorCode::kIo, "{}: cannot write", p.string()));
-      }
+      const fs::path p = staged / fmt::format("{:06d}.png", i);
+      if (auto st = write_picture(p, bgr); !st.ok()) return report_error(st.error());
     }
     bar.update(i + 1, samples.size());
   }
   if (video) {
     if (auto st = video->close(); !st.ok()) return report_error(st.error());
+    fs::rename(staged, out, ec);
+    if (ec) {
+      return report_error(make_error(ErrorCode::kIo, "cannot rename {} to {}: {}", staged.string(),
+                                     out.string(), ec.message()));
+    }
+  } else if (auto st = replace_folder(staged, out); !st.ok()) {
+    return report_error(st.error());
   }
+  staging.keep();
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::fprintf(stderr, "  wrote %s: %zu frames in %.1f s (rendering %.1f frames/s)\n", a.out.c_str(),
                samples.size(), total, samples.size() / std::max(render_s, 1e-9));

@@ -56,9 +56,7 @@ int run_silhouettes(SilhouetteArgs a) {
   if (!a.no_contact_sheet) {
     auto sheet = silhouettes::contact_sheet(*session);
     if (!sheet.ok()) return report_error(sheet.error());
-    if (!cv::imwrite(sheet_path.string(), *sheet)) {
-      return report_error(make_error(ErrorCode::kIo, "{}: cannot write", sheet_path.string()));
-    }
+    if (auto st = write_picture(sheet_path, *sheet); !st.ok()) return report_error(st.error());
   }
 
   nlohmann::ordered_json doc;

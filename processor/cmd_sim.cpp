@@ -97,9 +97,7 @@ int run_sim_render(const SimArgs& a) {
     if (!session.ok()) return report_error(session.error());
     auto sheet = sim::contact_sheet(*session, LogKind::kTake, plan->init_frame);
     if (!sheet.ok()) return report_error(sheet.error());
-    if (!cv::imwrite(a.contact_sheet, *sheet)) {
-      return report_error(make_error(ErrorCode::kIo, "{}: cannot write the picture", a.contact_sheet));
-    }
+    if (auto st = write_picture(a.contact_sheet, *sheet); !st.ok()) return report_error(st.error());
     std::fprintf(stderr, "  contact sheet of frame %d: %s\n", plan->init_frame, a.contact_sheet.c_str());
   }
   if (a.json) {

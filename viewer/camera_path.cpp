@@ -1,5 +1,6 @@
 #include "viewer/camera_path.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -7,17 +8,28 @@
 namespace fvv::viewer {
 
 Result<std::vector<Keyframe>> read_path_file(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "{} is a folder: --path takes orbit, freeze or a camera path file",
+                      path.string());
+  }
   std::ifstream in(path);
   if (!in) return make_error(ErrorCode::kNotFound, "{}: cannot open the camera path file", path.string());
   std::vector<Keyframe> keys;
+  std::vector<int> key_lines;
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
+    // A file saved by a Windows editor: a byte-order mark before the first line, CR LF endings.
+    if (n == 1 && line.starts_with("\xEF\xBB\xBF")) line.erase(0, 3);
+    if (!line.empty() && line.back() == '\r') line.pop_back();
     if (auto h = line.find('#'); h != std::string::npos) line.resize(h);
     std::istringstream ss(line);
     std::vector<double> v;
     for (double x; ss >> x;) v.push_back(x);
     if (!ss.eof()) {
-      return make_error(ErrorCode::kParse, "{}:{}: not a number in '{}'", path.string(), n, line);
+      return make_error(ErrorCode::kParse, "{}:{}: not a number in {}", path.string(), n,
+                        quote(line, 80));
     }
     if (v.empty()) continue;
     if (v.size() != 8 && v.size() != 9) {
@@ -38,6 +50,10 @@ Result<std::vector<Keyframe>> read_path_file(const std::filesystem::path& path) 
     if (!(k.fov_deg > 1 && k.fov_deg < 170)) {
       return make_error(ErrorCode::kParse, "{}:{}: fov_deg must be in (1, 170)", path.string(), n);
     }
+    if (k.eye.cwiseAbs().maxCoeff() > kMaxPathMetres || k.target.cwiseAbs().maxCoeff() > kMaxPathMetres) {
+      return make_error(ErrorCode::kParse, "{}:{}: eye and target lie within {} m of the origin "
+                        "(world metres)", path.string(), n, kMaxPathMetres);
+    }
     if ((k.eye - k.target).norm() < 1e-6) {
       return make_error(ErrorCode::kParse, "{}:{}: eye and target coincide", path.string(), n);
     }
@@ -45,7 +61,21 @@ Result<std::vector<Keyframe>> read_path_file(const std::filesystem::path& path) 
       return make_error(ErrorCode::kParse, "{}:{}: times must increase ({} after {})", path.string(),
                         n, k.time_s, keys.back().time_s);
     }
+    if (!keys.empty()) {
+      // Each keyframe has a view, but the eye, moving linearly, may pass through the moving
+      // target between two of them: the closest approach of d(s) = d0 + s (d1 - d0), s in [0, 1].
+      const Eigen::Vector3d d0 = keys.back().eye - keys.back().target, d1 = k.eye - k.target;
+      const Eigen::Vector3d dd = d1 - d0;
+      const double s = dd.squaredNorm() > 0 ? std::clamp(-d0.dot(dd) / dd.squaredNorm(), 0.0, 1.0) : 0.0;
+      if ((d0 + s * dd).norm() < 1e-3) {
+        return make_error(ErrorCode::kParse, "{}:{}-{}: between these keyframes the eye passes "
+                          "through the target (at {:.3f} s): move one of them aside",
+                          path.string(), key_lines.back(), n,
+                          keys.back().time_s + s * (k.time_s - keys.back().time_s));
+      }
+    }
     keys.push_back(k);
+    key_lines.push_back(n);
   }
   if (keys.size() < 2) {
     return make_error(ErrorCode::kParse, "{}: a path needs at least two keyframes (got {})",

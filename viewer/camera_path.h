@@ -36,9 +36,14 @@ struct Keyframe {
 // The longest path a file may give (times within +-1 hour): a fly-through, not a day of video.
 inline constexpr double kMaxPathSeconds = 3600;
 
-// Parses a path file (see the top). kParse naming the line for a malformed line, fewer than
-// two keyframes, times that do not increase or beyond kMaxPathSeconds, a frame beyond 10^7;
-// kNotFound for a missing file.
+// How far from the world origin an eye or target may be, in metres.
+inline constexpr double kMaxPathMetres = 1e5;
+
+// Parses a path file (see the top; a byte-order mark and CR LF line ends are accepted). kParse
+// naming the line for a malformed line, fewer than two keyframes, times that do not increase or
+// beyond kMaxPathSeconds, a frame beyond 10^7, a position beyond kMaxPathMetres, an eye on its
+// target at a keyframe or (naming both lines) between two; kNotFound for a missing file,
+// kInvalidArgument for a folder.
 Result<std::vector<Keyframe>> read_path_file(const std::filesystem::path& path);
 
 // Samples keyframes at `fps`, frames clamped to [0, frames - 1].

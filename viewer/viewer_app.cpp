@@ -366,9 +366,7 @@ Status run_viewer(const ViewerOptions& o) {
       if (screenshot_path.empty()) screenshot_path = fmt::format("fvv-view-{:03d}.png", shots++);
       cv::Mat bgr;
       cv::cvtColor(as_mat(image), bgr, cv::COLOR_RGB2BGR);
-      if (!cv::imwrite(screenshot_path, bgr)) {
-        return make_error(ErrorCode::kIo, "{}: cannot write the screenshot", screenshot_path);
-      }
+      FVV_TRY(write_picture(screenshot_path, bgr));
       if (script.empty()) std::fprintf(stderr, "  screenshot %s\n", screenshot_path.c_str());
       a.s.screenshot = false;
     }

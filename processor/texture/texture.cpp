@@ -302,15 +302,7 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   fs::remove_all(out, ec);  // a failed run's
   fs::create_directories(out, ec);
   if (ec) return make_error(ErrorCode::kIo, "{}: cannot create: {}", out.string(), ec.message());
-  // Removes the staging folder on every way out but success.
-  struct Staging {
-    fs::path path;
-    bool keep = false;
-    ~Staging() {
-      std::error_code e;
-      if (!keep) fs::remove_all(path, e);
-    }
-  } staging{out};
+  StagedPath staging(out);  // removed on every way out but success
   FrameLogWriterOptions wo;
   wo.codec = FrameCodec::kZstd;
   wo.overwrite = true;
@@ -462,7 +454,7 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
   FVV_TRY(write_fv_package(package, out));
   // Every log closed and package.json written: the complete package takes the old one's place.
   FVV_TRY(replace_folder(out, final_out));
-  staging.keep = true;
+  staging.keep();
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }

@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/image.h"
 #include "core/poses_io.h"
 
 namespace fvv::track {
@@ -54,14 +55,7 @@ Status write_plot(const TrackEvaluation& e, const fs::path& path) {
     cv::putText(img, cv::format("frame %d", e.per_frame.back().frame), {w - right - 70, h - 15},
                 cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0), 1);
   }
-  try {
-    if (!cv::imwrite(path.string(), img)) {
-      return make_error(ErrorCode::kIo, "cannot write the plot {}", path.string());
-    }
-  } catch (const cv::Exception& ex) {
-    return make_error(ErrorCode::kIo, "cannot write the plot {}: {}", path.string(), ex.what());
-  }
-  return {};
+  return write_picture(path, img);
 }
 
 }  // namespace
