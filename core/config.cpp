@@ -47,7 +47,8 @@ std::string quote_for_message(std::string_view s) {
 std::string describe(const toml::node& n) {
   if (const auto* s = n.as_string()) return quote_for_message(s->get());
   if (const auto* i = n.as_integer()) return std::to_string(i->get());
-  if (const auto* f = n.as_floating_point()) return fmt::format("{}", f->get());
+  // "{:#}" keeps the point: "expected an integer, got 320" read as a contradiction for 320.0.
+  if (const auto* f = n.as_floating_point()) return fmt::format("{:#}", f->get());
   if (const auto* b = n.as_boolean()) return b->get() ? "true" : "false";
   if (n.is_array()) return "an array";
   if (n.is_table()) return "a table";

@@ -1,11 +1,18 @@
 #include "core/daemon_config.h"
 
 #include <arpa/inet.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <cctype>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
 #include <set>
 
+#include "core/atomic_file.h"
 #include "core/config.h"
+#include "core/frame_log.h"
 
 namespace fvv {
 
@@ -175,6 +182,11 @@ Result<DaemonConfig::Trigger> read_trigger(const ConfigTable& root) {
                        table.get_choice("backend", {"gpiod", "usb", "sim"}));
   FVV_ASSIGN_OR_RETURN(const std::string role, table.get_choice("role", {"generator", "listener"}));
   trigger.role = role == "generator" ? TriggerRole::kGenerator : TriggerRole::kListener;
+  if (trigger.role == TriggerRole::kListener && backend != "gpiod") {
+    return table.error("role", fmt::format("backend \"{}\" only generates the trigger: a listener "
+                                           "needs backend \"gpiod\" (a GPIO line wired to the "
+                                           "generating host's output)", backend));
+  }
   FVV_ASSIGN_OR_RETURN(trigger.rate_hz, table.get_positive_double("rate_hz", 1000.0));
   if (backend == "gpiod") {
     trigger.backend = TriggerBackend::kGpiod;
@@ -375,6 +387,33 @@ Result<DaemonConfig> read_daemon_config(const ConfigFile& file, std::filesystem:
     }
     config.cameras.push_back(std::move(camera));
   }
+  // The recorder's pool holds whole frames of the largest camera, at least two per camera
+  // (daemon/recorder.cpp): checked here, so that --check (the unit's ExecStartPre) refuses a
+  // pool every take would fail with. And at most 3/4 of this PC's memory: a pool is only
+  // touched when the disk falls behind, so one larger than memory meets the OOM killer then.
+  std::uint64_t largest = 0;
+  for (const auto& c : config.cameras) {
+    largest = std::max(largest, frame_bytes(to_frame_format(c.pixel_format), c.width, c.height));
+  }
+  const std::uint64_t pool = static_cast<std::uint64_t>(config.recording.buffer_pool_mb) << 20;
+  const std::uint64_t needed = 2 * config.cameras.size() * largest;
+  const std::uint64_t memory = static_cast<std::uint64_t>(::sysconf(_SC_PHYS_PAGES)) *
+                               static_cast<std::uint64_t>(::sysconf(_SC_PAGESIZE));
+  const auto pool_error = [&](const std::string& message) -> Error {
+    const auto table = root.find_table("recording");
+    if (table.ok() && *table) return (*table)->error("buffer_pool_mb", message, ErrorCode::kOutOfRange);
+    return root.error("recording", message + " (the default; set recording.buffer_pool_mb)",
+                      ErrorCode::kOutOfRange);
+  };
+  if (pool < needed) {
+    return pool_error(fmt::format("{} MiB holds {} frames of the largest camera ({} bytes); at "
+                                  "least 2 per camera are needed: {} MiB", pool >> 20,
+                                  pool / largest, largest, (needed + (1 << 20) - 1) >> 20));
+  }
+  if (memory > 0 && pool > memory / 4 * 3) {
+    return pool_error(fmt::format("{} MiB is more than 3/4 of this PC's {} MiB of memory",
+                                  pool >> 20, memory >> 20));
+  }
   return config;
 }
 
@@ -388,6 +427,55 @@ Result<DaemonConfig> load_daemon_config(const std::filesystem::path& path) {
 Result<DaemonConfig> parse_daemon_config(std::string_view toml_text, std::string source_name) {
   FVV_ASSIGN_OR_RETURN(const ConfigFile file, ConfigFile::parse(toml_text, source_name));
   return read_daemon_config(file, source_name);
+}
+
+namespace {
+
+Error root_error(const std::filesystem::path& root, const std::string& what) {
+  return make_error(ErrorCode::kIo,
+                    "daemon.recording_root {}: {} (the daemon's user must be able to write there; "
+                    "under fvv-captured.service only ReadWritePaths= is writable)",
+                    root.string(), what);
+}
+
+}  // namespace
+
+Status prepare_recording_root(const std::filesystem::path& root) {
+  std::error_code ec;
+  std::filesystem::create_directories(root, ec);
+  if (ec && !std::filesystem::is_directory(root)) return root_error(root, "cannot create: " + ec.message());
+  if (!std::filesystem::is_directory(root, ec)) return root_error(root, "not a folder");
+  if (::access(root.c_str(), W_OK | X_OK) != 0) return root_error(root, std::strerror(errno));
+  return {};
+}
+
+Status check_daemon_environment(const DaemonConfig& config) {
+  std::error_code ec;
+  std::filesystem::path existing = std::filesystem::absolute(config.recording_root, ec);
+  while (!existing.empty() && !std::filesystem::exists(existing, ec) && existing != existing.root_path()) {
+    existing = existing.parent_path();
+  }
+  if (!std::filesystem::is_directory(existing, ec)) {
+    return root_error(config.recording_root, existing.string() + " is not a folder");
+  }
+  if (::access(existing.c_str(), W_OK | X_OK) != 0) {
+    return root_error(config.recording_root,
+                      existing == config.recording_root
+                          ? std::string(std::strerror(errno))
+                          : fmt::format("cannot be created in {}: {}", existing.string(), std::strerror(errno)));
+  }
+  if (!config.api.token_file.empty()) {
+    FVV_TRY(read_secret_file(config.api.token_file, "api.token_file"));
+  }
+  for (const auto& c : config.cameras) {
+    if (!c.sim_session.empty() && !std::filesystem::is_regular_file(c.sim_session / "session.json", ec)) {
+      return make_error(ErrorCode::kNotFound,
+                        "cameras '{}': session {}: no session.json there (make one with `fvv sim "
+                        "render --out {}`)",
+                        c.id, c.sim_session.string(), c.sim_session.string());
+    }
+  }
+  return {};
 }
 
 }  // namespace fvv

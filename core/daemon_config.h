@@ -107,6 +107,17 @@ Result<DaemonConfig> load_daemon_config(const std::filesystem::path& path);
 // The same from text; relative paths are taken from the current folder.
 Result<DaemonConfig> parse_daemon_config(std::string_view toml_text, std::string source_name);
 
+// The recording root as a folder this process can write into, created when missing. The error
+// names daemon.recording_root, the path and the cause (permission, a file in the way), and that
+// under the shipped unit only ReadWritePaths= is writable.
+Status prepare_recording_root(const std::filesystem::path& root);
+
+// What `fvv-captured --check` can tell beyond the file, without changing anything: the recording
+// root is a writable folder (or its nearest existing parent is, to create it in), the API's
+// token file is readable and private (read_secret_file), and every sim camera's session exists.
+// The first problem, naming the key.
+Status check_daemon_environment(const DaemonConfig& config);
+
 // Address checks shared by the configs: an IPv4 or IPv6 literal; a DNS host name (RFC 1123:
 // dot-separated labels of letters, digits and '-', not starting or ending with '-', at most 253
 // characters); loopback literals (127.0.0.0/8, ::1).

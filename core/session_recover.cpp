@@ -34,7 +34,9 @@ Result<SessionRecovery> recover_session(Session& session) {
       l.bad_records = r->bad_records.size();
       out.logs.push_back(std::move(l));
       if (kind == LogKind::kTake) {
-        auto log = FrameLogReader::open(*path);
+        FrameLogReaderOptions ro;  // recover() has just checked every record and indexed them
+        ro.verify_payloads = false;
+        auto log = FrameLogReader::open(*path, ro);
         if (log.ok()) {
           info.counts.cameras[cam.id].frames = (*log)->frame_count();
           if ((*log)->frame_count() > 0) {

@@ -4,6 +4,7 @@
 
 #include <httplib.h>
 
+#include <chrono>
 #include <fstream>
 #include <optional>
 #include <opencv2/imgcodecs.hpp>
@@ -127,7 +128,17 @@ Result<std::unique_ptr<ApiServer>> ApiServer::create(CaptureHost* host, const Da
 ApiServer::~ApiServer() { stop(); }
 
 void ApiServer::start() {
-  thread_ = std::thread([this] { server_->listen_after_bind(); });
+  listen_returned_ = false;
+  thread_ = std::thread([this] {
+    server_->listen_after_bind();
+    listen_returned_ = true;
+  });
+  // cpp-httplib's stop() does nothing until the listening loop has begun (is_running): a stop
+  // right after start (SIGTERM while the daemon starts) then left the thread in accept()
+  // forever and stop() waiting for it. Return only once the loop runs (or has ended).
+  while (!server_->is_running() && !listen_returned_) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
 }
 
 void ApiServer::stop() {
@@ -268,6 +279,11 @@ void ApiServer::routes() {
     if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
     auto rel = session_relative_path(req.matches[2].str());
     if (!rel.ok()) return send_error(res, 400, rel.error().message);
+    if (host->recovering(id)) {
+      return send_error(res, 409, "session '" + id + "' is being recovered after a crash (its logs "
+                        "are cut and indexed again): fetch it when the status no longer lists it "
+                        "under \"recovering\"");
+    }
     const fs::path path = host->config().recording_root / id / *rel;
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) return send_error(res, 404, "no such file in session '" + id + "'");

@@ -9,6 +9,7 @@
 // sends too slowly (slowloris) is cut off after 5 s. Every rejection is logged.
 #pragma once
 
+#include <atomic>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -44,6 +45,7 @@ class ApiServer {
   std::unique_ptr<httplib::Server> server_;
   int port_ = 0;
   std::thread thread_;
+  std::atomic<bool> listen_returned_{false};
 };
 
 }  // namespace fvv::daemon

@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <optional>
 #include <thread>
 
 #include "core/daemon_config.h"
@@ -118,6 +119,9 @@ int record(CaptureHost& host, double seconds, std::string session_id, bool json,
   return report_take(*rep, json);
 }
 
+// How long an API request may hold the host before the main loop takes it for hung.
+constexpr double kMaxHostBusySeconds = 120;
+
 int serve(CaptureHost& host) {
   auto api = ApiServer::create(&host, host.config().api);
   if (!api.ok()) return fail(api.error());
@@ -128,21 +132,35 @@ int serve(CaptureHost& host) {
                c.api.token_file.empty() ? "loopback, no token" : "bearer token required");
   sd_notifyf(0, "READY=1\nSTATUS=idle: %zu cameras open, API on %s:%d", c.cameras.size(),
              c.api.bind.c_str(), (*api)->port());
+  // Sessions a crash left "recording" are recovered now, after READY, on a thread of their own:
+  // a long take's scan would outlast systemd's start timeout.
+  host.recover_left_sessions(/*background=*/true);
   std::uint64_t watchdog_us = 0;
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_us) > 0;
   bool was_recording = false;
   while (g_signal == 0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    if (auto st = host.poll(); !st.ok()) {
-      spdlog::error("the take '{}' stopped: {}", host.session_id(), st.error().message);
-      sd_notifyf(0, "STATUS=take %s stopped: %s", host.session_id().c_str(), st.error().message.c_str());
+    // While an API request holds the host (a take's stop closes its logs: seconds on a slow
+    // disk) the loop does not wait for it, and the watchdog goes on for up to kMaxHostBusy; a
+    // host held longer than that is hung, and systemd restarts the daemon.
+    double busy_s = 0;
+    const std::optional<Status> polled = host.try_poll(&busy_s);
+    if (polled) {
+      if (!polled->ok()) {
+        spdlog::error("the take '{}' stopped: {}", host.session_id(), polled->error().message);
+        sd_notifyf(0, "STATUS=take %s stopped: %s", host.session_id().c_str(),
+                   polled->error().message.c_str());
+      }
+      const bool rec = host.recording();
+      if (rec != was_recording) {
+        sd_notifyf(0, "STATUS=%s%s", rec ? "recording " : "idle, last take ", host.session_id().c_str());
+        was_recording = rec;
+      }
+    } else if (busy_s > kMaxHostBusySeconds) {
+      spdlog::error("the host has been busy for {:.0f} s (a take's start or stop that does not end): "
+                    "no more watchdog pings", busy_s);
     }
-    const bool rec = host.recording();
-    if (rec != was_recording) {
-      sd_notifyf(0, "STATUS=%s%s", rec ? "recording " : "idle, last take ", host.session_id().c_str());
-      was_recording = rec;
-    }
-    if (watchdog) sd_notify(0, "WATCHDOG=1");
+    if (watchdog && busy_s <= kMaxHostBusySeconds) sd_notify(0, "WATCHDOG=1");
   }
   sd_notify(0, "STOPPING=1\nSTATUS=stopping");
   if (host.recording()) {
@@ -185,6 +203,9 @@ int main(int argc, char** argv) {
   auto config = load_daemon_config(config_path);
   if (!config.ok()) return daemon::fail(config.error());
   if (check) {
+    if (auto st = check_daemon_environment(*config); !st.ok()) {
+      return daemon::fail(st.error().with_context(config_path));
+    }
     std::string ids;
     for (const auto& c : config->cameras) ids += (ids.empty() ? "" : ", ") + c.id;
     std::fprintf(stderr, "fvv-captured: %s: OK: host '%s', %zu cameras (%s), %s trigger (%s) at %.1f Hz\n",
@@ -202,6 +223,9 @@ int main(int argc, char** argv) {
   ho.sim_missing_pulses = sim_missing;
   auto host = daemon::CaptureHost::create(*config, ho);
   if (!host.ok()) return daemon::fail(host.error());
-  if (seconds > 0) return daemon::record(**host, seconds, session, json, !no_preflight);
+  if (seconds > 0) {
+    (*host)->recover_left_sessions(/*background=*/false);
+    return daemon::record(**host, seconds, session, json, !no_preflight);
+  }
   return daemon::serve(**host);
 }

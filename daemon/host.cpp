@@ -94,8 +94,7 @@ Result<std::unique_ptr<CaptureHost>> CaptureHost::create(const DaemonConfig& con
   }
   // One daemon per recording root (two would write each other's sessions, and the recovery
   // below would cut a live take of the other's); held until the daemon exits.
-  std::error_code ec;
-  std::filesystem::create_directories(config.recording_root, ec);
+  FVV_TRY(prepare_recording_root(config.recording_root));
   const std::filesystem::path lock_path = config.recording_root / ".fvv-captured.lock";
   h->root_lock_ = UniqueFd(::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644));
   if (!h->root_lock_.valid()) {
@@ -107,28 +106,50 @@ Result<std::unique_ptr<CaptureHost>> CaptureHost::create(const DaemonConfig& con
                       "daemon.recording_root",
                       config.recording_root.string(), lock_path.string());
   }
-  // Takes a crash left "recording" (kill -9, a power cut: systemd has restarted us) are made
-  // whole now, as `fvv recover` would, so that they can be collected.
-  for (Session& s : sessions_left_recording(config.recording_root)) {
-    const std::string folder = s.folder().string();
-    auto r = recover_session(s);
-    if (!r.ok()) {
-      spdlog::error("session {}: left recording by a crash; recovering it failed: {} (run `fvv "
-                    "recover {}`)", folder, r.error().message, folder);
-      continue;
-    }
-    std::size_t repaired = 0;
-    for (const auto& l : r->logs) repaired += l.changed;
-    spdlog::warn("session {}: left recording by a crash (killed mid-take?): recovered, {} of {} "
-                 "logs repaired{}",
-                 folder, repaired, r->logs.size(),
-                 r->failures ? fmt::format(", {} could not be (run `fvv recover`)", r->failures) : "");
-    h->recovered_at_start_.push_back(s.info().id);
-  }
+  // Takes a crash left "recording" (kill -9, a power cut: systemd has restarted us), to be made
+  // whole as `fvv recover` would (recover_left_sessions), so that they can be collected.
+  h->left_recording_ = sessions_left_recording(config.recording_root);
+  for (const Session& s : h->left_recording_) h->recovering_.push_back(s.info().id);
   return h;
 }
 
+void CaptureHost::recover_left_sessions(bool background) {
+  auto work = [this] {
+    for (Session& s : left_recording_) {
+      const std::string folder = s.folder().string();
+      const std::string id = s.info().id;
+      spdlog::info("session {}: left recording by a crash (killed mid-take?): recovering it", folder);
+      auto r = recover_session(s);
+      std::lock_guard lock(mutex_);
+      std::erase(recovering_, id);
+      if (!r.ok()) {
+        spdlog::error("session {}: recovering it failed: {} (run `fvv recover {}`)", folder,
+                      r.error().message, folder);
+        continue;
+      }
+      std::size_t repaired = 0;
+      for (const auto& l : r->logs) repaired += l.changed;
+      spdlog::warn("session {}: left recording by a crash: recovered, {} of {} logs repaired{}",
+                   folder, repaired, r->logs.size(),
+                   r->failures ? fmt::format(", {} could not be (run `fvv recover`)", r->failures) : "");
+      recovered_at_start_.push_back(id);
+    }
+  };
+  if (left_recording_.empty() || recovery_.joinable()) return;
+  if (background) {
+    recovery_ = std::thread(work);
+  } else {
+    work();
+  }
+}
+
+bool CaptureHost::recovering(const std::string& session_id) const {
+  std::lock_guard lock(mutex_);
+  return std::find(recovering_.begin(), recovering_.end(), session_id) != recovering_.end();
+}
+
 CaptureHost::~CaptureHost() {
+  if (recovery_.joinable()) recovery_.join();
   if (recording()) (void)stop_take();
 }
 
@@ -379,6 +400,23 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
 
 Status CaptureHost::poll() {
   std::lock_guard lock(mutex_);
+  return poll_locked();
+}
+
+std::optional<Status> CaptureHost::try_poll(double* busy_s) {
+  std::unique_lock lock(mutex_, std::try_to_lock);
+  const auto now = std::chrono::steady_clock::now();
+  if (!lock.owns_lock()) {
+    if (!held_since_) held_since_ = now;
+    if (busy_s) *busy_s = std::chrono::duration<double>(now - *held_since_).count();
+    return std::nullopt;
+  }
+  held_since_.reset();
+  if (busy_s) *busy_s = 0;
+  return poll_locked();
+}
+
+Status CaptureHost::poll_locked() {
   if (!take_) return {};
   Status failure = take_->recorder->status();
   if (failure.ok()) {
@@ -441,7 +479,11 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
   for (std::size_t i = 0; i < rs.cameras.size(); ++i) {
     on_disk_indices[i] = rs.cameras[i].trigger_indices;
     if (auto path = t.session->log_path(rs.cameras[i].id, LogKind::kTake); path.ok()) {
-      if (auto log = FrameLogReader::open(*path); log.ok()) {
+      // The index and the record headers only: reading back and checking every payload of a
+      // long take here held the host (and the watchdog) for seconds per GB.
+      FrameLogReaderOptions ro;
+      ro.verify_payloads = false;
+      if (auto log = FrameLogReader::open(*path, ro); log.ok()) {
         on_disk_indices[i].clear();
         for (std::size_t f = 0; f < (*log)->frame_count(); ++f) {
           on_disk_indices[i].push_back((*log)->meta(f).trigger_index);
@@ -506,6 +548,7 @@ nlohmann::ordered_json CaptureHost::status() const {
   s["state"] = take_ ? "recording" : "idle";
   s["preflight_running"] = preflight_running_;
   s["recovered_at_start"] = recovered_at_start_;
+  s["recovering"] = recovering_;
   s["session"] = last_session_;
   s["uptime_s"] = (monotonic_ns() - started_ns_) / 1e9;
   s["realtime_ns"] = realtime_ns();  // for the coordinator's clock-offset estimate

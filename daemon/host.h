@@ -20,6 +20,8 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <thread>
+#include <chrono>
 #include <vector>
 
 #include "core/daemon_config.h"
@@ -68,6 +70,18 @@ class CaptureHost {
   Result<nlohmann::ordered_json> stop_take();
   bool recording() const;
   std::string session_id() const;  // of the running or last take ("" before the first)
+  // poll() unless another thread holds the host (a take starting or ending, its logs closing):
+  // nullopt then, at once. The daemon's main loop uses it, so that the systemd watchdog goes on
+  // while a long take's stop runs; `busy_s` says for how long the host has been held.
+  std::optional<Status> try_poll(double* busy_s);
+
+  // Recovers the sessions a crash left "recording" (found by create(), under the root's lock) as
+  // `fvv recover` would: here and now, or with `background` on a thread of the host's own, so
+  // that scanning a long take's logs does not hold up the daemon's start (systemd's start
+  // timeout would kill it and the next start would begin again). Call once. Meanwhile the
+  // status lists them under "recovering" (then "recovered_at_start") and recovering() is true.
+  void recover_left_sessions(bool background);
+  bool recovering(const std::string& session_id) const;
 
   // Everything a status page shows: host, state, session, per camera frames / drops / lost /
   // disconnects / measured rate, trigger pulses and jitter, recorder queue, free disk.
@@ -83,6 +97,7 @@ class CaptureHost {
   struct Take;
   void on_frame(int camera, const FrameRecordMeta& meta, std::span<const std::uint8_t> pixels);
   nlohmann::ordered_json end_take_locked(const Status& failure);
+  Status poll_locked();
 
   DaemonConfig config_;
   std::unique_ptr<trigger::Trigger> trigger_;
@@ -92,6 +107,11 @@ class CaptureHost {
   bool preflight_running_ = false;  // under mutex_; no take starts meanwhile
   UniqueFd root_lock_;                       // flock on recording_root/.fvv-captured.lock
   std::vector<std::string> recovered_at_start_;  // sessions a crash had left recording
+  std::vector<Session> left_recording_;          // found by create(), until recovered
+  std::vector<std::string> recovering_;          // under mutex_: ids not yet recovered
+  std::thread recovery_;
+  // When try_poll first found mutex_ held by another thread (its caller's thread only).
+  std::optional<std::chrono::steady_clock::time_point> held_since_;
   std::string last_session_;
   std::optional<nlohmann::ordered_json> pending_report_;  // a take that ended in poll()
   struct Preview {

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <deque>
 #include <mutex>
+#include <new>
 #include <thread>
 
 #include "core/log.h"
@@ -132,10 +133,17 @@ Result<std::unique_ptr<Recorder>> Recorder::create(const Session& session,
     cs.id = h.camera_id;
     m.stats.cameras.push_back(std::move(cs));
   }
-  m.buffers.resize(count);
-  for (std::size_t i = 0; i < count; ++i) {
-    m.buffers[i].data = std::make_unique_for_overwrite<std::uint8_t[]>(largest);
-    m.free_list.push_back(count - 1 - i);
+  try {
+    m.buffers.resize(count);
+    for (std::size_t i = 0; i < count; ++i) {
+      m.buffers[i].data = std::make_unique_for_overwrite<std::uint8_t[]>(largest);
+      m.free_list.push_back(count - 1 - i);
+    }
+  } catch (const std::bad_alloc&) {
+    return make_error(ErrorCode::kNoSpace,
+                      "recording.buffer_pool_mb: cannot allocate {} MiB for the frame buffers "
+                      "(this process's memory limit, or the PC's memory): a smaller pool",
+                      (count * largest) >> 20);
   }
   m.stats.buffers = count;
   m.flush_after = o.flush_after;

@@ -12,38 +12,13 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser, check, finish  # noqa: E402
+from testlib import arg_parser, check, finish, sim_daemon_config  # noqa: E402
 
 
 def write_config(folder, root, cams, rate, pool_mb=64, o_direct=False):
-    text = f"""[daemon]
-name = "test-host"
-recording_root = "{root}"
-
-[trigger]
-backend = "sim"
-role = "generator"
-rate_hz = {rate}
-
-[recording]
-buffer_pool_mb = {pool_mb}
-o_direct = {"true" if o_direct else "false"}
-"""
-    for cid, fmt, w, h in cams:
-        text += f"""
-[[cameras]]
-id = "{cid}"
-backend = "sim"
-pixel_format = "{fmt}"
-width = {w}
-height = {h}
-fps = {rate}
-exposure_us = 5000
-"""
-    path = os.path.join(folder, "daemon.toml")
-    with open(path, "w") as f:
-        f.write(text)
-    return path
+    recording = f"[recording]\nbuffer_pool_mb = {pool_mb}\no_direct = {'true' if o_direct else 'false'}"
+    return sim_daemon_config(os.path.join(folder, "daemon.toml"), "test-host", root, cameras=cams,
+                             rate=rate, recording=recording)
 
 
 def run(cmd, **kw):

@@ -18,7 +18,7 @@ import time
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser, check, finish  # noqa: E402
+from testlib import arg_parser, check, finish, sim_daemon_config  # noqa: E402
 
 SKIP = 77
 
@@ -38,35 +38,8 @@ def chromium():
 def test_page(captured, browser, tmp, keep_png):
     port = random.randint(20000, 60000)
     root = os.path.join(tmp, "rec")
-    cfg = os.path.join(tmp, "d.toml")
-    with open(cfg, "w") as f:
-        f.write(f"""[daemon]
-name = "page-host"
-recording_root = "{root}"
-[api]
-bind = "127.0.0.1"
-port = {port}
-[trigger]
-backend = "sim"
-role = "generator"
-rate_hz = 30
-[[cameras]]
-id = "cam0"
-backend = "sim"
-pixel_format = "rgb8"
-width = 320
-height = 240
-fps = 30
-exposure_us = 5000
-[[cameras]]
-id = "cam1"
-backend = "sim"
-pixel_format = "bayer_rggb8"
-width = 320
-height = 240
-fps = 30
-exposure_us = 5000
-""")
+    cfg = sim_daemon_config(os.path.join(tmp, "d.toml"), "page-host", root, port,
+                            cameras=[("cam0", "rgb8", 320, 240), ("cam1", "bayer_rggb8", 320, 240)])
     d = subprocess.Popen([captured, "--config", cfg], stderr=subprocess.PIPE, text=True)
     try:
         for _ in range(100):

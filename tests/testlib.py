@@ -45,6 +45,24 @@ def double_calibrated_size(session, camera):
         json.dump(calib, f)
 
 
+def sim_daemon_config(path, name, root, port=None, cameras=(("cam0", "mono8", 320, 240),), rate=30,
+                      trigger='role = "generator"', recording="", api="", camera=""):
+    """Writes an fvv-captured config of sim cameras (id, pixel format, width, height) on a sim
+    trigger at `rate` Hz to `path`; `port` puts the API on loopback; the other arguments are
+    TOML lines added to their tables ([trigger], a whole [recording] table, [api], every
+    camera). Returns `path`."""
+    text = f'[daemon]\nname = "{name}"\nrecording_root = "{root}"\n'
+    if port is not None:
+        text += f'[api]\nbind = "127.0.0.1"\nport = {port}\n{api}\n'
+    text += f'[trigger]\nbackend = "sim"\nrate_hz = {rate}\n{trigger}\n{recording}\n'
+    for cid, fmt, w, h in cameras:
+        text += (f'[[cameras]]\nid = "{cid}"\nbackend = "sim"\npixel_format = "{fmt}"\nwidth = {w}\n'
+                 f'height = {h}\nfps = {rate}\nexposure_us = 5000\n{camera}\n')
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
 def arg_parser(doc=None, captured_required=False, data_required=False):
     """The command line every script test takes (tests/CMakeLists.txt passes all three):
     --fvv BINARY, --captured BINARY (the capture daemon), --data DIR (../shared/data). A test
