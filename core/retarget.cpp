@@ -253,10 +253,19 @@ class Sampler {
   std::vector<Eigen::Isometry3d> tf_;
 };
 
-// The rest pose (all channels zero) of a motion's skeleton.
+// The rest pose of a motion's skeleton: rotations zero, every joint at its OFFSET (position
+// channels 0 when they add to it; the OFFSET's component when they replace it, as in files
+// that give every joint 6 channels repeating its OFFSET).
 Result<BvhMotion> rest_motion(const BvhMotion& m) {
-  return BvhMotion::create(m.joints(), 1, m.frame_time_s(),
-                           std::vector<double>(m.channel_count(), 0.0), m.convention());
+  std::vector<double> values;
+  values.reserve(m.channel_count());
+  const bool replace = m.convention().root_position == motion::RootPositionMode::kReplace;
+  for (const auto& j : m.joints()) {
+    for (motion::ChannelType c : j.channels) {
+      values.push_back(replace && motion::is_position(c) ? j.offset[motion::channel_axis(c)] : 0.0);
+    }
+  }
+  return BvhMotion::create(m.joints(), 1, m.frame_time_s(), std::move(values), m.convention());
 }
 
 Eigen::Matrix3d frame_from_x_and_up(const Eigen::Vector3d& x_hint, const Eigen::Vector3d& up_hint) {
@@ -383,7 +392,15 @@ Result<RetargetResult> retarget(const BvhMotion& motion, BodyModel* model,
   rest.world_transforms(0, &rest_tf);
   const BvhSample rest_sample = sampler.from_transforms(rest_tf);
 
-  // The model's frame at the BVH rest pose: right along the hip line, up +Z.
+  // The model's frame at the BVH rest pose: right along the hip line, up +Z. A skeleton whose
+  // hips coincide there (a file without OFFSETs) has no such frame: every number would be NaN.
+  if ((rest_sample.p[L::kRHip] - rest_sample.p[L::kLHip]).norm() < 1e-3 ||
+      (rest_sample.has[L::kHead] &&
+       (rest_sample.p[L::kHead] - 0.5 * (rest_sample.p[L::kLHip] + rest_sample.p[L::kRHip])).norm() < 1e-3)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "the skeleton's rest pose has its hips, or its head and hips, at one point "
+                      "(OFFSETs of zero?): there is no body to fit");
+  }
   const Eigen::Matrix3d align = frame_from_x_and_up(
       rest_sample.p[L::kRHip] - rest_sample.p[L::kLHip], Eigen::Vector3d::UnitZ());
   double foot_rest_pitch[2] = {0, 0};
@@ -395,9 +412,19 @@ Result<RetargetResult> retarget(const BvhMotion& motion, BodyModel* model,
   }
 
   // Output samples.
-  const int total = std::max(1, static_cast<int>(std::floor(motion.duration_s() * out.fps + 1e-9)));
-  const int first = std::min(o.first_frame, total - 1);
-  const int count = o.max_frames > 0 ? std::min(o.max_frames, total - first) : total - first;
+  // In doubles first: a long clip at a high rate overflowed the int, and a short file can claim
+  // hours (Frame Time 3600 s, 10^7 frames with no channels) — 10^6 samples at most.
+  const double total_d = std::max(1.0, std::floor(motion.duration_s() * out.fps + 1e-9));
+  const double first_d = std::min<double>(o.first_frame, total_d - 1);
+  const double count_d = o.max_frames > 0 ? std::min<double>(o.max_frames, total_d - first_d) : total_d - first_d;
+  if (!(count_d <= kMaxRetargetSamples)) {
+    return make_error(ErrorCode::kOutOfRange,
+                      "the motion is {:.0f} s long: {:.0f} samples at {} fps, more than {}; take a "
+                      "part (--frames) or a lower rate (--fps)",
+                      motion.duration_s(), count_d, out.fps, kMaxRetargetSamples);
+  }
+  const int first = static_cast<int>(first_d);
+  const int count = static_cast<int>(count_d);
   std::vector<BvhSample> samples(count);
   for (int k = 0; k < count; ++k) samples[k] = sampler.at_time((first + k) / out.fps);
 
@@ -559,6 +586,12 @@ Result<RetargetResult> retarget(const BvhMotion& motion, BodyModel* model,
       err_sum[j] += e;
       err_max[j] = std::max(err_max[j], e);
       ++err_n[j];
+    }
+    for (double v : pose) {
+      if (!std::isfinite(v)) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "the fit of sample {} is not finite (a degenerate skeleton?)", out.poses.size());
+      }
     }
     out.poses.push_back(pose);
   }

@@ -41,6 +41,9 @@ const std::vector<JointMap>& builtin_joint_maps();
 // optional; kNotFound naming every missing landmark otherwise.
 Result<JointMap> find_joint_map(const motion::BvhMotion& motion);
 
+// The most output samples one retarget makes (18 h at 15 fps).
+inline constexpr int kMaxRetargetSamples = 1'000'000;
+
 struct RetargetOptions {
   // The joint map to use; unset: find_joint_map().
   std::optional<JointMap> map;
@@ -48,7 +51,8 @@ struct RetargetOptions {
   double fps = 0;
   // Fit the model's bone lengths, hip and shoulder widths to the BVH skeleton (recommended).
   bool fit_shape = true;
-  // Only samples [first_frame, first_frame + max_frames) of the output (max_frames 0 = all).
+  // Only samples [first_frame, first_frame + max_frames) of the output (max_frames 0 = all);
+  // at most kMaxRetargetSamples of them (kOutOfRange naming the length otherwise).
   int first_frame = 0;
   int max_frames = 0;
 };

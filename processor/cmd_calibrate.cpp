@@ -33,6 +33,7 @@ using nlohmann::ordered_json;
 struct CalibArgs {
   std::string images, pattern, points, image_size, method = "zhang", out, id = "cam0";
   double reject_factor = 3.0;
+  double max_rms = 5.0;
   int subpix = 11;
   bool no_k3 = false;
   double sx = 1.0;
@@ -134,6 +135,7 @@ int run_intrinsics(const CalibArgs& a) {
   o.method = *method;
   o.camera_id = a.id;
   o.reject_factor = a.reject_factor;
+  o.max_rms_px = a.max_rms;
   o.zhang_k3 = !a.no_k3;
   o.tsai_sx = a.sx;
   return finish_single(a, calib::calibrate_intrinsics(files, *pattern, detect, o));
@@ -152,6 +154,7 @@ int run_points(const CalibArgs& a) {
   o.height = size->second;
   o.camera_id = a.id;
   o.reject_factor = 0;  // one view: nothing to reject
+  o.max_rms_px = a.max_rms;
   o.zhang_k3 = !a.no_k3;
   o.tsai_sx = a.sx;
   return finish_single(a, calib::calibrate_camera({*view}, o));
@@ -165,6 +168,9 @@ void add_common(CLI::App* c, CalibArgs* a) {
   c->add_flag("--no-k3", a->no_k3, "Zhang: fix k3 = 0");
   c->add_option("--sx", a->sx, "Tsai: horizontal scale factor where one planar view cannot determine it")
       ->capture_default_str();
+  c->add_option("--max-rms", a->max_rms,
+                "Refuse a fit whose RMS reprojection error is above this many pixels (0: accept any)")
+      ->check(kNonNegative)->capture_default_str();
   c->add_flag("--json", a->json, "Print the quality report as JSON on stdout");
 }
 
@@ -330,8 +336,10 @@ void add_calibrate_command(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   intr->add_option("--subpix-window", a->subpix,
                    "Chessboard: cornerSubPix half window in pixels (0: from the board's size in the image; "
-                   "ChArUco corners always size their windows from the markers)")
-      ->capture_default_str();
+                   "ChArUco corners always size their windows from the markers; at most 50: one "
+                   "wider than the corner spacing pulls corners onto their neighbours, which "
+                   "--max-rms then refuses)")
+      ->check(CLI::Range(0, 50))->capture_default_str();
   add_common(intr, a.get());
   intr->callback([a, exit_code] { *exit_code = run_intrinsics(*a); });
 

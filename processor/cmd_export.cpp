@@ -255,7 +255,7 @@ void add_export_command(CLI::App& app, int* exit_code) {
   exp->add_option("--first", args->first, "First frame number to export (default 0)")
       ->check(kNonNegative);
   exp->add_option("--count", args->count, "How many frames (default: all from --first on)")
-      ->check(kNonNegative);
+      ->check(kPositive);
   exp->add_option("--log", args->log,
                   "Which log: take (default), background, calibration, silhouettes or "
                   "truth-masks (a simulated session's true masks)")

@@ -13,14 +13,18 @@ namespace fvv::cli {
 
 // A check for counts and frame numbers: "--first: must be 0 or more, got -5" (CLI11's own
 // NonNegativeNumber prints the range up to DBL_MAX).
-inline const CLI::Validator kNonNegative(
-    [](std::string& v) -> std::string {
-      char* end = nullptr;
-      const double x = std::strtod(v.c_str(), &end);
-      if (end == v.c_str() || *end != '\0') return "expected a number, got " + v;
-      return x < 0 ? "must be 0 or more, got " + v : std::string();
-    },
-    "NONNEGATIVE");
+inline CLI::Validator at_least(int min) {
+  return CLI::Validator(
+      [min](std::string& v) -> std::string {
+        char* end = nullptr;
+        const double x = std::strtod(v.c_str(), &end);
+        if (end == v.c_str() || *end != '\0') return "expected a number, got " + v;
+        return x < min ? "must be " + std::to_string(min) + " or more, got " + v : std::string();
+      },
+      min == 0 ? "NONNEGATIVE" : "POSITIVE");
+}
+inline const CLI::Validator kNonNegative = at_least(0);
+inline const CLI::Validator kPositive = at_least(1);  // "--count: must be 1 or more, got 0"
 
 using CommandAdder = void (*)(CLI::App& app, int* exit_code);
 

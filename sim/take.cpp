@@ -207,7 +207,9 @@ Result<TakePlan> plan_take(const motion::BvhMotion& motion, const std::string& m
   body::RetargetOptions ro;
   ro.fps = o.fps;
   ro.fit_shape = given == nullptr;
-  FVV_ASSIGN_OR_RETURN(body::RetargetResult r, body::retarget(motion, &actor, ro));
+  auto retargeted = body::retarget(motion, &actor, ro);
+  if (!retargeted.ok()) return retargeted.error().with_context("motion " + motion_name);
+  body::RetargetResult r = std::move(*retargeted);
   TakePlan out;
   out.motion_name = motion_name;
   out.joint_map = r.map.name;

@@ -117,6 +117,11 @@ def opencv_left(fvv, data, tmp):
                        os.path.join(data, "calib", "opencv-left", "left0[12].jpg"),
                        "--pattern", "chessboard:9x6:1", "--out", os.path.join(tmp, "x.json")],
                  "too few views", "two images for zhang")
+    # Catches: a corner window wider than the squares accepted and its calibration written
+    # (fx 427 against 536, RMS 9.6 px, exit 0).
+    expect_error(fvv, ["calibrate", "intrinsics", "--images", imgs, "--pattern", "chessboard:9x6:1",
+                       "--subpix-window", "30", "--out", os.path.join(tmp, "x.json")], "--max-rms",
+                 "a corner window of 30 px")
 
 
 def heikkila(fvv, data, tmp):
@@ -134,6 +139,19 @@ def heikkila(fvv, data, tmp):
         check(json.loads(p.stdout)["rms_px"] < 0.2, "heikkila zhang (DLT start) RMS < 0.2 px")
     expect_error(fvv, ["calibrate", "points", "--points", pts, "--image-size", "320x240", "--method", "tsai",
                        "--out", os.path.join(tmp, "x.json")], "outside the 320x240 image", "wrong image size")
+    # Catches: Zhang writing a calibration that fits nothing, with exit 0: the target frame
+    # mirrored (X and Y swapped, a left-handed frame: "RMS 1000 px", no point in front of the
+    # camera), or the points shuffled (RMS 316 px).
+    rows = [l.strip().split(",") for l in open(pts) if l.strip() and not l.startswith("#")]
+    mirror, shuffled = os.path.join(tmp, "mirror.csv"), os.path.join(tmp, "shuffled.csv")
+    with open(mirror, "w") as f:
+        f.writelines(f"{r[1]},{r[0]},{r[2]},{r[3]},{r[4]}\n" for r in rows)
+    with open(shuffled, "w") as f:
+        f.writelines(f"{a[0]},{a[1]},{a[2]},{b[3]},{b[4]}\n" for a, b in zip(rows, rows[7:] + rows[:7]))
+    for csv, needle in ((mirror, "behind the camera"), (shuffled, "do not fit one camera")):
+        expect_error(fvv, ["calibrate", "points", "--points", csv, "--image-size", "768x576", "--method", "zhang",
+                           "--out", os.path.join(tmp, "x.json")], needle, f"zhang on {os.path.basename(csv)}")
+    check(not os.path.exists(os.path.join(tmp, "x.json")), "no calibration is written for them")
 
 
 def center(c):
@@ -237,6 +255,13 @@ def cut_camera_gains(fvv, tmp):
     check(cams["cam3"]["color_gains"] == [1.0, 1.0, 1.0] and cams["cam3"]["white_samples"] == 0,
           f"cam3 keeps gain 1: {cams['cam3']['color_gains']}")
     check("cam3" in p.stderr and "white column" in p.stderr, f"and is named: {p.stderr[-300:]}")
+    # Catches: --white-frame on a frame with the board in it fitted as the white column (gains
+    # about 0.5 on every camera, exit 0), and one past the logs only a vague warning.
+    board_frame = r["floor_frame"]
+    expect_error(fvv, ["calibrate", "rig", s, "--white-frame", str(board_frame), "--out", os.path.join(tmp, "w.json")],
+                 "sees the board there", "a white frame showing the board")
+    expect_error(fvv, ["calibrate", "rig", s, "--white-frame", "99999", "--out", os.path.join(tmp, "w.json")],
+                 "hold frames 0..", "a white frame past the logs")
     ratios = [[a / b for a, b in zip(c["color_gains"], truth[i]["color_gains"])]
               for i, c in cams.items() if i != "cam3"]
     spread = gain_spread(ratios)

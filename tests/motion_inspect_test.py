@@ -299,6 +299,25 @@ def check_cli(fvv, tmp):
         (["motion", "inspect"], r"^fvv: error: "),
         (["motion"], r"^fvv: error: "),
     ]
+    # Catches: retargeting that gives NaN without a word for a skeleton without OFFSETs (its
+    # hips at one point), that allocates without bound for a short file that claims hours
+    # (std::bad_alloc), and a rest pose taken with every position channel 0 for a file whose
+    # 6 channels per joint replace the OFFSETs (every joint at the origin).
+    for name in sorted(FIXTURE_TRUTH):
+        r = run(fvv, "motion", "retarget", os.path.join(FIXTURES, name), "--json")
+        err = json.loads(r.stdout)["mean_error_m"] if r.returncode == 0 else None
+        if err is None or not err < 0.01:
+            fail(f"retarget {name}: exit {r.returncode}, mean error {err} m: {r.stderr.strip()[-200:]}")
+    flat = os.path.join(tmp, "no_offsets.bvh")
+    with open(flat, "w") as f:
+        f.write(re.sub(r"OFFSET [^\n]*", "OFFSET 0 0 0", text))
+    hours = os.path.join(tmp, "hours.bvh")
+    with open(hours, "w") as f:
+        f.write(re.sub(r"Frame Time: [^\n]*", "Frame Time: 3600", text))
+    cases += [
+        (["motion", "retarget", flat, "--json"], r"^fvv: error: .*OFFSETs of zero"),
+        (["motion", "retarget", hours, "--fps", "1000"], r"^fvv: error: .*more than 1000000.*--fps"),
+    ]
     for args, pattern in cases:
         r = run(fvv, *args)
         lines = r.stderr.strip().split("\n")

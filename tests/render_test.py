@@ -301,6 +301,17 @@ def test_bad_input(fvv, session, tmp):
     r = run(fvv, "model", "export", "--gltf", os.path.join(tmp, "m.txt"))
     check(r.returncode == 2 and ".glb" in r.stderr, f"--gltf m.txt is refused: {r.stderr.strip()}")
 
+    # Catches: a session folder whose name holds '@' read as SESSION@X,Y, and --count 0 blamed
+    # on --first.
+    at = os.path.join(tmp, "take@studio2")
+    shutil.copytree(os.path.join(session, "texture"), at)
+    r = run(fvv, "render", session, "--add", at, "--out", os.path.join(tmp, "at"), "--size", "64x48",
+            "--fps", "1", "--samples", "1")
+    check(r.returncode == 0, f"--add of a folder named with '@': {r.stderr.strip()[-300:]}")
+    r = run(fvv, "export", session, "--camera", "cam0", "--format", "png", "--out", os.path.join(tmp, "ex"),
+            "--count", "0")
+    check(r.returncode == 2 and "--count" in r.stderr, f"--count 0 is named: {r.stderr.strip()}")
+
 
 def main():
     ap = arg_parser()

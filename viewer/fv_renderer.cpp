@@ -591,7 +591,9 @@ namespace {
 // "SESSION[@X,Y[,HEADING_DEG]]": a package and where its actor stands.
 Result<std::pair<fs::path, Placement>> parse_placed(const std::string& s) {
   Placement p;
-  const auto at = s.rfind('@');
+  // A folder whose name holds an '@' is that folder, at the origin.
+  std::error_code ec;
+  const auto at = fs::is_directory(s, ec) ? std::string::npos : s.rfind('@');
   fs::path folder = s.substr(0, at);
   if (at != std::string::npos) {
     const std::string where = s.substr(at + 1);
@@ -614,7 +616,8 @@ Result<std::pair<fs::path, Placement>> parse_placed(const std::string& s) {
     }
     if (!whole || (v.size() != 2 && v.size() != 3)) {
       return make_error(ErrorCode::kInvalidArgument,
-                        "--add {}: expected SESSION@X,Y or SESSION@X,Y,HEADING_DEG (metres, degrees)", s);
+                        "--add {}: expected SESSION@X,Y or SESSION@X,Y,HEADING_DEG (metres, "
+                        "degrees; for a folder whose name holds '@', add '@0,0')", s);
     }
   }
   if (!fs::exists(folder / "package.json")) folder /= "texture";

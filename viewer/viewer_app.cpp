@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -327,18 +328,26 @@ Status run_viewer(const ViewerOptions& o) {
       } else if (next < script.size()) {
         const ScriptLine& l = script[next++];
         const std::string& c = l.words[0];
+        // A finite number of a size a mouse gives (stod takes "nan" and "1e300", which reached
+        // the view as a pose with a non-finite entry).
+        const auto number = [](const std::string& w) {
+          const double x = std::stod(w);
+          if (!std::isfinite(x) || std::abs(x) > 1e6) throw std::out_of_range(w);
+          return x;
+        };
         try {
           if (c == "key") a.key(l.words[1]);
           else if (c == "drag") {
-            const double dx = std::stod(l.words[1]), dy = std::stod(l.words[2]);
+            const double dx = number(l.words[1]), dy = number(l.words[2]);
             if (l.words.size() == 4 && l.words[3] == "right") a.s.pan(dx, dy);
             else a.s.orbit(dx, dy);
-          } else if (c == "scroll") a.s.zoom(std::stod(l.words[1]));
+          } else if (c == "scroll") a.s.zoom(number(l.words[1]));
           else if (c == "wait") wait_frames = std::max(0, std::stoi(l.words[1]) - 1);
           else if (c == "screenshot") screenshot_path = l.words[1];
           else if (c == "quit") a.s.quit = true;
         } catch (const std::exception&) {
-          return make_error(ErrorCode::kParse, "{}:{}: not a number", o.script.string(), l.line);
+          return make_error(ErrorCode::kParse, "{}:{}: not a number (a finite one up to 10^6)",
+                            o.script.string(), l.line);
         }
       } else {
         a.s.quit = true;

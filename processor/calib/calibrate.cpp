@@ -312,6 +312,22 @@ Result<CalibrationReport> calibrate_camera(const std::vector<PointView>& views,
   }
   report.rms_px = std::sqrt(sum / std::max(n, 1));
   report.points = n;
+  for (size_t i : kept) {
+    if (report.views[i].max_px >= 1e3) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "view '{}': the fit puts target points behind the camera (RMS {:.1f} px): "
+                        "they do not fit one camera; is the target frame left-handed (X and Y "
+                        "swapped), or are points mixed up?",
+                        report.views[i].name, report.views[i].rms_px);
+    }
+  }
+  if (o.max_rms_px > 0 && report.rms_px > o.max_rms_px) {
+    return make_error(ErrorCode::kOutOfRange,
+                      "the fit's RMS reprojection error is {:.2f} px, more than {} px: the points "
+                      "do not fit one camera (a wrong pattern size, mixed-up or mirrored "
+                      "coordinates, a corner window wider than the squares); --max-rms to accept it",
+                      report.rms_px, o.max_rms_px);
+  }
   report.camera = result.camera;
   FVV_TRY(report.camera->set_rms_px(report.rms_px));
   report.parameters = std::move(result.params);
@@ -348,8 +364,8 @@ Result<PointView> read_points_csv(const std::string& path) {
       char* end = nullptr;
       v[k] = std::strtod(tok.c_str(), &end);
       if (end == tok.c_str() || *end != '\0' || !std::isfinite(v[k])) {
-        return make_error(ErrorCode::kParse, "{}:{}: '{}' is not a number (expected X,Y,Z,u,v in mm and px)",
-                          path, line_no, tok);
+        return make_error(ErrorCode::kParse, "{}:{}: {} is not a number (expected a text CSV of "
+                          "X,Y,Z,u,v in mm and px)", path, line_no, quote(tok));
       }
       ++k;
     }

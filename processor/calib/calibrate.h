@@ -50,6 +50,9 @@ struct CalibrateOptions {
   // planar view cannot determine (Tsai 1987, section IV); with several views or a non-coplanar
   // target it is estimated.
   double tsai_sx = 1.0;
+  // A fit whose RMS over the kept views is above this (pixels) is an error, not a calibration:
+  // points that do not belong together (a wrong pattern, a mirrored target frame). 0: any.
+  double max_rms_px = 5.0;
   Status check() const;
 };
 

@@ -113,7 +113,7 @@ Result<CharucoPattern> parse_charuco_pattern(std::string_view spec) {
                            p.squares_y, p.inner_corners()));
   }
   double square_mm = 0, marker_mm = 0;
-  if (!parse_spec_mm(parts[2], &square_mm)) return bad("SQUARE_MM must be a positive number");
+  if (!parse_spec_mm(parts[2], &square_mm)) return bad("SQUARE_MM must be a number of millimetres, more than 0 and at most 10000");
   if (!parse_spec_mm(parts[3], &marker_mm)) return bad("MARKER_MM must be a positive number");
   if (!(marker_mm < square_mm)) {
     return bad(fmt::format("the marker ({} mm) must be smaller than its square ({} mm)", marker_mm,

@@ -37,7 +37,7 @@ Result<ChessboardPattern> parse_pattern(std::string_view spec) {
     return bad("COLS and ROWS must be 3..100 inner corners");
   }
   double mm = 0;
-  if (!parse_spec_mm(spec.substr(c2 + 1), &mm)) return bad("SQUARE_MM must be a positive number");
+  if (!parse_spec_mm(spec.substr(c2 + 1), &mm)) return bad("SQUARE_MM must be a number of millimetres, more than 0 and at most 10000");
   p.square_m = mm / 1000.0;
   return p;
 }
@@ -51,7 +51,8 @@ bool parse_spec_mm(std::string_view s, double* mm) {
   const std::string str(s);
   char* end = nullptr;
   *mm = std::strtod(str.c_str(), &end);
-  return !str.empty() && *end == '\0' && *mm > 0 && std::isfinite(*mm);
+  // Up to 10 m: a square of 1e30 mm is a typo, and would fit with an absurd RMS.
+  return !str.empty() && *end == '\0' && *mm > 0 && *mm <= 1e4;
 }
 
 std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,

@@ -256,6 +256,13 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
   detect.sector_first = true;
   int last_found = -1, n_frames = 0;
   for (int c = 0; c < n_cam; ++c) n_frames = std::max(n_frames, static_cast<int>(logs[c]->frame_count()));
+  for (const auto& [name, frame] : {std::pair{"--floor-frame", o.floor_frame}, std::pair{"--white-frame", o.white_frame}}) {
+    if (frame < -1 || frame >= n_frames) {
+      return make_error(ErrorCode::kOutOfRange,
+                        "{} {}: the calibration logs hold frames 0..{} (-1: the default)", name,
+                        frame, n_frames - 1);
+    }
+  }
   // Cameras in parallel (FrameLogReader's const methods may run concurrently).
   std::mutex mutex;
   int done = 0;
@@ -307,6 +314,18 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
                       "the {}x{} chessboard was never found in any of the {} calibration frames of {} "
                       "cameras (check --board: inner corners)",
                       o.board.cols, o.board.rows, total, n_cam);
+  }
+  // The white column's frame shows no board (the board was taken away first): a board in it
+  // would be fitted as the white surface (gains of about 0.5 everywhere).
+  for (int c = 0; c < n_cam && o.white_frame >= 0; ++c) {
+    if (found[c].count(o.white_frame)) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "--white-frame {}: camera '{}' sees the board there; the white column's "
+                        "frame is one without the board (after the floor board's, frame {} by "
+                        "default)",
+                        o.white_frame, info.cameras[c].id,
+                        (o.floor_frame >= 0 ? o.floor_frame : last_found) + 1);
+    }
   }
   report.floor_frame = o.floor_frame >= 0 ? o.floor_frame : last_found;
   report.white_frame = o.white_frame >= 0 ? o.white_frame
