@@ -24,19 +24,19 @@ Result<SessionRecovery> recover_session(Session& session) {
       if (!r.ok()) {
         ++out.failures;
         l.error = r.error().message;
-        out.logs.push_back(std::move(l));
-        continue;
+      } else {
+        out.changed |= r->changed;
+        l.changed = r->changed;
+        l.frames = r->frames;
+        l.truncated_bytes = r->truncated_bytes;
+        l.bad_records = r->bad_records.size();
       }
-      out.changed |= r->changed;
-      l.changed = r->changed;
-      l.frames = r->frames;
-      l.truncated_bytes = r->truncated_bytes;
-      l.bad_records = r->bad_records.size();
       out.logs.push_back(std::move(l));
       if (kind == LogKind::kTake) {
-        FrameLogReaderOptions ro;  // recover() has just checked every record and indexed them
-        ro.verify_payloads = false;
-        auto log = FrameLogReader::open(*path, ro);
+        // The counts are the intact frames as a reader finds them, every payload checked (an
+        // indexed log's damaged record is not one), also from a log recover() could not write
+        // (read-only): it was counted 0 before.
+        auto log = FrameLogReader::open(*path);
         if (log.ok()) {
           info.counts.cameras[cam.id].frames = (*log)->frame_count();
           if ((*log)->frame_count() > 0) {
@@ -50,8 +50,14 @@ Result<SessionRecovery> recover_session(Session& session) {
   // The space fvv-captured holds back during a take (daemon/host.cpp).
   std::error_code ec;
   std::filesystem::remove(session.folder() / ".fvv-reserve", ec);
-  if (out.changed || info.state == SessionState::kRecording) {
-    info.state = SessionState::kRecovered;
+  // A take a crash left "recording" is "recovered" once every log is; with a log that could not
+  // be, it stays "recording" (the daemon tries again at its next start, `fvv recover` says which
+  // log). An aborted take stays aborted: its cause is in its report. A complete take whose logs
+  // needed mending is "recovered".
+  const SessionState before = info.state;
+  if (before == SessionState::kRecording && out.failures == 0) info.state = SessionState::kRecovered;
+  if (before == SessionState::kComplete && out.changed) info.state = SessionState::kRecovered;
+  if (out.changed || before == SessionState::kRecording) {
     if (first != UINT64_MAX) info.counts.triggers = std::max(info.counts.triggers, last - first + 1);
     FVV_TRY(session.update(info));
   }

@@ -35,7 +35,10 @@ struct SessionRecovery {
 };
 
 // The session's own logs (kSessionLogKinds) recovered, the daemon's reserve file removed, and
-// session.json updated when a log changed or the session was still "recording". Errors: writing
+// session.json updated when a log changed or the session was still "recording": the take logs'
+// frame counts as a reader finds them (also for a log that could not be rewritten), the state
+// "recovered" for a "recording" session whose logs all were (it stays "recording" otherwise)
+// and for a "complete" one whose logs needed mending; "aborted" stays. Errors: writing
 // session.json; a log that cannot be recovered is a failure in the result, not an error.
 Result<SessionRecovery> recover_session(Session& session);
 

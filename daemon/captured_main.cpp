@@ -55,10 +55,12 @@ int report_take(const nlohmann::ordered_json& rep, bool json) {
   }
   if (json) std::printf("%s\n", rep.dump(2).c_str());
   if (rep.contains("error")) {
-    std::fprintf(stderr,
-                 "fvv-captured: error: the take stopped: %s\n  the session is %s, marked aborted; "
-                 "every frame written before the error is in it\n",
-                 rep["error"].get<std::string>().c_str(), rep["session"].get<std::string>().c_str());
+    const std::string state = rep.value("state", "");
+    std::fprintf(stderr, "fvv-captured: error: the take stopped: %s\n  the session is %s, %s\n",
+                 rep["error"].get<std::string>().c_str(), rep["session"].get<std::string>().c_str(),
+                 state == "aborted"
+                     ? "marked aborted; every frame written before the error is in it"
+                     : "left \"recording\": run `fvv recover` on it to keep every intact frame");
     return 1;
   }
   std::fprintf(stderr, "fvv-captured: take complete: %s (%llu pulses)\n",

@@ -343,30 +343,40 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
   info.hosts.push_back(host);
   info.trigger = {std::string(to_string(config_.trigger.backend)), trigger_->device(),
                   config_.trigger.rate_hz};
-  std::error_code ec;
-  std::filesystem::create_directories(config_.recording_root, ec);
-  FVV_ASSIGN_OR_RETURN(Session session, Session::create(config_.recording_root / session_id, info));
-  t->session.emplace(std::move(session));
+  FVV_TRY(prepare_recording_root(config_.recording_root));
   RecorderOptions ro;
   ro.pool_bytes = static_cast<std::size_t>(config_.recording.buffer_pool_mb) << 20;
   ro.o_direct = config_.recording.o_direct;
   // Stop before the disk is full: room for every log's write buffer twice, and some.
   t->min_free = 2 * headers.size() * ro.write_buffer_bytes + (8u << 20);
+  if (free_bytes(config_.recording_root) < t->min_free) {  // before a session folder exists
+    return make_error(ErrorCode::kNoSpace, "{}: only {} MiB free, a take needs at least {} MiB",
+                      config_.recording_root.string(), free_bytes(config_.recording_root) >> 20,
+                      t->min_free >> 20);
+  }
+  FVV_ASSIGN_OR_RETURN(Session session, Session::create(config_.recording_root / session_id, info));
+  t->session.emplace(std::move(session));
   t->reserve = t->session->folder() / kReserveName;
+  // A take that never started recorded nothing: its folder goes (an empty "aborted" session
+  // per refused start was left behind, which fvv inspect then refused).
   auto abandon = [&](const Error& e) -> Status {
-    std::filesystem::remove(t->reserve, ec);
-    SessionInfo aborted = t->session->info();
-    aborted.state = SessionState::kAborted;
-    (void)t->session->update(aborted);
+    std::uint64_t frames = 0;
+    if (t->recorder) {
+      for (const auto& c : t->recorder->stats().cameras) frames += c.frames;
+    }
+    if (frames == 0) {
+      std::error_code ec;
+      std::filesystem::remove_all(t->session->folder(), ec);
+    } else {  // frames of a listener's line came in meanwhile: kept, the session marked aborted
+      std::error_code ec;
+      std::filesystem::remove(t->reserve, ec);
+      SessionInfo aborted = t->session->info();
+      aborted.state = SessionState::kAborted;
+      (void)t->session->update(aborted);
+    }
     return e;
   };
   if (auto st = make_reserve(t->reserve, 1u << 20); !st.ok()) return abandon(st.error());
-  if (free_bytes(t->session->folder()) < t->min_free) {
-    return abandon(make_error(ErrorCode::kNoSpace,
-                              "{}: only {} MiB free, a take needs at least {} MiB",
-                              config_.recording_root.string(),
-                              free_bytes(t->session->folder()) >> 20, t->min_free >> 20));
-  }
   auto recorder = Recorder::create(*t->session, headers, ro);
   if (!recorder.ok()) return abandon(recorder.error());
   t->recorder = std::move(*recorder);
@@ -464,9 +474,12 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
     }
   }
   for (auto& cam : cameras_) cam->stop();
-  std::error_code ec;
-  std::filesystem::remove(t.reserve, ec);
+  // The logs are closed (their buffers flushed, their indexes written) before the reserve goes:
+  // on a disk another writer filled, the flushes used the freed MiB and session.json could not
+  // be written (it stayed "recording", with zero counts, while the report said "aborted").
   Status closed = t.recorder->finish();
+  std::vector<std::string> problems;  // every failure at the end, not only the first
+  if (!closed.ok()) problems.push_back(closed.error().message);
   if (failure.ok() && !closed.ok()) failure = closed;
 
   const trigger::TriggerStats ts = trigger_->stats();
@@ -534,9 +547,22 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
                                                : missing_indices(on_disk_indices[i], first, last)},
         {"bytes", c.bytes}};
   }
-  if (auto st = t.session->update(info); !st.ok() && failure.ok()) failure = st;
-  report["state"] = std::string(to_string(info.state));
-  if (!failure.ok()) report["error"] = failure.error().message;
+  std::error_code ec;
+  std::filesystem::remove(t.reserve, ec);  // the room session.json is written into
+  const Status written = t.session->update(info);
+  if (!written.ok()) {
+    problems.push_back(written.error().message + " (session.json still says \"recording\": run "
+                       "`fvv recover " + t.session->folder().string() + "`)");
+    if (failure.ok()) failure = written;
+  }
+  report["state"] = written.ok() ? std::string(to_string(info.state)) : "recording";
+  if (!failure.ok()) {
+    std::string message = failure.error().message;
+    for (const auto& p : problems) {
+      if (p != message) message += "; then: " + p;
+    }
+    report["error"] = message;
+  }
   take_.reset();
   return report;
 }

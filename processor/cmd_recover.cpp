@@ -50,9 +50,16 @@ int run_recover(const RecoverArgs& a) {
   report["changed"] = r->changed;
   if (a.json) print_json(report);
   const bool was_recording = r->state_before == SessionState::kRecording;
-  std::fprintf(stderr, "fvv recover: %s: %s (state %s)\n", a.session.c_str(),
-               r->changed ? "repaired" : (was_recording ? "logs intact, marked recovered" : "nothing to do"),
-               std::string(to_string(r->state)).c_str());
+  if (r->failures > 0) {
+    std::fprintf(stderr, "fvv recover: %s: %d log%s could not be recovered (above); the others %s "
+                 "(state %s: run fvv recover again once the cause is mended)\n", a.session.c_str(),
+                 r->failures, r->failures == 1 ? "" : "s", r->changed ? "repaired" : "intact",
+                 std::string(to_string(r->state)).c_str());
+  } else {
+    std::fprintf(stderr, "fvv recover: %s: %s (state %s)\n", a.session.c_str(),
+                 r->changed ? "repaired" : (was_recording ? "logs intact, marked recovered" : "nothing to do"),
+                 std::string(to_string(r->state)).c_str());
+  }
   return r->failures == 0 ? 0 : 1;
 }
 

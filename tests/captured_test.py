@@ -5,6 +5,7 @@ Each case states the fault it catches. Run by CTest with --fvv, --captured and -
 """
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -228,6 +229,21 @@ def test_kill_and_recover(fvv, captured, tmp):
     check(before["state"] == "recording", f"a killed take is still 'recording', not {before['state']}")
     scanned = {cid: log["frames"] for cid, log in take_logs(before).items()}
     check(all(n >= 20 for n in scanned.values()), f"frames reached the disk before the kill: {scanned}")
+    # Catches: a session marked "recovered" (so never tried again) although a log could not be,
+    # with the other cameras' counts left at 0: a copy whose cam1 log is empty (a crash before
+    # its header), recovered, must stay "recording", name the log, and count cam0 as scanned.
+    cut = os.path.join(root, "crash_cut")
+    shutil.copytree(session, cut)
+    os.truncate(os.path.join(cut, "cam1.frames"), 0)
+    r = run([fvv, "recover", cut, "--json"])
+    part = json.loads(r.stdout) if r.stdout.strip() else {}
+    with open(os.path.join(cut, "session.json")) as f:
+        cut_info = json.load(f)
+    check(r.returncode == 1 and part.get("state") == "recording" and "could not be recovered" in r.stderr and
+          cut_info["state"] == "recording" and cut_info["counts"]["cameras"]["cam0"]["frames"] == scanned["cam0"],
+          f"a log that cannot be recovered keeps the session recording, cam0 counted: {part.get('state')} "
+          f"{cut_info['counts']} {r.stderr[-300:]}")
+    shutil.rmtree(cut)
     r = run([fvv, "recover", session, "--json"])
     if not check(r.returncode == 0, f"fvv recover exits 0: {r.stderr}"):
         return
@@ -278,6 +294,38 @@ def test_full_disk(fvv, captured, tmp):
             for cid, log in take_logs(doc).items():
                 check(log["frames"] > 10 and log["bad_record_count"] == 0,
                       f"{cid}: the frames before the full disk are readable ({log['frames']})")
+    finally:
+        run(["umount", mnt])
+    # Catches: a disk that another writer fills mid-take (not the daemon's own writes, which its
+    # free-space check stops in time): the logs' last flushes used the reserve meant for
+    # session.json, which then still said "recording" with zero counts while the report said
+    # "aborted"; and a start refused for want of space leaving an empty "aborted" session.
+    if run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", mnt]).returncode != 0:
+        return
+    try:
+        cfg = write_config(tmp, mnt, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 640, 480)], 30)
+        p = subprocess.Popen([captured, "--config", cfg, "--record", "20", "--session", "filled", "--json",
+                              "--no-preflight"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(1.0)
+        try:
+            with open(os.path.join(mnt, "filler"), "wb") as f:
+                while True:
+                    f.write(b"\0" * (1 << 16))
+        except OSError:
+            pass
+        out, err = p.communicate(timeout=60)
+        report = json.loads(out) if out.strip() else {}
+        doc = inspect(fvv, os.path.join(mnt, "filled"))
+        if doc:
+            check(doc["state"] == report.get("state") == "aborted",
+                  f"session.json says what the report says: {doc['state']} / {report.get('state')}: {err[-300:]}")
+            for cid, log in take_logs(doc).items():
+                check(report.get("cameras", {}).get(cid, {}).get("frames") == log["frames"],
+                      f"{cid}: the report's {report.get('cameras', {}).get(cid, {}).get('frames')} frames are "
+                      f"the {log['frames']} on disk")
+        r = run([captured, "--config", cfg, "--record", "1", "--session", "nospace", "--no-preflight"], timeout=30)
+        check(r.returncode != 0 and "MiB free" in r.stderr and not os.path.exists(os.path.join(mnt, "nospace")),
+              f"a start refused for space leaves no session: {r.stderr[-300:]}")
     finally:
         run(["umount", mnt])
 

@@ -6,13 +6,14 @@ hostile host could. Everything stays on 127.0.0.1. Each case states the fault it
 import http.server
 import json
 import os
+import random
 import subprocess
 import sys
 import tempfile
 import threading
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser, check, finish  # noqa: E402
+from testlib import arg_parser, check, finish, sim_daemon_config, wait_for_port  # noqa: E402
 
 
 def crc32c(data):
@@ -120,10 +121,53 @@ def test_hostile_listings(fvv, tmp):
           f"a bad --session is named: {r.stderr[-300:]}")
 
 
+# Catches: a host session holding an empty file (a log a crash left before its header) that no
+# collect could ever finish (the empty file was never created locally, its checksum failed, and
+# the host's other, intact logs were not fetched), and a collected log that cannot be read
+# reported as a complete take ("ok": true, "next: fvv process").
+def test_damaged_host_session(fvv, captured, tmp):
+    root = os.path.join(tmp, "host_rec")
+    port = random.randint(20000, 60000)
+    cfg = sim_daemon_config(os.path.join(tmp, "host.toml"), "h1", root, port,
+                            cameras=[("cam0", "mono8", 160, 120), ("cam1", "mono8", 160, 120), ("cam2", "mono8", 160, 120)])
+    r = subprocess.run([captured, "--config", cfg, "--record", "1", "--session", "t2", "--no-preflight"],
+                       capture_output=True, text=True, timeout=60)
+    if not check(r.returncode == 0, f"a take to damage: {r.stderr[-300:]}"):
+        return
+    os.truncate(os.path.join(root, "t2", "cam1.frames"), 0)
+    with open(os.path.join(root, "t2", "cam2.frames"), "r+b") as f:
+        f.seek(20)  # inside the file header: the log cannot be read at all
+        b = f.read(1)
+        f.seek(20)
+        f.write(bytes([b[0] ^ 0xFF]))
+    rig = os.path.join(tmp, "rig1.toml")
+    with open(rig, "w") as f:
+        f.write(f'[rig]\nname = "r1"\ntrigger_host = "h1"\n[[hosts]]\nname = "h1"\naddress = "127.0.0.1"\n'
+                f'port = {port}\ncameras = ["cam0", "cam1", "cam2"]\n')
+    d = subprocess.Popen([captured, "--config", cfg], stderr=subprocess.DEVNULL)
+    try:
+        wait_for_port(port)
+        out = os.path.join(tmp, "collected")
+        r = subprocess.run([fvv, "rig", "collect", "--rig", rig, "--session", "t2", "--out", out, "--json",
+                            "--process", "none"], capture_output=True, text=True, timeout=120)
+    finally:
+        d.terminate()
+        d.wait(timeout=20)
+    doc = json.loads(r.stdout) if r.stdout.strip() else {}
+    got = os.path.join(out, "t2")
+    check(os.path.getsize(os.path.join(got, "cam0.frames")) == os.path.getsize(os.path.join(root, "t2", "cam0.frames")),
+          "the intact log is collected")
+    check(os.path.exists(os.path.join(got, "cam1.frames")) and os.path.getsize(os.path.join(got, "cam1.frames")) == 0,
+          "the empty file is collected as it is")
+    check(doc.get("ok") is False and "unreadable" in str(doc.get("missing", {}).get("cam2", "")),
+          f"the unreadable log is named and the take is not ok: {doc.get('missing')} {r.stderr[-300:]}")
+
+
 def main():
-    args = arg_parser(__doc__).parse_args()
+    args = arg_parser(__doc__, captured_required=True).parse_args()
     with tempfile.TemporaryDirectory(prefix="fvv_rigcollect_") as tmp:
         test_hostile_listings(os.path.abspath(args.fvv), tmp)
+        test_damaged_host_session(os.path.abspath(args.fvv), os.path.abspath(args.captured), tmp)
     return finish("rig collect")
 
 

@@ -10,7 +10,6 @@ import random
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -18,7 +17,7 @@ import time
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser, check, finish, sim_daemon_config  # noqa: E402
+from testlib import arg_parser, check, finish, sim_daemon_config, wait_for_port  # noqa: E402
 
 SKIP = 77
 
@@ -42,12 +41,7 @@ def test_page(captured, browser, tmp, keep_png):
                             cameras=[("cam0", "rgb8", 320, 240), ("cam1", "bayer_rggb8", 320, 240)])
     d = subprocess.Popen([captured, "--config", cfg], stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(100):
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-                break
-            except OSError:
-                time.sleep(0.05)
+        wait_for_port(port)
         req = urllib.request.Request(f"http://127.0.0.1:{port}/v1/takes", data=b'{"session": "pagetake"}',
                                      method="POST")
         urllib.request.urlopen(req, timeout=5).close()

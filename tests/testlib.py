@@ -2,7 +2,9 @@
 import argparse
 import json
 import os
+import socket
 import sys
+import time
 
 FAILURES = []
 
@@ -61,6 +63,18 @@ def sim_daemon_config(path, name, root, port=None, cameras=(("cam0", "mono8", 32
     with open(path, "w") as f:
         f.write(text)
     return path
+
+
+def wait_for_port(port, seconds=10):
+    """True once something listens on 127.0.0.1:`port` (a daemon just started), within `seconds`."""
+    end = time.time() + seconds
+    while time.time() < end:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            return True
+        except OSError:
+            time.sleep(0.05)
+    return False
 
 
 def arg_parser(doc=None, captured_required=False, data_required=False):

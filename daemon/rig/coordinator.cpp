@@ -4,10 +4,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "core/atomic_file.h"
@@ -59,6 +62,12 @@ class HostClient {
       if (have > size) {
         fs::remove(local, ec);
         have = 0;
+      }
+      if (size == 0) {  // an empty file (a log a crash left before its header) is copied too
+        std::ofstream touch(local, std::ios::binary | std::ios::trunc);
+        if (!touch) {
+          return make_error(ErrorCode::kIo, "{}: cannot create: {}", local.string(), std::strerror(errno));
+        }
       }
       if (have < size) {
         auto c = client();
@@ -362,6 +371,10 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
          if (!listing.ok()) return failure(listing.error());
          std::uint64_t bytes = 0;
          int files = 0;
+         // A file that fails to download does not stop the others (one bad file must not leave
+         // the host's intact logs behind); the first failure is the host's error.
+         std::optional<Error> first_failure;
+         int failed_files = 0;
          for (const auto& f : listing->at("files")) {
            const std::string path = f.at("path").get<std::string>();
            // A listed path is written below the rig's session folder: only paths the daemon
@@ -386,10 +399,19 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
                                                          : folder / *rel;
            if (!f.contains("crc32c")) return failure(make_error(ErrorCode::kIo, "host '{}': no checksum for {}", c.name(), path));
            auto st = c.download(session, path, local, f["bytes"].get<std::uint64_t>(), f["crc32c"].get<std::uint32_t>());
-           if (!st.ok()) return failure(st.error());
+           if (!st.ok()) {
+             if (!first_failure) first_failure = st.error();
+             ++failed_files;
+             say(fmt::format("{}: {} FAILED: {}", c.name(), path, st.error().message));
+             continue;
+           }
            bytes += f["bytes"].get<std::uint64_t>();
            ++files;
            say(fmt::format("{}: {} ({:.1f} MB)", c.name(), path, f["bytes"].get<double>() / 1e6));
+         }
+         if (first_failure) {
+           return failure(failed_files == 1 ? *first_failure
+                                            : first_failure->with_context(fmt::format("{} files failed, the first", failed_files)));
          }
          return {{"ok", true}, {"files", files}, {"bytes", bytes},
                  {"state", (*listing)["session"].value("state", "")}};
@@ -446,7 +468,13 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
           for (const auto& l : g.logs) {
             json ranges = json::array();
             for (const auto& m : l.missing) ranges.push_back({m.first, m.last});
-            if (!ranges.empty() || !l.present) missing[l.camera_id] = l.present ? ranges : json("no log");
+            if (!l.present) {
+              missing[l.camera_id] = "no log";
+            } else if (!l.error.empty()) {  // collected, but unreadable: not a complete take
+              missing[l.camera_id] = "unreadable: " + l.error;
+            } else if (!ranges.empty()) {
+              missing[l.camera_id] = ranges;
+            }
           }
           break;  // the take logs
         }
