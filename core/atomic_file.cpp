@@ -49,7 +49,7 @@ class TempFile {
 
 StagedPath::~StagedPath() {
   std::error_code ec;
-  if (!keep_) std::filesystem::remove_all(path_, ec);
+  if (!keep_ && !path_.empty()) std::filesystem::remove_all(path_, ec);
 }
 
 Status write_file_atomically(const std::filesystem::path& path, std::string_view contents,

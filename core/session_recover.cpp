@@ -20,6 +20,13 @@ Result<SessionRecovery> recover_session(Session& session) {
       l.camera_id = cam.id;
       l.kind = kind;
       l.path = *path;
+      std::error_code size_ec;
+      if (std::filesystem::file_size(*path, size_ec) == 0 && !size_ec) {
+        // A log created but never written (a crash before its header): nothing to recover or
+        // lose; it reads as no log.
+        out.logs.push_back(std::move(l));
+        continue;
+      }
       auto r = recover(*path);
       if (!r.ok()) {
         ++out.failures;

@@ -146,6 +146,17 @@ void ApiServer::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
+namespace {
+
+// A session the daemon is recovering after a crash: its logs are being cut and indexed again,
+// so neither its listing (sizes, checksums) nor its files hold still.
+void send_recovering(httplib::Response& res, const std::string& id) {
+  send_error(res, 409, "session '" + id + "' is being recovered after a crash (its logs are cut "
+             "and indexed again): fetch it when the status no longer lists it under \"recovering\"");
+}
+
+}  // namespace
+
 void ApiServer::routes() {
   httplib::Server& srv = *server_;
   const std::string token = token_;
@@ -253,6 +264,7 @@ void ApiServer::routes() {
     const std::string id = req.matches[1];
     if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
     const fs::path folder = host->config().recording_root / id;
+    if (host->recovering(id)) return send_recovering(res, id);
     const bool want_crc = req.get_param_value("crc32c") == "1";
     auto s = Session::open(folder);
     if (!s.ok()) return send_error(res, http_status(s.error().code), s.error().message);
@@ -279,11 +291,7 @@ void ApiServer::routes() {
     if (auto st = check_identifier("session", id); !st.ok()) return send_error(res, 400, st.error().message);
     auto rel = session_relative_path(req.matches[2].str());
     if (!rel.ok()) return send_error(res, 400, rel.error().message);
-    if (host->recovering(id)) {
-      return send_error(res, 409, "session '" + id + "' is being recovered after a crash (its logs "
-                        "are cut and indexed again): fetch it when the status no longer lists it "
-                        "under \"recovering\"");
-    }
+    if (host->recovering(id)) return send_recovering(res, id);
     const fs::path path = host->config().recording_root / id / *rel;
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) return send_error(res, 404, "no such file in session '" + id + "'");

@@ -146,17 +146,16 @@ int serve(CaptureHost& host) {
     // disk) the loop does not wait for it, and the watchdog goes on for up to kMaxHostBusy; a
     // host held longer than that is hung, and systemd restarts the daemon.
     double busy_s = 0;
-    const std::optional<Status> polled = host.try_poll(&busy_s);
+    const auto polled = host.try_poll(&busy_s);
     if (polled) {
-      if (!polled->ok()) {
-        spdlog::error("the take '{}' stopped: {}", host.session_id(), polled->error().message);
-        sd_notifyf(0, "STATUS=take %s stopped: %s", host.session_id().c_str(),
-                   polled->error().message.c_str());
+      const char* id = polled->session_id.c_str();
+      if (!polled->status.ok()) {
+        spdlog::error("the take '{}' stopped: {}", id, polled->status.error().message);
+        sd_notifyf(0, "STATUS=take %s stopped: %s", id, polled->status.error().message.c_str());
       }
-      const bool rec = host.recording();
-      if (rec != was_recording) {
-        sd_notifyf(0, "STATUS=%s%s", rec ? "recording " : "idle, last take ", host.session_id().c_str());
-        was_recording = rec;
+      if (polled->recording != was_recording) {
+        sd_notifyf(0, "STATUS=%s%s", polled->recording ? "recording " : "idle, last take ", id);
+        was_recording = polled->recording;
       }
     } else if (busy_s > kMaxHostBusySeconds) {
       spdlog::error("the host has been busy for {:.0f} s (a take's start or stop that does not end): "

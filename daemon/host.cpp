@@ -109,29 +109,32 @@ Result<std::unique_ptr<CaptureHost>> CaptureHost::create(const DaemonConfig& con
   // Takes a crash left "recording" (kill -9, a power cut: systemd has restarted us), to be made
   // whole as `fvv recover` would (recover_left_sessions), so that they can be collected.
   h->left_recording_ = sessions_left_recording(config.recording_root);
-  for (const Session& s : h->left_recording_) h->recovering_.push_back(s.info().id);
+  // By folder name: what the API's URLs name.
+  for (const Session& s : h->left_recording_) h->recovering_.push_back(s.folder().filename().string());
   return h;
 }
 
 void CaptureHost::recover_left_sessions(bool background) {
   auto work = [this] {
     for (Session& s : left_recording_) {
+      if (stop_recovery_) break;  // the daemon stops: the next start goes on with the rest
       const std::string folder = s.folder().string();
-      const std::string id = s.info().id;
+      const std::string id = s.folder().filename().string();
       spdlog::info("session {}: left recording by a crash (killed mid-take?): recovering it", folder);
       auto r = recover_session(s);
       std::lock_guard lock(mutex_);
       std::erase(recovering_, id);
-      if (!r.ok()) {
-        spdlog::error("session {}: recovering it failed: {} (run `fvv recover {}`)", folder,
-                      r.error().message, folder);
+      if (!r.ok() || r->failures > 0) {
+        spdlog::error("session {}: recovering it failed: {} (it stays \"recording\"; run `fvv "
+                      "recover {}` to see why)", folder,
+                      r.ok() ? fmt::format("{} logs could not be recovered", r->failures) : r.error().message,
+                      folder);
         continue;
       }
       std::size_t repaired = 0;
       for (const auto& l : r->logs) repaired += l.changed;
-      spdlog::warn("session {}: left recording by a crash: recovered, {} of {} logs repaired{}",
-                   folder, repaired, r->logs.size(),
-                   r->failures ? fmt::format(", {} could not be (run `fvv recover`)", r->failures) : "");
+      spdlog::warn("session {}: left recording by a crash: recovered, {} of {} logs repaired",
+                   folder, repaired, r->logs.size());
       recovered_at_start_.push_back(id);
     }
   };
@@ -149,6 +152,7 @@ bool CaptureHost::recovering(const std::string& session_id) const {
 }
 
 CaptureHost::~CaptureHost() {
+  stop_recovery_ = true;  // waits for the session being recovered only
   if (recovery_.joinable()) recovery_.join();
   if (recording()) (void)stop_take();
 }
@@ -354,6 +358,8 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
                       config_.recording_root.string(), free_bytes(config_.recording_root) >> 20,
                       t->min_free >> 20);
   }
+  std::error_code exists_ec;
+  const bool folder_was_there = std::filesystem::exists(config_.recording_root / session_id, exists_ec);
   FVV_ASSIGN_OR_RETURN(Session session, Session::create(config_.recording_root / session_id, info));
   t->session.emplace(std::move(session));
   t->reserve = t->session->folder() / kReserveName;
@@ -364,7 +370,7 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
     if (t->recorder) {
       for (const auto& c : t->recorder->stats().cameras) frames += c.frames;
     }
-    if (frames == 0) {
+    if (frames == 0 && !folder_was_there) {
       std::error_code ec;
       std::filesystem::remove_all(t->session->folder(), ec);
     } else {  // frames of a listener's line came in meanwhile: kept, the session marked aborted
@@ -413,7 +419,7 @@ Status CaptureHost::poll() {
   return poll_locked();
 }
 
-std::optional<Status> CaptureHost::try_poll(double* busy_s) {
+std::optional<CaptureHost::Polled> CaptureHost::try_poll(double* busy_s) {
   std::unique_lock lock(mutex_, std::try_to_lock);
   const auto now = std::chrono::steady_clock::now();
   if (!lock.owns_lock()) {
@@ -423,7 +429,11 @@ std::optional<Status> CaptureHost::try_poll(double* busy_s) {
   }
   held_since_.reset();
   if (busy_s) *busy_s = 0;
-  return poll_locked();
+  Polled p;
+  p.status = poll_locked();
+  p.recording = take_ != nullptr;
+  p.session_id = last_session_;
+  return p;
 }
 
 Status CaptureHost::poll_locked() {

@@ -21,6 +21,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <atomic>
 #include <chrono>
 #include <vector>
 
@@ -73,7 +74,13 @@ class CaptureHost {
   // poll() unless another thread holds the host (a take starting or ending, its logs closing):
   // nullopt then, at once. The daemon's main loop uses it, so that the systemd watchdog goes on
   // while a long take's stop runs; `busy_s` says for how long the host has been held.
-  std::optional<Status> try_poll(double* busy_s);
+  // On success also the state recording() and session_id() would give, read under the same lock.
+  struct Polled {
+    Status status;
+    bool recording = false;
+    std::string session_id;
+  };
+  std::optional<Polled> try_poll(double* busy_s);
 
   // Recovers the sessions a crash left "recording" (found by create(), under the root's lock) as
   // `fvv recover` would: here and now, or with `background` on a thread of the host's own, so
@@ -110,6 +117,7 @@ class CaptureHost {
   std::vector<Session> left_recording_;          // found by create(), until recovered
   std::vector<std::string> recovering_;          // under mutex_: ids not yet recovered
   std::thread recovery_;
+  std::atomic<bool> stop_recovery_{false};       // the destructor: no further session
   // When try_poll first found mutex_ held by another thread (its caller's thread only).
   std::optional<std::chrono::steady_clock::time_point> held_since_;
   std::string last_session_;

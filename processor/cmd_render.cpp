@@ -154,14 +154,27 @@ int run_render(const RenderArgs& a) {
           fmt::format("--path {}: output frame {} ({:.3f} s)", a.path, i, static_cast<double>(i) / fps)));
     }
   }
+  if (samples.empty()) {
+    return report_error(make_error(ErrorCode::kInvalidArgument, "--path {}: no output frame", a.path));
+  }
   const bool mp4 = ext == ".mp4";
-  const fs::path out = fs::absolute(a.out).lexically_normal();
-  if (out.filename().empty()) {
+  std::error_code ec;
+  // The output as it is meant: "frames/" and "." are folders; a link to a video or a folder is
+  // that video or folder (renaming over the link would replace the link).
+  fs::path out = fs::absolute(a.out).lexically_normal();
+  if (out.filename().empty()) out = out.parent_path();
+  if (fs::exists(out, ec)) out = fs::canonical(out, ec);
+  if (out.filename().empty() || out == out.root_path()) {
     return report_error(make_error(ErrorCode::kInvalidArgument, "--out {}: name a video or a folder", a.out));
   }
-  // Written beside the output under a hidden name and renamed into place when complete.
-  const fs::path staged = out.parent_path() / ("." + out.filename().string() + ".partial" + (mp4 ? ".mp4" : ""));
-  std::error_code ec;
+  // A video is written beside its name under a hidden one and renamed into place when ffmpeg
+  // has finished: a render that fails leaves the earlier video as it was.
+  const fs::path staged = out.parent_path() / ("." + out.filename().string() + ".partial.mp4");
+  const auto is_frame = [](const fs::path& p) {
+    const std::string name = p.filename().string();
+    return name.size() == 10 && name.ends_with(".png") &&
+           std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); });
+  };
   if (mp4) {
     if (fs::is_directory(out, ec)) {
       return report_error(make_error(ErrorCode::kInvalidArgument, "--out {} is a folder, not a video", a.out));
@@ -172,22 +185,19 @@ int run_render(const RenderArgs& a) {
                                      "--out {} is a file: name a folder for the PNG frames, or OUT.mp4",
                                      a.out));
     }
-    // Replaced as a whole (no frame of an earlier, longer render is left among the new ones),
-    // so only a folder of frames fvv render wrote.
+    // Frames are written into the folder and an earlier, longer render's are removed after:
+    // so only a folder of frames fvv render wrote (a user's other files are not touched).
     for (const auto& e : fs::directory_iterator(out, ec)) {
-      const std::string name = e.path().filename().string();
-      const bool frame = name.size() == 10 && name.ends_with(".png") &&
-                         std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); });
-      if (!frame) {
+      if (!is_frame(e.path())) {
         return report_error(make_error(ErrorCode::kInvalidArgument,
-                                       "--out {} holds {}, which is not a rendered frame: fvv render "
-                                       "replaces a folder of frames as a whole; name a new or empty folder",
-                                       a.out, name));
+                                       "--out {} holds {}, which is not a rendered frame: name a new "
+                                       "folder, or one of fvv render's frames only",
+                                       a.out, e.path().filename().string()));
       }
     }
   }
-  fs::remove_all(staged, ec);  // a failed run's
-  StagedPath staging(staged);
+  if (mp4) fs::remove(staged, ec);  // a failed run's
+  StagedPath staging(mp4 ? staged : fs::path());
   viewer::RenderSettings settings;
   settings.floor = !a.no_floor;
   settings.samples = a.samples;
@@ -224,15 +234,15 @@ int run_render(const RenderArgs& a) {
         if (!v.ok()) return report_error(v.error());
         video = std::move(*v);
       } else {
-        fs::create_directories(staged, ec);
-        if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", staged.string(), ec.message()));
+        fs::create_directories(out, ec);
+        if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", out.string(), ec.message()));
       }
     }
     if (video) {
       if (auto st = video->write(image); !st.ok()) return report_error(st.error());
     } else {
       cv::cvtColor(as_mat(image), bgr, cv::COLOR_RGB2BGR);
-      const fs::path p = staged / fmt::format("{:06d}.png", i);
+      const fs::path p = out / fmt::format("{:06d}.png", i);
       if (auto st = write_picture(p, bgr); !st.ok()) return report_error(st.error());
     }
     bar.update(i + 1, samples.size());
@@ -244,10 +254,13 @@ int run_render(const RenderArgs& a) {
       return report_error(make_error(ErrorCode::kIo, "cannot rename {} to {}: {}", staged.string(),
                                      out.string(), ec.message()));
     }
-  } else if (auto st = replace_folder(staged, out); !st.ok()) {
-    return report_error(st.error());
+    staging.keep();
+  } else {
+    for (const auto& e : fs::directory_iterator(out, ec)) {  // an earlier, longer render's
+      const std::string name = e.path().filename().string();
+      if (is_frame(e.path()) && std::stoul(name.substr(0, 6)) >= samples.size()) fs::remove(e.path(), ec);
+    }
   }
-  staging.keep();
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::fprintf(stderr, "  wrote %s: %zu frames in %.1f s (rendering %.1f frames/s)\n", a.out.c_str(),
                samples.size(), total, samples.size() / std::max(render_s, 1e-9));

@@ -230,11 +230,11 @@ def test_kill_and_recover(fvv, captured, tmp):
     scanned = {cid: log["frames"] for cid, log in take_logs(before).items()}
     check(all(n >= 20 for n in scanned.values()), f"frames reached the disk before the kill: {scanned}")
     # Catches: a session marked "recovered" (so never tried again) although a log could not be,
-    # with the other cameras' counts left at 0: a copy whose cam1 log is empty (a crash before
-    # its header), recovered, must stay "recording", name the log, and count cam0 as scanned.
+    # with the other cameras' counts left at 0: a copy whose cam1 log is cut inside its file
+    # header, recovered, must stay "recording", name the log, and count cam0 as scanned.
     cut = os.path.join(root, "crash_cut")
     shutil.copytree(session, cut)
-    os.truncate(os.path.join(cut, "cam1.frames"), 0)
+    os.truncate(os.path.join(cut, "cam1.frames"), 60)
     r = run([fvv, "recover", cut, "--json"])
     part = json.loads(r.stdout) if r.stdout.strip() else {}
     with open(os.path.join(cut, "session.json")) as f:

@@ -248,20 +248,25 @@ def test_bad_input(fvv, session, tmp):
     r = run(fvv, "render", pkg0, "--out", os.path.join(tmp, "fps0.mp4"))
     check(r.returncode == 1 and "fps" in r.stderr, f"a package with fps 0 is refused: {r.stderr.strip()[-300:]}")
 
-    # Catches: a render that fails (here the GL sample count) after ffmpeg has opened the output
-    # replacing a good video with a broken one (ffmpeg -y wrote the final path from the start).
+    # Catches: a render that fails half way (here a path whose eye meets its target at 0.5 s:
+    # each keyframe valid) replacing a good video with a broken one (ffmpeg -y wrote the final
+    # path from the start).
     good = os.path.join(tmp, "good.mp4")
     r = run(fvv, "render", session, "--out", good, "--size", "64x48", "--fps", "2", "--samples", "1")
     before = open(good, "rb").read() if r.returncode == 0 else b""
     check(r.returncode == 0 and frames_in_video(good)[0] > 2, f"a small video renders: {r.stderr.strip()[-300:]}")
-    r = run(fvv, "render", session, "--out", good, "--size", "64x48", "--samples", "64")
+    meet = os.path.join(tmp, "meet.txt")
+    with open(meet, "w") as f:
+        f.write("0 0  3 0 1.6  0 0 1.6\n1 5  0 0 1.6  3 0 1.6\n")
+    r = run(fvv, "render", session, "--path", meet, "--out", good, "--size", "64x48", "--samples", "1")
     check(r.returncode != 0 and open(good, "rb").read() == before and
           not [n for n in os.listdir(tmp) if "partial" in n],
           f"a failed render leaves the earlier video as it was and no partial file: {r.stderr.strip()[-300:]}")
 
     # Catches: frames of an earlier, longer render left among a shorter one's in the same folder
-    # (000010.png... from the first run), and a folder of someone's other files written into.
-    frames_dir = os.path.join(tmp, "frames")
+    # (000010.png... from the first run), and a folder of someone's other files written into;
+    # "frames/" with its slash is that folder.
+    frames_dir = os.path.join(tmp, "frames") + os.sep
     run(fvv, "render", session, "--out", frames_dir, "--size", "64x48", "--fps", "4", "--samples", "1")
     first = len(os.listdir(frames_dir))
     r = run(fvv, "render", session, "--out", frames_dir, "--size", "64x48", "--fps", "1", "--samples", "1")
@@ -277,9 +282,6 @@ def test_bad_input(fvv, session, tmp):
     # Catches: keyframes each valid whose eye passes through the target between them (the render
     # stopped half way with "eye and target coincide", naming no line), and a path file from a
     # Windows editor (byte-order mark, CR LF) refused with its raw bytes echoed.
-    meet = os.path.join(tmp, "meet.txt")
-    with open(meet, "w") as f:
-        f.write("0 0  3 0 1.6  0 0 1.6\n1 5  0 0 1.6  3 0 1.6\n")
     r = run(fvv, "render", session, "--path", meet, "--out", os.path.join(tmp, "meet.mp4"), "--size", "64x48")
     check(r.returncode == 1 and "meet.txt:1-2" in r.stderr and not os.path.exists(os.path.join(tmp, "meet.mp4")),
           f"a path through its target names both lines before writing: {r.stderr.strip()[-300:]}")

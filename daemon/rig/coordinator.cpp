@@ -75,8 +75,18 @@ class HostClient {
         httplib::Headers headers;
         if (have > 0) headers.insert({"Range", fmt::format("bytes={}-", have)});
         std::uint64_t got = 0;
+        int status = 0;
+        std::string refusal;  // an error answer's body: its reason, never written into the file
         auto res = c->Get(("/v1/sessions/" + session + "/files/" + remote).c_str(), headers,
+                          [&](const httplib::Response& r) {
+                            status = r.status;
+                            return true;
+                          },
                           [&](const char* data, size_t n) {
+                            if (status != 200 && status != 206) {
+                              refusal.append(data, std::min<size_t>(n, 4096 - std::min<size_t>(refusal.size(), 4096)));
+                              return true;
+                            }
                             out.write(data, static_cast<std::streamsize>(n));
                             got += n;
                             return static_cast<bool>(out);
@@ -87,7 +97,12 @@ class HostClient {
                             host_.name, remote, httplib::to_string(res.error()));
         }
         if (res->status != 200 && res->status != 206) {
-          return make_error(ErrorCode::kIo, "host '{}': {}: HTTP {}", host_.name, remote, res->status);
+          const auto doc = nlohmann::json::parse(refusal, nullptr, false);
+          const std::string why = doc.is_object() && doc.contains("error") && doc["error"].is_string()
+                                      ? doc["error"].get<std::string>()
+                                      : refusal.substr(0, 200);
+          return make_error(res->status == 409 ? ErrorCode::kBusy : ErrorCode::kIo,
+                            "host '{}': {}: HTTP {}: {}", host_.name, remote, res->status, why);
         }
         if (res->status == 200 && have > 0) {
           // The host ignored the Range: the file was appended to itself; start over.
@@ -403,6 +418,7 @@ json collect(const RigConfig& rig, const std::string& session, const fs::path& o
              if (!first_failure) first_failure = st.error();
              ++failed_files;
              say(fmt::format("{}: {} FAILED: {}", c.name(), path, st.error().message));
+             if (st.error().code == ErrorCode::kTimeout) break;  // the host is gone: not one timeout per file
              continue;
            }
            bytes += f["bytes"].get<std::uint64_t>();

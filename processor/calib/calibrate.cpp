@@ -179,15 +179,18 @@ Status CalibrateOptions::check() const {
 }
 
 void view_reprojection(const Camera& camera, const Eigen::Matrix3d& R, const Eigen::Vector3d& t,
-                       const PointView& view, double* rms_px, double* max_px) {
+                       const PointView& view, double* rms_px, double* max_px, int* behind) {
   auto posed = camera;
   double sum = 0, mx = 0;
+  if (behind) *behind = 0;
   if (!posed.set_pose(R, t).ok()) {
     *rms_px = *max_px = 1e3;
+    if (behind) *behind = static_cast<int>(view.object.size());
     return;
   }
   for (size_t k = 0; k < view.object.size(); ++k) {
     const auto p = posed.project(view.object[k]);
+    if (!p && behind) ++*behind;
     const double e = p ? (*p - view.image[k]).norm() : 1e3;
     sum += e * e;
     mx = std::max(mx, e);
@@ -270,7 +273,7 @@ Result<CalibrationReport> calibrate_camera(const std::vector<PointView>& views,
   auto score = [&](const Fit& r, const std::vector<size_t>& use) {
     for (size_t k = 0; k < use.size(); ++k) {
       ViewQuality& q = report.views[use[k]];
-      view_reprojection(*r.camera, r.R[k], r.t[k], views[use[k]], &q.rms_px, &q.max_px);
+      view_reprojection(*r.camera, r.R[k], r.t[k], views[use[k]], &q.rms_px, &q.max_px, &q.behind);
       q.R = r.R[k];
       q.t = r.t[k];
     }
@@ -313,12 +316,12 @@ Result<CalibrationReport> calibrate_camera(const std::vector<PointView>& views,
   report.rms_px = std::sqrt(sum / std::max(n, 1));
   report.points = n;
   for (size_t i : kept) {
-    if (report.views[i].max_px >= 1e3) {
+    if (report.views[i].behind > 0) {
       return make_error(ErrorCode::kInvalidArgument,
-                        "view '{}': the fit puts target points behind the camera (RMS {:.1f} px): "
+                        "view '{}': the fit puts {} target points behind the camera (RMS {:.1f} px): "
                         "they do not fit one camera; is the target frame left-handed (X and Y "
                         "swapped), or are points mixed up?",
-                        report.views[i].name, report.views[i].rms_px);
+                        report.views[i].name, report.views[i].behind, report.views[i].rms_px);
     }
   }
   if (o.max_rms_px > 0 && report.rms_px > o.max_rms_px) {

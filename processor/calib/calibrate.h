@@ -62,6 +62,7 @@ struct ViewQuality {
   int points = 0;
   double rms_px = 0;   // RMS over the view's points of |projected - measured|, pixels
   double max_px = 0;
+  int behind = 0;      // points the fit puts behind the camera
   bool rejected = false;
   std::string reason;  // why it was rejected ("" when kept)
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  // cam_from_target (kept views)
@@ -106,9 +107,10 @@ Result<CalibrationReport> calibrate_camera(const std::vector<PointView>& views,
                                            const CalibrateOptions& options);
 
 // RMS and max reprojection error of one view through `camera` with the view pose
-// (cam_from_target). Points that do not project count as 1e3 px.
+// (cam_from_target). Points that do not project (behind the camera) count as 1e3 px, and are
+// counted in *behind when given.
 void view_reprojection(const Camera& camera, const Eigen::Matrix3d& R, const Eigen::Vector3d& t,
-                       const PointView& view, double* rms_px, double* max_px);
+                       const PointView& view, double* rms_px, double* max_px, int* behind = nullptr);
 
 // The points CSV of `fvv calibrate points`: `X,Y,Z,u,v` per line (millimetres, pixels), `#`
 // starts a comment, blank lines are skipped. Returns one view named after the file, object

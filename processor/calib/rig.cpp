@@ -375,6 +375,7 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
     co.zhang_tangential = o.tangential;
     co.reject_factor = 3.0;
     co.reject_min_px = 1.0;
+    co.max_rms_px = 0;  // the bundle adjustment and the held-out corners judge the rig
     FVV_ASSIGN_OR_RETURN(CalibrationReport r, calibrate_camera(views, co));
     FVV_ASSIGN_OR_RETURN(Camera cam, Camera::create(cr.id, co.width, co.height, r.camera->intrinsics(),
                                                     r.camera->distortion(), Eigen::Matrix3d::Identity(),
