@@ -263,6 +263,21 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
                         frame, n_frames - 1);
     }
   }
+  // The white column's frame shows no board (the board was taken away first): a board in it
+  // would be fitted as the white surface (gains of about 0.5 everywhere). Checked before the
+  // whole detection, on that frame alone.
+  for (int c = 0; c < n_cam && o.white_frame >= 0; ++c) {
+    if (o.white_frame >= static_cast<int>(logs[c]->frame_count())) continue;
+    FVV_ASSIGN_OR_RETURN(Image img, logs[c]->read(o.white_frame));
+    FVV_ASSIGN_OR_RETURN(Image grey, convert(img, PixelFormat::kMono8));
+    if (find_chessboard(as_mat(grey), o.board, detect)) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "--white-frame {}: camera '{}' sees the board there; the white column's "
+                        "frame is one without the board (by default the frame after the floor "
+                        "board's)",
+                        o.white_frame, info.cameras[c].id);
+    }
+  }
   // Cameras in parallel (FrameLogReader's const methods may run concurrently).
   std::mutex mutex;
   int done = 0;
@@ -314,18 +329,6 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
                       "the {}x{} chessboard was never found in any of the {} calibration frames of {} "
                       "cameras (check --board: inner corners)",
                       o.board.cols, o.board.rows, total, n_cam);
-  }
-  // The white column's frame shows no board (the board was taken away first): a board in it
-  // would be fitted as the white surface (gains of about 0.5 everywhere).
-  for (int c = 0; c < n_cam && o.white_frame >= 0; ++c) {
-    if (found[c].count(o.white_frame)) {
-      return make_error(ErrorCode::kInvalidArgument,
-                        "--white-frame {}: camera '{}' sees the board there; the white column's "
-                        "frame is one without the board (after the floor board's, frame {} by "
-                        "default)",
-                        o.white_frame, info.cameras[c].id,
-                        (o.floor_frame >= 0 ? o.floor_frame : last_found) + 1);
-    }
   }
   report.floor_frame = o.floor_frame >= 0 ? o.floor_frame : last_found;
   report.white_frame = o.white_frame >= 0 ? o.white_frame
