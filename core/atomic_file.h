@@ -58,4 +58,8 @@ Result<std::string> read_secret_file(const std::filesystem::path& path, std::str
 // kIo naming the path when it cannot be read.
 Result<std::uint32_t> file_crc32c(const std::filesystem::path& path);
 
+// The file name's extension with its dot, in lower case (".png" for "Frame.PNG", "" for none):
+// how the writers decide a file's kind from the name a user gave it.
+std::string lowercase_extension(const std::filesystem::path& path);
+
 }  // namespace fvv

@@ -1,7 +1,5 @@
 #include "core/image.h"
 
-#include <algorithm>
-#include <cctype>
 #include <cstring>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -196,9 +194,7 @@ Result<Image> demosaic(const Image& bayer) {
 }
 
 Status write_picture(const std::filesystem::path& path, const cv::Mat& bgr) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  const std::string ext = lowercase_extension(path);
   if (ext != ".png" && ext != ".jpg" && ext != ".jpeg") {
     return make_error(ErrorCode::kInvalidArgument, "{}: a picture is named .png or .jpg",
                       path.string());

@@ -6,7 +6,6 @@
 #include <fstream>
 #include <numeric>
 #include <sstream>
-#include <cctype>
 
 #include <opencv2/imgproc.hpp>
 
@@ -123,9 +122,7 @@ Status write_obj(const Mesh& mesh, const std::filesystem::path& path) {
 }
 
 Result<bool> gltf_is_binary(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  const std::string ext = lowercase_extension(path);
   if (ext == ".glb") return true;
   if (ext == ".gltf") return false;
   return make_error(ErrorCode::kInvalidArgument,

@@ -85,8 +85,7 @@ class VideoPipe {
 int run_render(const RenderArgs& a) {
   auto size = parse_render_size(a.size);
   if (!size.ok()) return report_error(size.error());
-  std::string ext = fs::path(a.out).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  const std::string ext = lowercase_extension(fs::path(a.out));
   // An --out that names another video kind would otherwise become a folder of PNG frames.
   for (const char* video : {".mkv", ".avi", ".mov", ".webm", ".m4v", ".gif"}) {
     if (ext == video) {
@@ -147,12 +146,16 @@ int run_render(const RenderArgs& a) {
   // Every view is checked before anything is written (the path file's own check covers the
   // built-in paths too), and the first frame is rendered before the output is opened: a render
   // that fails must not have replaced a good video or folder of frames.
+  std::vector<Camera> views;
+  views.reserve(samples.size());
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const auto& s = samples[i];
-    if (auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target); !view.ok()) {
+    auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target);
+    if (!view.ok()) {
       return report_error(view.error().with_context(
           fmt::format("--path {}: output frame {} ({:.3f} s)", a.path, i, static_cast<double>(i) / fps)));
     }
+    views.push_back(std::move(*view));
   }
   if (samples.empty()) {
     return report_error(make_error(ErrorCode::kInvalidArgument, "--path {}: no output frame", a.path));
@@ -219,12 +222,10 @@ int run_render(const RenderArgs& a) {
   std::unique_ptr<VideoPipe> video;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const auto& s = samples[i];
-    auto view = viewer::look_at("view", size->first, size->second, s.fov_deg, s.eye, s.target);
-    if (!view.ok()) return report_error(view.error());
     const auto r0 = std::chrono::steady_clock::now();
     const double c0 = cpu_now();
     if (auto st = renderer.set_frame(s.frame); !st.ok()) return report_error(st.error());
-    const Status rendered = renderer.render_into(*view, settings, &image);
+    const Status rendered = renderer.render_into(views[i], settings, &image);
     render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
     render_cpu_s += cpu_now() - c0;
     if (!rendered.ok()) return report_error(rendered.error());
