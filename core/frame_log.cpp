@@ -1375,25 +1375,25 @@ Result<BitMask> FrameLogReader::read_mask(std::size_t i) const {
 
 // ---- recover -------------------------------------------------------------------------------
 
-Result<FrameLogRecovery> recover(const std::filesystem::path& path) {
+Result<FrameLogRecovery> recover(const std::filesystem::path& path, bool verify_indexed_payloads) {
   FrameLogRecovery result;
-  {
-    // A cleanly closed log is left alone.
-    FrameLogReaderOptions quick;
-    quick.verify_payloads = false;
-    FVV_ASSIGN_OR_RETURN(auto reader, FrameLogReader::open(path, quick));
-    if (reader->report().index_used) {
-      result.frames = reader->frame_count();
-      return result;
-    }
-  }
-  FrameLogReaderOptions scan_only;
-  scan_only.use_index = false;
-  FVV_ASSIGN_OR_RETURN(auto reader, FrameLogReader::open(path, scan_only));
+  // One read: a log with a valid index is read through it (and left alone); without one, open
+  // scans the whole file, verifying every record, which is the scan the recovery needs.
+  FrameLogReaderOptions options;
+  options.verify_payloads = verify_indexed_payloads;
+  FVV_ASSIGN_OR_RETURN(auto reader, FrameLogReader::open(path, options));
   const FrameLogScanReport& report = reader->report();
+  result.frames = reader->frame_count();
+  if (result.frames > 0) {
+    result.first_trigger = reader->meta(0).trigger_index;
+    result.last_trigger = reader->meta(reader->frame_count() - 1).trigger_index;
+  }
+  if (report.index_used) {  // a cleanly closed log
+    result.bad_records = report.bad_records;
+    return result;
+  }
   const std::uint64_t cut = report.data_end;
   result.changed = true;
-  result.frames = reader->frame_count();
   result.truncated_bytes = report.file_bytes - cut;
   for (const BadRecord& b : report.bad_records) {
     if (b.offset < cut) result.bad_records.push_back(b);

@@ -383,6 +383,8 @@ struct FrameLogRecovery {
   std::uint64_t frames = 0;            // intact frames, all in the new index
   std::uint64_t truncated_bytes = 0;   // torn tail (and stale index) bytes removed
   std::vector<BadRecord> bad_records;  // damaged ranges left in place, not in the index
+  // The trigger indices of the first and last intact frame (none when there is no frame).
+  std::optional<std::uint64_t> first_trigger, last_trigger;
 };
 
 // Makes a log whose writer died whole again: scans it (ignoring any index), cuts the file after
@@ -391,8 +393,10 @@ struct FrameLogRecovery {
 // left out of the index. A log with a valid index is left untouched (changed == false).
 // Errors: as FrameLogReader::open (a damaged file header cannot be recovered: kCorrupt), and
 // kIo / kNoSpace when truncating or writing fails (the file is then still scannable, and
-// recover() can be run again).
-Result<FrameLogRecovery> recover(const std::filesystem::path& path);
+// recover() can be run again). With `verify_indexed_payloads` a cleanly closed log is read
+// whole too, so that `frames` counts its intact frames only and `bad_records` names damaged
+// ones (a log without a valid index is always read whole: the scan verifies every record).
+Result<FrameLogRecovery> recover(const std::filesystem::path& path, bool verify_indexed_payloads = false);
 
 // Bit-packs a mask into a kMask1 payload (ceil(width / 8) bytes per row) and back.
 std::vector<std::uint8_t> pack_mask(const BitMask& mask);

@@ -348,6 +348,12 @@ TEST(FrameLog, RecoverAfterACutKeepsEveryCompleteFrameAndWritesAnIndex) {
     ASSERT_TRUE(rec.ok()) << rec.error().message;
     EXPECT_TRUE(rec->changed);
     EXPECT_EQ(rec->frames, complete.size());
+    if (complete.empty()) {
+      EXPECT_FALSE(rec->first_trigger || rec->last_trigger);
+    } else {
+      EXPECT_EQ(rec->first_trigger, written[complete.front()].meta.trigger_index);
+      EXPECT_EQ(rec->last_trigger, written[complete.back()].meta.trigger_index);
+    }
     EXPECT_EQ(rec->truncated_bytes, cut - last_end);
     EXPECT_EQ(fs::file_size(cut_path), last_end + kFrameRecordMinBytes +
                                            complete.size() * kFrameLogIndexEntryBytes +
@@ -358,6 +364,24 @@ TEST(FrameLog, RecoverAfterACutKeepsEveryCompleteFrameAndWritesAnIndex) {
     EXPECT_EQ(r->report().tail_garbage_bytes, 0u);
     expect_frames(*r, written, complete);
   }
+  // Catches the counts of a cleanly closed log taken from its index when payloads were to be
+  // checked (what the session's recovery counts a take by): frame 4's payload is damaged.
+  Bytes damaged = full;
+  damaged[written[4].offset + kFrameRecordHeaderBytes + 3] ^= 0x40;
+  write_all(cut_path, damaged);
+  auto quick = recover(cut_path);
+  ASSERT_TRUE(quick.ok()) << quick.error().message;
+  EXPECT_EQ(quick->frames, written.size());  // the index alone
+  auto verified = recover(cut_path, /*verify_indexed_payloads=*/true);
+  ASSERT_TRUE(verified.ok()) << verified.error().message;
+  EXPECT_FALSE(verified->changed);
+  EXPECT_EQ(verified->frames, written.size() - 1);
+  ASSERT_EQ(verified->bad_records.size(), 1u);
+  EXPECT_EQ(verified->bad_records[0].offset, written[4].offset);
+  EXPECT_EQ(verified->first_trigger, written.front().meta.trigger_index);
+  EXPECT_EQ(verified->last_trigger, written.back().meta.trigger_index);
+  EXPECT_EQ(read_all(cut_path), damaged);  // a closed log is left as it is
+
   write_all(cut_path, std::span<const std::uint8_t>(full).first(100));
   auto torn_header = recover(cut_path);
   ASSERT_FALSE(torn_header.ok());

@@ -1,6 +1,7 @@
 #include "core/session_recover.h"
 
 #include <algorithm>
+#include <optional>
 #include <system_error>
 
 #include "core/frame_log.h"
@@ -27,30 +28,39 @@ Result<SessionRecovery> recover_session(Session& session) {
         out.logs.push_back(std::move(l));
         continue;
       }
-      auto r = recover(*path);
+      // The take's counts are its intact frames as a reader finds them, every payload checked
+      // (an indexed log's damaged record is not one): recover() reads a take log whole once.
+      const bool take = kind == LogKind::kTake;
+      auto r = recover(*path, /*verify_indexed_payloads=*/take);
+      std::optional<FrameLogRecovery> counted;
       if (!r.ok()) {
         ++out.failures;
         l.error = r.error().message;
+        if (take) {
+          // A log recover() could not write (read-only) is still counted as a reader finds it
+          // (it was counted 0 before).
+          if (auto log = FrameLogReader::open(*path); log.ok()) {
+            counted.emplace();
+            counted->frames = (*log)->frame_count();
+            if ((*log)->frame_count() > 0) {
+              counted->first_trigger = (*log)->meta(0).trigger_index;
+              counted->last_trigger = (*log)->meta((*log)->frame_count() - 1).trigger_index;
+            }
+          }
+        }
       } else {
         out.changed |= r->changed;
         l.changed = r->changed;
         l.frames = r->frames;
         l.truncated_bytes = r->truncated_bytes;
         l.bad_records = r->bad_records.size();
+        if (take) counted = *r;
       }
       out.logs.push_back(std::move(l));
-      if (kind == LogKind::kTake) {
-        // The counts are the intact frames as a reader finds them, every payload checked (an
-        // indexed log's damaged record is not one), also from a log recover() could not write
-        // (read-only): it was counted 0 before.
-        auto log = FrameLogReader::open(*path);
-        if (log.ok()) {
-          info.counts.cameras[cam.id].frames = (*log)->frame_count();
-          if ((*log)->frame_count() > 0) {
-            first = std::min(first, (*log)->meta(0).trigger_index);
-            last = std::max(last, (*log)->meta((*log)->frame_count() - 1).trigger_index);
-          }
-        }
+      if (counted) {
+        info.counts.cameras[cam.id].frames = counted->frames;
+        if (counted->first_trigger) first = std::min(first, *counted->first_trigger);
+        if (counted->last_trigger) last = std::max(last, *counted->last_trigger);
       }
     }
   }

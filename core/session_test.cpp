@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
+#include "core/session_recover.h"
 
 namespace fvv {
 namespace {
@@ -271,6 +272,70 @@ TEST(Session, OpenAndCreateErrorsNameTheProblem) {
   EXPECT_EQ(rejected.error().code, ErrorCode::kInvalidArgument);
   EXPECT_NE(rejected.error().message.find("key 'cameras[0].width'"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir.path() / "new"));
+}
+
+
+// Catches a recovery whose counts are not what a reader finds: a cleanly closed take log with a
+// damaged record counted from its index (5 frames, 4 intact), a crashed one (no index) not
+// repaired or its trigger span left out of the take's pulse count.
+TEST(SessionRecovery, CountsTheIntactFramesOfEveryTakeLog) {
+  TempDir dir;
+  const fs::path folder = dir.path() / "take-001";
+  SessionInfo info = sample_info();
+  info.state = SessionState::kRecording;
+  info.counts.triggers = 0;
+  for (auto& [id, c] : info.counts.cameras) c = {0, 0};
+  auto created = Session::create(folder, info);
+  ASSERT_TRUE(created.ok()) << created.error().message;
+  auto session = Session::open(folder);
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  const auto write = [&](const std::string& cam, std::uint64_t first, int n, std::size_t bytes,
+                         int damaged, bool crash) {
+    auto w = session->create_log(cam, LogKind::kTake);
+    ASSERT_TRUE(w.ok()) << w.error().message;
+    std::uint64_t damaged_at = 0, end = 0;
+    for (int i = 0; i < n; ++i) {
+      FrameRecordMeta m;
+      m.trigger_index = first + static_cast<std::uint64_t>(i);
+      if (i == damaged) damaged_at = (*w)->bytes_written();
+      std::vector<std::uint8_t> pixels(bytes);
+      for (std::size_t k = 0; k < bytes; ++k) pixels[k] = static_cast<std::uint8_t>(k * 7 + i);
+      ASSERT_TRUE((*w)->append(m, pixels).ok());
+      end = (*w)->bytes_written();
+    }
+    ASSERT_TRUE((*w)->close().ok());
+    const fs::path path = folder / (cam + ".frames");
+    if (crash) fs::resize_file(path, end);  // the index and footer never written
+    if (damaged >= 0) {
+      std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+      f.seekp(static_cast<std::streamoff>(damaged_at + kFrameRecordHeaderBytes + 5));
+      f.put('\x5a');
+    }
+  };
+  write("cam1", 10, 5, 640 * 480, /*damaged=*/2, /*crash=*/false);
+  write("cam2", 8, 6, 320 * 240 * 3, /*damaged=*/-1, /*crash=*/true);
+  auto r = recover_session(*session);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->failures, 0);
+  EXPECT_TRUE(r->changed);
+  EXPECT_EQ(r->state, SessionState::kRecovered);
+  ASSERT_EQ(r->logs.size(), 2u);
+  EXPECT_EQ(r->logs[0].camera_id, "cam1");
+  EXPECT_EQ(r->logs[0].frames, 4u);
+  EXPECT_EQ(r->logs[0].bad_records, 1u);
+  EXPECT_FALSE(r->logs[0].changed);
+  EXPECT_TRUE(r->logs[1].changed);
+  EXPECT_EQ(r->logs[1].frames, 6u);
+  const SessionInfo after = read_session_json(folder / "session.json").value();
+  EXPECT_EQ(after.state, SessionState::kRecovered);
+  EXPECT_EQ(after.counts.cameras.at("cam1").frames, 4u);
+  EXPECT_EQ(after.counts.cameras.at("cam2").frames, 6u);
+  EXPECT_EQ(after.counts.triggers, 7u);  // pulses 8..14
+  // A second run changes nothing.
+  auto again = recover_session(*session);
+  ASSERT_TRUE(again.ok());
+  EXPECT_FALSE(again->changed);
+  EXPECT_EQ(read_session_json(folder / "session.json").value(), after);
 }
 
 }  // namespace
