@@ -28,6 +28,7 @@ because DATADIR/calib is absent; the simulated and bad-input cases still ran and
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -178,10 +179,7 @@ def gain_spread(ratios):
     return max(abs(r_[k] / mean[k] - 1) for r_ in ratios for k in range(3))
 
 
-def simulated_rig(fvv, tmp):
-    s = sim_session(fvv, tmp, "simcal")
-    if not s:
-        return
+def simulated_rig(fvv, tmp, s):
     truth_path = os.path.join(s, "truth", "calibration.json")
     check(os.path.exists(truth_path), "the simulator writes truth/calibration.json")
     p = run(fvv, ["calibrate", "rig", s, "--json"])
@@ -231,19 +229,12 @@ def simulated_rig(fvv, tmp):
     print(f"  rig: RMS {r['rms_px']:.3f} px, held-out {len(pts)} corners vs truth RMS {rms:.2f} mm, worst "
           f"{worst:.2f} mm (vs the adjusted boards {r['held_out']['rms_mm']:.2f} mm), colour spread "
           f"{100 * spread:.2f} %, {r['seconds']:.1f} s", file=sys.stderr)
-    # Bad input on the session: a pattern it does not show.
-    expect_error(fvv, ["calibrate", "rig", s, "--board", "chessboard:9x6:130", "--floor-board",
-                       "chessboard:9x6:250", "--out", os.path.join(tmp, "x.json")], "never found",
-                 "rig: board never found")
 
 
 # Catches: one camera that misses the white column (its calibration log cut before the white
 # frame) costing every camera its colour gains, silently: the others must still match the
 # truth up to one factor per channel, the cut one keep gain 1 and be named.
-def cut_camera_gains(fvv, tmp):
-    s = sim_session(fvv, tmp, "simcut")
-    if not s:
-        return
+def cut_camera_gains(fvv, tmp, s):
     log = os.path.join(s, "calibration", "cam3.frames")
     os.truncate(log, os.path.getsize(log) // 10)
     p = run(fvv, ["calibrate", "rig", s, "--json", "--out", os.path.join(tmp, "cut.json")])
@@ -275,6 +266,11 @@ def disconnected_rig(fvv, tmp):
     if s:
         expect_error(fvv, ["calibrate", "rig", s, "--out", os.path.join(tmp, "x.json")],
                      "no board view is shared between cam1 and cam0", "rig: cameras not connected")
+        # A pattern the session does not show (on this two-camera session: the search of every
+        # frame for a board that is not there is a quarter of the 8-camera one's).
+        expect_error(fvv, ["calibrate", "rig", s, "--board", "chessboard:9x6:130", "--floor-board",
+                           "chessboard:9x6:250", "--out", os.path.join(tmp, "x.json")], "never found",
+                     "rig: board never found")
 
 
 def bad_input(fvv, tmp):
@@ -320,8 +316,14 @@ def main():
         if have_data:
             opencv_left(a.fvv, a.data, tmp)
             heikkila(a.fvv, a.data, tmp)
-        simulated_rig(a.fvv, tmp)
-        cut_camera_gains(a.fvv, tmp)
+        # One rendered 8-camera session for both: the cut case works on a copy, made before the
+        # first calibration replaces calibration.json.
+        s = sim_session(a.fvv, tmp, "simcal")
+        if s:
+            cut = os.path.join(tmp, "simcut")
+            shutil.copytree(s, cut)
+            simulated_rig(a.fvv, tmp, s)
+            cut_camera_gains(a.fvv, tmp, cut)
         disconnected_rig(a.fvv, tmp)
     rc = finish("calibrate")
     if rc == 0 and not have_data:

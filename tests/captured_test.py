@@ -118,8 +118,9 @@ def test_check(captured, tmp, source_dir):
 
 # Catches: frames lost or duplicated between the trigger, the cameras and the disk over a long
 # take (a pool that leaks buffers, a writer that falls behind, a pulse counter that drifts): a
-# 60-second take of two 640x480 cameras at 30 fps must hold every pulse on both cameras, and
-# fvv inspect must find no gap.
+# 20-second take of two 640x480 cameras at 30 fps (1,200 frames through a 64 MiB pool of 218
+# frame buffers: round it five times; `--seconds` for a longer soak) must hold every pulse on
+# both cameras, and fvv inspect must find no gap.
 def test_long_take(fvv, captured, tmp, seconds):
     root = os.path.join(tmp, "rec")
     os.makedirs(root)
@@ -332,7 +333,7 @@ def test_full_disk(fvv, captured, tmp):
 
 def main():
     ap = arg_parser(__doc__, captured_required=True)
-    ap.add_argument("--seconds", type=float, default=60)
+    ap.add_argument("--seconds", type=float, default=20)
     args = ap.parse_args()
     source_dir = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     with tempfile.TemporaryDirectory(prefix="fvv_captured_") as tmp:
