@@ -1,6 +1,7 @@
 // The `fvv motion` command group: BVH motion files. `inspect` lives in cmd_motion.cpp.
 //
-// Adding a subcommand (e.g. `fvv motion retarget`) in its own processor/cmd_motion_retarget.cpp:
+// Adding a subcommand in its own file, as `fvv motion retarget` does in
+// processor/cmd_motion_retarget.cpp:
 //
 //   void add_motion_retarget(CLI::App& app, int* exit_code) {
 //     CLI::App* retarget = motion_command(app)->add_subcommand("retarget", "...");
