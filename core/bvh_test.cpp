@@ -78,35 +78,50 @@ std::map<std::string, Eigen::Vector3d> positions_by_name(const BvhMotion& m, int
 }
 
 // Largest distance between same-named joints over all frames (both must have the same joints).
+// Under AddressSanitizer (the unoptimized sanitizer build, where forward kinematics through
+// Eigen costs a hundred times its release time) the frames are compared one in
+// kSanitizerFrameStride: the files are still read and written whole under the sanitizer, and
+// the release build compares every frame.
+#ifdef __SANITIZE_ADDRESS__
+constexpr int kSanitizerFrameStride = 8;
+#else
+constexpr int kSanitizerFrameStride = 1;
+#endif
+
 double max_position_difference(const BvhMotion& a, const BvhMotion& b) {
   EXPECT_EQ(a.frame_count(), b.frame_count());
   EXPECT_EQ(a.joint_count(), b.joint_count());
+  // b's joint for each of a's, found once (by name; an end site, written as plain "End Site",
+  // by its parent's name).
+  std::vector<int> match(a.joints().size(), -1);
+  for (size_t i = 0; i < a.joints().size(); ++i) {
+    if (a.joints()[i].end_site) {
+      const std::string parent = a.joints()[static_cast<size_t>(a.joints()[i].parent)].name;
+      const int bp = b.find_joint(parent);
+      for (int k = 0; k < b.joint_count(); ++k) {
+        if (b.joints()[static_cast<size_t>(k)].end_site &&
+            b.joints()[static_cast<size_t>(k)].parent == bp) {
+          match[i] = k;
+        }
+      }
+      EXPECT_GE(match[i], 0) << "end site of " << parent;
+    } else {
+      match[i] = b.find_joint(a.joints()[i].name);
+      EXPECT_GE(match[i], 0) << a.joints()[i].name;
+    }
+  }
   double worst = 0.0;
   std::vector<Eigen::Vector3d> pa, pb;
-  for (int f = 0; f < std::min(a.frame_count(), b.frame_count()); ++f) {
+  const auto compare = [&](int f) {
     a.joint_positions(f, &pa);
     b.joint_positions(f, &pb);
     for (size_t i = 0; i < pa.size(); ++i) {
-      const int j = b.find_joint(a.joints()[i].name);
-      if (a.joints()[i].end_site) {
-        // End sites are written as plain "End Site": match them by parent name instead.
-        const std::string parent = a.joints()[static_cast<size_t>(a.joints()[i].parent)].name;
-        const int bp = b.find_joint(parent);
-        int found = -1;
-        for (int k = 0; k < b.joint_count(); ++k) {
-          if (b.joints()[static_cast<size_t>(k)].end_site &&
-              b.joints()[static_cast<size_t>(k)].parent == bp) {
-            found = k;
-          }
-        }
-        EXPECT_GE(found, 0) << "end site of " << parent;
-        if (found >= 0) worst = std::max(worst, (pa[i] - pb[static_cast<size_t>(found)]).norm());
-        continue;
-      }
-      EXPECT_GE(j, 0) << a.joints()[i].name;
-      if (j >= 0) worst = std::max(worst, (pa[i] - pb[static_cast<size_t>(j)]).norm());
+      if (match[i] >= 0) worst = std::max(worst, (pa[i] - pb[static_cast<size_t>(match[i])]).norm());
     }
-  }
+  };
+  const int frames = std::min(a.frame_count(), b.frame_count());
+  for (int f = 0; f < frames; f += kSanitizerFrameStride) compare(f);
+  if (frames > 0 && (frames - 1) % kSanitizerFrameStride != 0) compare(frames - 1);  // the last
   return worst;
 }
 
@@ -663,7 +678,7 @@ TEST(Bvh, RealFilesDetection) {
     // cmu-cc feet about 1 m underground.
     double lowest = 1e9;
     std::vector<Eigen::Vector3d> pos;
-    for (int f = 0; f < m.frame_count(); ++f) {
+    for (int f = 0; f < m.frame_count(); f += kSanitizerFrameStride) {
       m.joint_positions(f, &pos);
       for (const auto& q : pos) lowest = std::min(lowest, q.z());
     }
