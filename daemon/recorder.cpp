@@ -1,5 +1,6 @@
 #include "daemon/recorder.h"
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <cstring>
@@ -32,10 +33,20 @@ struct Recorder::Impl {
   std::chrono::steady_clock::time_point last_drop_report{};
   std::uint64_t drops_since_report = 0;
   std::thread writer;
-  std::chrono::milliseconds flush_after{0};
-  // Writer thread only: when each log got its first frame not yet handed to the kernel.
+  std::chrono::milliseconds flush_after{0}, sync_after{0};
+  // Writer thread only: when each log got its first frame not yet handed to the kernel, and its
+  // first frame not yet synced to the disk.
   using Clock = std::chrono::steady_clock;
-  std::vector<Clock::time_point> unflushed_since;
+  std::vector<Clock::time_point> unflushed_since, unsynced_since;
+
+  // How long the writer waits for a frame before it looks at the deadlines (none: for ever).
+  std::chrono::milliseconds poll_interval() const {
+    std::chrono::milliseconds p{0};
+    for (auto d : {flush_after, sync_after}) {
+      if (d.count() > 0 && (p.count() == 0 || d / 2 < p)) p = std::max(d / 2, std::chrono::milliseconds(1));
+    }
+    return p;
+  }
 
   // A write error stops the recording (later frames are dropped and counted).
   void fail(int camera, const Status& s) {
@@ -59,21 +70,51 @@ struct Recorder::Impl {
     }
   }
 
+  // Syncs every log whose oldest unsynced frame is sync_after old (writer thread): its bytes go
+  // to the kernel first, so the flush deadline is met too.
+  void sync_old(Clock::time_point now) {
+    for (std::size_t c = 0; c < logs.size(); ++c) {
+      if (unsynced_since[c] == Clock::time_point{} || now - unsynced_since[c] < sync_after) continue;
+      unsynced_since[c] = {};
+      unflushed_since[c] = {};
+      std::uint64_t appended = 0;
+      {
+        std::lock_guard lock(mutex);
+        appended = stats.cameras[c].frames;  // this thread's appends: all of them are in the sync
+      }
+      Status s = logs[c]->sync();
+      std::lock_guard lock(mutex);
+      if (s.ok()) {
+        ++stats.cameras[c].syncs;
+        stats.cameras[c].synced_frames = appended;
+      } else {
+        fail(static_cast<int>(c), s);
+      }
+    }
+  }
+
+  void on_deadlines(Clock::time_point now) {
+    if (sync_after.count() > 0) sync_old(now);
+    if (flush_after.count() > 0) flush_old(now);
+  }
+
   void run() {
     unflushed_since.assign(logs.size(), Clock::time_point{});
+    unsynced_since.assign(logs.size(), Clock::time_point{});
+    const std::chrono::milliseconds poll = poll_interval();
     for (;;) {
       std::size_t b = 0;
       {
         std::unique_lock lock(mutex);
-        if (flush_after.count() > 0) {
-          ready.wait_for(lock, flush_after / 2, [&] { return !queue.empty() || done; });
+        if (poll.count() > 0) {
+          ready.wait_for(lock, poll, [&] { return !queue.empty() || done; });
         } else {
           ready.wait(lock, [&] { return !queue.empty() || done; });
         }
         if (queue.empty() && done) return;
         if (queue.empty()) {
           lock.unlock();
-          flush_old(Clock::now());
+          on_deadlines(Clock::now());
           continue;
         }
         b = queue.front();
@@ -81,25 +122,29 @@ struct Recorder::Impl {
         stats.queued = queue.size();
       }
       Buffer& buf = buffers[b];
-      const std::size_t bytes = headers[buf.camera].frame_bytes();
-      Status s = status.ok() ? logs[buf.camera]->append(buf.meta, std::span<const std::uint8_t>(buf.data.get(), bytes))
+      const int camera = buf.camera;
+      const std::size_t bytes = headers[camera].frame_bytes();
+      Status s = status.ok() ? logs[camera]->append(buf.meta, std::span<const std::uint8_t>(buf.data.get(), bytes))
                              : status;
-      if (s.ok() && flush_after.count() > 0) {
-        const auto now = Clock::now();
-        if (unflushed_since[buf.camera] == Clock::time_point{}) unflushed_since[buf.camera] = now;
-        flush_old(now);
-      }
-      std::lock_guard lock(mutex);
-      RecorderCameraStats& cs = stats.cameras[buf.camera];
+      const auto now = Clock::now();
       if (s.ok()) {
-        ++cs.frames;
-        cs.bytes += bytes;
-        cs.trigger_indices.push_back(buf.meta.trigger_index);
-      } else {
-        ++cs.dropped;
-        fail(buf.camera, s);
+        if (unflushed_since[camera] == Clock::time_point{}) unflushed_since[camera] = now;
+        if (unsynced_since[camera] == Clock::time_point{}) unsynced_since[camera] = now;
       }
-      free_list.push_back(b);
+      {
+        std::lock_guard lock(mutex);
+        RecorderCameraStats& cs = stats.cameras[camera];
+        if (s.ok()) {
+          ++cs.frames;
+          cs.bytes += bytes;
+          cs.trigger_indices.push_back(buf.meta.trigger_index);
+        } else {
+          ++cs.dropped;
+          fail(camera, s);
+        }
+        free_list.push_back(b);  // back in the pool before a flush or sync can take time
+      }
+      if (poll.count() > 0) on_deadlines(now);
     }
   }
 };
@@ -147,6 +192,7 @@ Result<std::unique_ptr<Recorder>> Recorder::create(const Session& session,
   }
   m.stats.buffers = count;
   m.flush_after = o.flush_after;
+  m.sync_after = o.sync_after;
   m.writer = std::thread([&m] { m.run(); });
   return r;
 }

@@ -28,6 +28,11 @@ struct RecorderOptions {
   // frame, full buffer or not: a daemon killed (SIGKILL, a crash) loses at most this much of a
   // slow camera's take, which `fvv recover` cannot bring back. 0: only when the buffer is full.
   std::chrono::milliseconds flush_after{200};
+  // A log with frames the kernel holds but the disk may not (page cache, the inode's new size,
+  // the drive's write cache) is fdatasync'ed at the latest this long after the first of them: a
+  // power cut loses at most this much more of the take than a kill does (without it, the
+  // kernel's writeback delay: about 30 s). 0: leave it to the kernel (and close()).
+  std::chrono::milliseconds sync_after{1000};
 };
 
 struct RecorderCameraStats {
@@ -35,6 +40,8 @@ struct RecorderCameraStats {
   std::uint64_t frames = 0;   // appended to the log
   std::uint64_t dropped = 0;  // lost: no free buffer, or after a write error
   std::uint64_t bytes = 0;    // payload bytes appended
+  std::uint64_t syncs = 0;    // fdatasyncs of the log during the take (sync_after)
+  std::uint64_t synced_frames = 0;  // frames on the disk as of the last of them
   std::vector<std::uint64_t> trigger_indices;  // of the frames appended, in order
 };
 

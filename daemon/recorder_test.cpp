@@ -116,6 +116,45 @@ TEST(Recorder, FramesReachTheFileWithinFlushAfter) {
   ASSERT_TRUE((*rec)->finish().ok());
 }
 
+// Catches: a recorder that leaves a take's frames to the kernel's writeback (about 30 s of
+// them in the page cache, and the log's new size in the journal, for a power cut to lose):
+// with sync_after 100 ms, frames coming for 0.6 s get the log fdatasync'ed every 0.1-0.2 s and
+// the last one is synced 0.4 s later; with 0, never during the take.
+TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
+  for (const int sync_ms : {100, 0}) {
+    SCOPED_TRACE("sync_after " + std::to_string(sync_ms) + " ms");
+    testing::TempDir dir("fvv_recorder");
+    auto session = make_session(dir.path() / "take1", {"cam0"}, 64, 48);
+    ASSERT_TRUE(session.ok()) << session.error().message;
+    RecorderOptions ro;
+    ro.pool_bytes = 1u << 20;
+    ro.flush_after = std::chrono::milliseconds(50);
+    ro.sync_after = std::chrono::milliseconds(sync_ms);
+    auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 64, 48}}, ro);
+    ASSERT_TRUE(rec.ok()) << rec.error().message;
+    std::vector<std::uint8_t> px(64 * 48, 7);
+    for (std::uint64_t i = 0; i < 20; ++i) {
+      FrameRecordMeta m;
+      m.trigger_index = i;
+      (*rec)->submit(0, m, px);
+      std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    }
+    const std::uint64_t during = (*rec)->stats().cameras[0].syncs;
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    const RecorderCameraStats after = (*rec)->stats().cameras[0];
+    ASSERT_TRUE((*rec)->finish().ok());
+    if (sync_ms == 0) {
+      EXPECT_EQ(after.syncs, 0u);
+      EXPECT_EQ(after.synced_frames, 0u);
+    } else {
+      EXPECT_GE(during, 2u);  // 0.6 s of frames: a sync at most 0.1 s + a poll after the oldest
+      EXPECT_LE(during, 7u);  // not one per frame
+      EXPECT_LE(after.syncs, during + 1);  // the last frames', then none while no frame comes
+      EXPECT_EQ(after.synced_frames, 20u);
+    }
+  }
+}
+
 // Catches: a recorder that blocks the camera thread when the disk is slow (submit must return
 // at once), or that loses frames without counting them: with a pool of only 4 buffers and a
 // burst of 2,000 frames from one thread, frames written + frames dropped = frames submitted,
