@@ -1,8 +1,9 @@
 // Recorder throughput against the disk, printed as a table (docs/benchmarks.md):
 //   1. `dd if=/dev/zero of=FILE bs=4M oflag=direct` on the same file system, the baseline;
 //   2. the recorder (daemon/recorder.h) with O_DIRECT fed as fast as possible by 2 camera
-//      threads of 1920x1200 Mono8 frames: MB/s, and CPU seconds per 100 MB/s; with its default
-//      fdatasync of every log each second (sync_after) and without (0);
+//      threads of 1920x1200 Mono8 frames: MB/s, and CPU seconds per 100 MB/s; with its defaults
+//      (2 writer threads, an fdatasync of every log each second), without the syncs, and with
+//      one writer thread (what it had before 2026-12-24);
 //   3. the highest frame rate that 2 and that 4 cameras of 1920x1200 Mono8 sustain for 4 s with
 //      zero dropped frames, paced like a trigger.
 // Usage: recorder_table [FOLDER] (default: the temporary folder). Writes and deletes up to 8 GB.
@@ -72,7 +73,8 @@ struct Run {
 
 // `cams` threads submit frames at `fps` each (0: as fast as the pool takes them) for `seconds`.
 Run record(const fs::path& folder, int cams, double fps, double seconds,
-           std::chrono::milliseconds sync_after = daemon::RecorderOptions{}.sync_after) {
+           std::chrono::milliseconds sync_after = daemon::RecorderOptions{}.sync_after,
+           std::size_t writer_threads = daemon::RecorderOptions{}.writer_threads) {
   Run run;
   auto s = session(folder, "bench", cams);
   if (!s.ok()) {
@@ -85,6 +87,7 @@ Run record(const fs::path& folder, int cams, double fps, double seconds,
   o.pool_bytes = 512u << 20;
   o.o_direct = true;
   o.sync_after = sync_after;
+  o.writer_threads = writer_threads;
   auto rec = daemon::Recorder::create(*s, headers, o);
   if (!rec.ok()) {
     std::fprintf(stderr, "%s\n", rec.error().message.c_str());
@@ -135,18 +138,21 @@ int main(int argc, char** argv) {
   const double dd = dd_mb_s(folder, 4096);
   const Run fast = record(folder, 2, 0, 6.0);
   const Run unsynced = record(folder, 2, 0, 6.0, std::chrono::milliseconds(0));
+  const Run one_writer = record(folder, 2, 0, 6.0, daemon::RecorderOptions{}.sync_after, 1);
   const double dd2 = dd_mb_s(folder, 4096);
   const double dd_mean = (dd + dd2) / 2;
   std::printf("| what | MB/s | vs dd | CPU s per s at 100 MB/s |\n|---|---|---|---|\n");
   std::printf("| dd bs=4M oflag=direct (before, after) | %.0f, %.0f | 1.00 | - |\n", dd, dd2);
-  std::printf("| recorder, 2 cameras flat out (each log synced every second) | %.0f | %.2f | %.3f |\n",
+  std::printf("| recorder, 2 cameras flat out (2 writer threads, each log synced every second) | %.0f | %.2f | %.3f |\n",
               fast.mb_s, fast.mb_s / dd_mean, fast.cpu_per_100);
-  std::printf("| recorder, 2 cameras flat out, no sync during the take | %.0f | %.2f | %.3f |\n\n",
+  std::printf("| recorder, 2 cameras flat out, no sync during the take | %.0f | %.2f | %.3f |\n",
               unsynced.mb_s, unsynced.mb_s / dd_mean, unsynced.cpu_per_100);
+  std::printf("| recorder, 2 cameras flat out, one writer thread | %.0f | %.2f | %.3f |\n\n",
+              one_writer.mb_s, one_writer.mb_s / dd_mean, one_writer.cpu_per_100);
   std::printf("| cameras | highest fps with 0 drops over 4 s | MB/s |\n|---|---|---|\n");
   for (int cams : {2, 4}) {
     double best = 0, best_mb = 0;
-    for (double fps : {15.0, 30.0, 60.0, 90.0, 120.0, 150.0, 200.0, 250.0, 300.0}) {
+    for (double fps : {15.0, 30.0, 60.0, 90.0, 120.0, 150.0, 200.0, 250.0, 300.0, 400.0, 500.0}) {
       const Run r = record(folder, cams, fps, 4.0);
       if (r.dropped > 0 || r.frames == 0) break;
       best = fps;

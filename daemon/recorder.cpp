@@ -24,18 +24,25 @@ struct Recorder::Impl {
   std::vector<FrameLogHeader> headers;
   std::vector<Buffer> buffers;
   std::vector<std::size_t> free_list;
-  std::deque<std::size_t> queue;
+  // A writer thread and the logs it alone writes (camera % lanes): a thread's CRC and copy for
+  // one log overlap another's write to the disk.
+  struct Lane {
+    std::deque<std::size_t> queue;
+    std::condition_variable ready;
+    std::vector<int> cameras;
+    std::thread thread;
+  };
+  std::vector<std::unique_ptr<Lane>> lanes;
+  std::size_t queued = 0;  // in all lanes
   mutable std::mutex mutex;
-  std::condition_variable ready;
   bool done = false, finished = false;
   Status status, finish_status;
   RecorderStats stats;
   std::chrono::steady_clock::time_point last_drop_report{};
   std::uint64_t drops_since_report = 0;
-  std::thread writer;
   std::chrono::milliseconds flush_after{0}, sync_after{0};
-  // Writer thread only: when each log got its first frame not yet handed to the kernel, and its
-  // first frame not yet synced to the disk.
+  // Per log, written by its lane's thread only: when it got its first frame not yet handed to
+  // the kernel, and its first frame not yet synced to the disk.
   using Clock = std::chrono::steady_clock;
   std::vector<Clock::time_point> unflushed_since, unsynced_since;
 
@@ -57,23 +64,23 @@ struct Recorder::Impl {
     }
   }
 
-  // Hands every log's frames older than flush_after to the kernel (writer thread).
-  void flush_old(Clock::time_point now) {
-    for (std::size_t c = 0; c < logs.size(); ++c) {
+  // Hands every log's frames older than flush_after to the kernel (the lane's thread).
+  void flush_old(const Lane& lane, Clock::time_point now) {
+    for (const int c : lane.cameras) {
       if (unflushed_since[c] == Clock::time_point{} || now - unflushed_since[c] < flush_after) continue;
       unflushed_since[c] = {};
       Status s = logs[c]->flush();
       if (!s.ok()) {
         std::lock_guard lock(mutex);
-        fail(static_cast<int>(c), s);
+        fail(c, s);
       }
     }
   }
 
-  // Syncs every log whose oldest unsynced frame is sync_after old (writer thread): its bytes go
-  // to the kernel first, so the flush deadline is met too.
-  void sync_old(Clock::time_point now) {
-    for (std::size_t c = 0; c < logs.size(); ++c) {
+  // Syncs every log whose oldest unsynced frame is sync_after old (the lane's thread): its bytes
+  // go to the kernel first, so the flush deadline is met too.
+  void sync_old(const Lane& lane, Clock::time_point now) {
+    for (const int c : lane.cameras) {
       if (unsynced_since[c] == Clock::time_point{} || now - unsynced_since[c] < sync_after) continue;
       unsynced_since[c] = {};
       unflushed_since[c] = {};
@@ -88,44 +95,44 @@ struct Recorder::Impl {
         ++stats.cameras[c].syncs;
         stats.cameras[c].synced_frames = appended;
       } else {
-        fail(static_cast<int>(c), s);
+        fail(c, s);
       }
     }
   }
 
-  void on_deadlines(Clock::time_point now) {
-    if (sync_after.count() > 0) sync_old(now);
-    if (flush_after.count() > 0) flush_old(now);
+  void on_deadlines(const Lane& lane, Clock::time_point now) {
+    if (sync_after.count() > 0) sync_old(lane, now);
+    if (flush_after.count() > 0) flush_old(lane, now);
   }
 
-  void run() {
-    unflushed_since.assign(logs.size(), Clock::time_point{});
-    unsynced_since.assign(logs.size(), Clock::time_point{});
+  void run(Lane& lane) {
     const std::chrono::milliseconds poll = poll_interval();
     for (;;) {
       std::size_t b = 0;
+      Status stopped;
       {
         std::unique_lock lock(mutex);
         if (poll.count() > 0) {
-          ready.wait_for(lock, poll, [&] { return !queue.empty() || done; });
+          lane.ready.wait_for(lock, poll, [&] { return !lane.queue.empty() || done; });
         } else {
-          ready.wait(lock, [&] { return !queue.empty() || done; });
+          lane.ready.wait(lock, [&] { return !lane.queue.empty() || done; });
         }
-        if (queue.empty() && done) return;
-        if (queue.empty()) {
+        if (lane.queue.empty() && done) return;
+        if (lane.queue.empty()) {
           lock.unlock();
-          on_deadlines(Clock::now());
+          on_deadlines(lane, Clock::now());
           continue;
         }
-        b = queue.front();
-        queue.pop_front();
-        stats.queued = queue.size();
+        b = lane.queue.front();
+        lane.queue.pop_front();
+        stats.queued = --queued;
+        stopped = status;
       }
       Buffer& buf = buffers[b];
       const int camera = buf.camera;
       const std::size_t bytes = headers[camera].frame_bytes();
-      Status s = status.ok() ? logs[camera]->append(buf.meta, std::span<const std::uint8_t>(buf.data.get(), bytes))
-                             : status;
+      Status s = stopped.ok() ? logs[camera]->append(buf.meta, std::span<const std::uint8_t>(buf.data.get(), bytes))
+                              : stopped;
       const auto now = Clock::now();
       if (s.ok()) {
         if (unflushed_since[camera] == Clock::time_point{}) unflushed_since[camera] = now;
@@ -144,7 +151,7 @@ struct Recorder::Impl {
         }
         free_list.push_back(b);  // back in the pool before a flush or sync can take time
       }
-      if (poll.count() > 0) on_deadlines(now);
+      if (poll.count() > 0) on_deadlines(lane, now);
     }
   }
 };
@@ -193,7 +200,12 @@ Result<std::unique_ptr<Recorder>> Recorder::create(const Session& session,
   m.stats.buffers = count;
   m.flush_after = o.flush_after;
   m.sync_after = o.sync_after;
-  m.writer = std::thread([&m] { m.run(); });
+  m.unflushed_since.assign(m.logs.size(), Impl::Clock::time_point{});
+  m.unsynced_since.assign(m.logs.size(), Impl::Clock::time_point{});
+  const std::size_t lanes = std::clamp<std::size_t>(o.writer_threads, 1, m.logs.size());
+  for (std::size_t l = 0; l < lanes; ++l) m.lanes.push_back(std::make_unique<Impl::Lane>());
+  for (std::size_t c = 0; c < m.logs.size(); ++c) m.lanes[c % lanes]->cameras.push_back(static_cast<int>(c));
+  for (auto& lane : m.lanes) lane->thread = std::thread([&m, l = lane.get()] { m.run(*l); });
   return r;
 }
 
@@ -228,10 +240,11 @@ void Recorder::submit(int camera, const FrameRecordMeta& meta, std::span<const s
   buf.camera = camera;
   buf.meta = meta;
   lock.lock();
-  m.queue.push_back(b);
-  m.stats.queued = m.queue.size();
-  m.stats.max_queued = std::max(m.stats.max_queued, m.queue.size());
-  m.ready.notify_one();
+  Impl::Lane& lane = *m.lanes[static_cast<std::size_t>(camera) % m.lanes.size()];
+  lane.queue.push_back(b);
+  m.stats.queued = ++m.queued;
+  m.stats.max_queued = std::max(m.stats.max_queued, m.queued);
+  lane.ready.notify_one();
 }
 
 Status Recorder::status() const {
@@ -245,9 +258,11 @@ Status Recorder::finish() {
     std::lock_guard lock(m.mutex);
     if (m.finished) return m.finish_status;
     m.done = true;
-    m.ready.notify_one();
+    for (auto& lane : m.lanes) lane->ready.notify_one();
   }
-  if (m.writer.joinable()) m.writer.join();
+  for (auto& lane : m.lanes) {
+    if (lane->thread.joinable()) lane->thread.join();
+  }
   Status first = m.status;
   for (auto& log : m.logs) {
     Status s = log->close();

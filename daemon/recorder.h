@@ -1,7 +1,7 @@
 // The recorder: frames from the camera threads into the session's frame logs, without ever
 // blocking a camera thread. Each submitted frame is copied into a buffer of a bounded pool
-// (sized from the config) and queued; one writer thread appends the frames to their logs, which
-// gather them into large (optionally O_DIRECT, block-aligned) writes. When the pool is empty
+// (sized from the config) and queued; writer threads (two by default, each with its own logs)
+// append the frames, which gather them into large (optionally O_DIRECT, block-aligned) writes. When the pool is empty
 // because the disk cannot keep up, the frame is dropped, counted per camera and reported
 // loudly, and recording goes on. A write error (a full disk) stops the writer: status() returns
 // it, later frames are counted as dropped, and every frame written before it stays readable.
@@ -33,6 +33,9 @@ struct RecorderOptions {
   // power cut loses at most this much more of the take than a kill does (without it, the
   // kernel's writeback delay: about 30 s). 0: leave it to the kernel (and close()).
   std::chrono::milliseconds sync_after{1000};
+  // Writer threads, each appending to its own logs (camera i to thread i % N; at most one per
+  // camera): one thread's copying and CRC overlap another's writes.
+  std::size_t writer_threads = 2;
 };
 
 struct RecorderCameraStats {

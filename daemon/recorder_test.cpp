@@ -29,11 +29,12 @@ Result<Session> make_session(const std::filesystem::path& folder, const std::vec
 }
 
 // Catches: frames written under the wrong camera or pulse index, lost or duplicated frames when
-// two camera threads submit at once, pixels corrupted on the way through the buffer pool (each
-// frame's burnt-in pulse index must read back), and logs that are not closed properly.
-TEST(Recorder, RecordsEveryPulseOfTwoSimCameras) {
+// three camera threads submit at once to two writer threads (cam0 and cam2 share one), pixels
+// corrupted on the way through the buffer pool (each frame's burnt-in pulse index must read
+// back), and logs that are not closed properly.
+TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
   testing::TempDir dir("fvv_recorder");
-  auto session = make_session(dir.path() / "take1", {"cam0", "cam1"}, 320, 240);
+  auto session = make_session(dir.path() / "take1", {"cam0", "cam1", "cam2"}, 320, 240);
   ASSERT_TRUE(session.ok()) << session.error().message;
   trigger::TriggerOptions to;
   to.rate_hz = 200;
@@ -41,7 +42,7 @@ TEST(Recorder, RecordsEveryPulseOfTwoSimCameras) {
   ASSERT_TRUE(trig.ok());
   std::vector<std::unique_ptr<Camera>> cams;
   std::vector<FrameLogHeader> headers;
-  for (const char* id : {"cam0", "cam1"}) {
+  for (const char* id : {"cam0", "cam1", "cam2"}) {
     DaemonConfig::Camera c;
     c.id = id;
     c.width = 320;
@@ -54,9 +55,10 @@ TEST(Recorder, RecordsEveryPulseOfTwoSimCameras) {
   }
   RecorderOptions ro;
   ro.pool_bytes = 16u << 20;
+  ro.writer_threads = 2;
   auto rec = Recorder::create(*session, headers, ro);
   ASSERT_TRUE(rec.ok()) << rec.error().message;
-  for (int i = 0; i < 2; ++i) {
+  for (int i = 0; i < 3; ++i) {
     Recorder* r = rec->get();
     ASSERT_TRUE(cams[i]->start([r, i](const FrameRecordMeta& m, std::span<const std::uint8_t> px) {
       r->submit(i, m, px);
@@ -70,7 +72,7 @@ TEST(Recorder, RecordsEveryPulseOfTwoSimCameras) {
   const RecorderStats stats = (*rec)->stats();
   const std::uint64_t pulses = (*trig)->stats().pulses;
   ASSERT_GE(pulses, 150u);
-  for (int i = 0; i < 2; ++i) {
+  for (int i = 0; i < 3; ++i) {
     EXPECT_EQ(stats.cameras[i].dropped, 0u);
     EXPECT_EQ(stats.cameras[i].frames, pulses) << headers[i].camera_id;
     auto log = FrameLogReader::open(*session->log_path(headers[i].camera_id, LogKind::kTake));
