@@ -239,6 +239,7 @@ TEST(DaemonConfig, RejectsInvalidConfigsNamingFileLineAndKey) {
       {"rate_hz = 30.0", "rate_hz = 0", {"key 'trigger.rate_hz'", "> 0"}},
       {"buffer_pool_mb = 1024", "buffer_pool_mb = 1024.5", {"key 'recording.buffer_pool_mb'"}},
       {"o_direct = true", "o_direct = \"yes\"", {"key 'recording.o_direct'", "true or false"}},
+      {"writer_threads = 2", "writer_threads = 0", {"key 'recording.writer_threads'", "1-16"}},
       {"id = \"cam0\"", "id = \"cam/0\"", {"key 'cameras[0].id'", "camera id"}},
       {"id = \"cam1\"", "id = \"cam0\"", {"key 'cameras[1].id'", "used twice"}},
       {"backend = \"aravis\"", "backend = \"gige\"", {"key 'cameras[0].backend'"}},

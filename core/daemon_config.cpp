@@ -225,11 +225,14 @@ Result<DaemonConfig::Recording> read_recording(const ConfigTable& root) {
   DaemonConfig::Recording recording;
   FVV_ASSIGN_OR_RETURN(const auto table, root.find_table("recording"));
   if (!table) return recording;
-  FVV_TRY(table->check_keys({"buffer_pool_mb", "o_direct"}));
+  FVV_TRY(table->check_keys({"buffer_pool_mb", "o_direct", "writer_threads"}));
   FVV_ASSIGN_OR_RETURN(const std::int64_t mb,
                        table->get_int_or("buffer_pool_mb", recording.buffer_pool_mb, 16, 65536));
   recording.buffer_pool_mb = static_cast<int>(mb);
   FVV_ASSIGN_OR_RETURN(recording.o_direct, table->get_bool_or("o_direct", recording.o_direct));
+  FVV_ASSIGN_OR_RETURN(const std::int64_t threads,
+                       table->get_int_or("writer_threads", recording.writer_threads, 1, 16));
+  recording.writer_threads = static_cast<int>(threads);
   return recording;
 }
 

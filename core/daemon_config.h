@@ -6,7 +6,7 @@
 //   [api]       bind, port, token_file                       (optional table)
 //   [trigger]   backend = gpiod|usb|sim, role = generator|listener, rate_hz,
 //               chip + line (gpiod), device [+ line] (usb)
-//   [recording] buffer_pool_mb, o_direct                     (optional table)
+//   [recording] buffer_pool_mb, o_direct, writer_threads     (optional table)
 //   [[cameras]] id, backend = aravis|v4l2|sim, serial | address (aravis), device (v4l2),
 //               trigger_source, packet_size (aravis), stream_buffers (aravis, v4l2),
 //               io, capture_format (v4l2), session (sim), pixel_format, width, height, fps,
@@ -59,6 +59,7 @@ struct DaemonConfig {
   struct Recording {
     int buffer_pool_mb = 256;  // frame buffer pool shared by all cameras, MiB
     bool o_direct = true;      // write frame logs with O_DIRECT
+    int writer_threads = 2;    // threads writing the logs (camera i's on thread i mod N)
   };
   struct Camera {
     std::string id;  // camera id (an identifier; names the frame log)

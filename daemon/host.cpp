@@ -351,6 +351,7 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
   RecorderOptions ro;
   ro.pool_bytes = static_cast<std::size_t>(config_.recording.buffer_pool_mb) << 20;
   ro.o_direct = config_.recording.o_direct;
+  ro.writer_threads = static_cast<std::size_t>(config_.recording.writer_threads);
   // Stop before the disk is full: room for every log's write buffer twice, and some.
   t->min_free = 2 * headers.size() * ro.write_buffer_bytes + (8u << 20);
   if (free_bytes(config_.recording_root) < t->min_free) {  // before a session folder exists
