@@ -203,6 +203,8 @@ class AravisCamera final : public StreamingCamera {
     close_device_locked();
   }
 
+  void close_locked() override { close_device_locked(); }
+
   void close_device_locked() {
     stream_off_locked();
     if (camera_) {

@@ -358,7 +358,7 @@ class V4l2Camera final : public StreamingCamera {
     if (!buffers_.empty()) release_buffers_locked();
   }
 
-  void close_locked() {
+  void close_locked() override {
     stream_off_locked();
     fd_.reset();
   }

@@ -16,6 +16,7 @@
 
 #include "core/clock.h"
 #include "daemon/camera.h"
+#include "daemon/streaming_camera.h"
 #include "tests/fake_v4l2.h"
 #include "trigger/trigger.h"
 
@@ -271,6 +272,37 @@ TEST_F(V4l2Camera, UnpluggedCameraIsReopenedWhenItReturns) {
   }
   EXPECT_GE(gap, 20u) << "the outage's pulses have no frames";
   EXPECT_GE(after, 10u) << "recording again after the return";
+}
+
+// Catches: a take that fails on one refused start (a GigE register write lost on a busy
+// network, a UVC STREAMON refused once): the start is tried again from a closed device, and a
+// camera that keeps refusing fails after StreamingCamera::kStartAttempts tries, naming the ioctl.
+TEST_F(V4l2Camera, AStartRefusedOnceIsTriedAgain) {
+  FakeV4l2 fake(bed_, {{V4L2_PIX_FMT_GREY}, kW, kH});
+  fake.fail_streamon(1);
+  Take take;
+  CameraStats stats;
+  const std::vector<std::uint8_t> px(kW * kH, 9);
+  record(uvc_config(PixelFormat::kMono8), fake, [&](const trigger::Pulse&) { return px; }, 0.6,
+         &take, &stats);
+  EXPECT_EQ(fake.streamons(), 2);
+  {
+    std::lock_guard lock(take.mutex);
+    EXPECT_GE(take.meta.size(), 20u) << "frames after the second start";
+  }
+  trigger::TriggerOptions to;
+  to.rate_hz = 50;
+  auto trig = trigger::create_trigger("sim", to);
+  ASSERT_TRUE(trig.ok());
+  auto cam = create_camera(uvc_config(PixelFormat::kMono8), trig->get());
+  ASSERT_TRUE(cam.ok()) << cam.error().message;
+  fake.fail_streamon(100);
+  const int before = fake.streamons();
+  const Status st = (*cam)->start([](const FrameRecordMeta&, std::span<const std::uint8_t>) {});
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.error().message.find("VIDIOC_STREAMON"), std::string::npos) << st.error().message;
+  EXPECT_EQ(fake.streamons() - before, StreamingCamera::kStartAttempts);
+  fake.fail_streamon(0);
 }
 
 // Catches: a format the camera lacks, or a size it adjusts, accepted until the take; a

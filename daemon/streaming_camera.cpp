@@ -1,15 +1,28 @@
 #include "daemon/streaming_camera.h"
 
+#include <chrono>
+
+#include "core/log.h"
+
 namespace fvv::daemon {
 
 Status StreamingCamera::start(FrameSink sink) {
   if (running_) {
     return make_error(ErrorCode::kInvalidArgument, "camera '{}': already started", config_.id);
   }
-  {
-    std::lock_guard lock(device_mutex_);
-    if (!is_open_locked()) FVV_TRY(open_locked());
-    FVV_TRY(stream_on_locked());
+  for (int attempt = 1;; ++attempt) {
+    Status s;
+    {
+      std::lock_guard lock(device_mutex_);
+      if (!is_open_locked()) s = open_locked();
+      if (s.ok()) s = stream_on_locked();
+      if (s.ok()) break;
+      close_locked();
+    }
+    if (attempt == kStartAttempts) return s;
+    spdlog::warn("camera '{}': {}; trying again ({} of {})", config_.id, s.error().message,
+                 attempt + 1, kStartAttempts);
+    std::this_thread::sleep_for(std::chrono::milliseconds(250 * attempt));
   }
   begin_take();
   sink_ = std::move(sink);

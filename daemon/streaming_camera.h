@@ -24,7 +24,11 @@ class StreamingCamera : public Camera {
   }
   // Opens the device if it is not open, starts streaming, forgets the last take
   // (begin_take), then runs run() on the capture thread. kInvalidArgument when started already.
+  // A start that fails is tried again from a closed device, kStartAttempts in all (a GigE
+  // camera's register write that times out on a busy network, a control channel the camera
+  // dropped, a UVC STREAMON refused once): a take does not fail on one lost packet.
   Status start(FrameSink sink) override;
+  static constexpr int kStartAttempts = 3;
   // Ends the capture thread (after its last sink call), then stops streaming; the device stays
   // open for the next take.
   void stop() override;
@@ -39,6 +43,8 @@ class StreamingCamera : public Camera {
   virtual Status open_locked() = 0;
   virtual Status stream_on_locked() = 0;
   virtual void stream_off_locked() = 0;
+  // Streaming off and the device closed (the next open_locked opens it afresh).
+  virtual void close_locked() = 0;
   // Before the capture thread starts, outside device_mutex_.
   virtual void begin_take() = 0;
   // The capture thread: returns when running_ turns false.

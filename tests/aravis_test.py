@@ -95,8 +95,9 @@ def inspect_take(fvv, session):
 
 
 # Catches: frames lost between two real GigE Vision cameras and the disk over a long take (the
-# stream's buffers not recycled, frame ids misread, a writer that falls behind): 60 s of two
-# 640x480 cameras at 30 fps must arrive without a lost frame and with no gap in either log.
+# stream's buffers not recycled, frame ids misread, a writer that falls behind): 20 s of two
+# 640x480 cameras at 30 fps (each camera's 16 stream buffers go round 37 times; `--seconds` for
+# a soak) must arrive without a lost frame and with no gap in either log.
 def test_long_take(fvv, captured, tmp, seconds):
     fakes = [start_fake("127.0.0.1", "FVV-GV0"), start_fake("127.0.0.2", "FVV-GV1")]
     try:
@@ -132,7 +133,7 @@ def test_long_take(fvv, captured, tmp, seconds):
 
 
 # Catches: a daemon that hangs, dies or stops the other camera when one camera disappears, or
-# that never picks the camera up again: the second fake camera is killed 3 s into a 12 s take
+# that never picks the camera up again: the second fake camera is killed 1 s into a 12 s take
 # and restarted 3 s later. The first camera must record every frame; the second must be reported
 # disconnected, its outage reported as missing pulses, and frames recorded again after it returns.
 def test_camera_disappears(fvv, captured, tmp):
@@ -146,7 +147,14 @@ def test_camera_disappears(fvv, captured, tmp):
         cfg = config(tmp, root)
         p = subprocess.Popen([captured, "--config", cfg, "--record", "12", "--session", "gone", "--json"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(3.0)
+        # gv1 goes 1 s into the take itself (its log growing), not at a fixed time after the
+        # daemon's start: the preflight before it takes about 3 s, more on a busy machine.
+        log1 = os.path.join(root, "gone", "gv1.frames")
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and p.poll() is None and \
+                not (os.path.exists(log1) and os.path.getsize(log1) > 65536):
+            time.sleep(0.05)
+        time.sleep(1.0)
         fake1.kill()
         fake1.wait()
         time.sleep(3.0)
@@ -179,7 +187,7 @@ def test_camera_disappears(fvv, captured, tmp):
 
 def main():
     ap = arg_parser(__doc__, captured_required=True)
-    ap.add_argument("--seconds", type=float, default=60)
+    ap.add_argument("--seconds", type=float, default=20)
     args = ap.parse_args()
     if shutil.which("arv-fake-gv-camera-0.8") is None:
         print("SKIP: arv-fake-gv-camera-0.8 is not installed (apt-get install aravis-tools)", file=sys.stderr)

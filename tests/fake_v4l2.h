@@ -113,6 +113,15 @@ class FakeV4l2 {
     const char c = 'u';
     if (::write(master_, &c, 1) != 1) ADD_FAILURE() << "fake v4l2: cannot signal the unplug";
   }
+  // The next `n` VIDIOC_STREAMONs fail with EIO (a driver refusing once, a camera busy).
+  void fail_streamon(int n) {
+    std::lock_guard lock(mutex_);
+    streamon_failures_ = n;
+  }
+  int streamons() {
+    std::lock_guard lock(mutex_);
+    return streamons_;
+  }
   // Plugged back in: answers again (the client must open and set it up anew).
   void replug() {
     std::lock_guard lock(mutex_);
@@ -269,6 +278,11 @@ class FakeV4l2 {
       }
       case VIDIOC_STREAMON:
         if (count_ == 0) return invalid();
+        ++streamons_;
+        if (streamon_failures_ > 0) {
+          --streamon_failures_;
+          return *err = EIO, -1L;
+        }
         streaming_ = true;
         return 0;
       case VIDIOC_STREAMOFF:
@@ -288,6 +302,7 @@ class FakeV4l2 {
   std::uint32_t fourcc_ = 0, bytesperline_ = 0, sizeimage_ = 0, count_ = 0;
   v4l2_memory memory_ = V4L2_MEMORY_MMAP;
   bool streaming_ = false, unplugged_ = false;
+  int streamon_failures_ = 0, streamons_ = 0;
   std::uint32_t sequence_ = 0;
   std::deque<Frame> ready_;
   std::deque<Queued> queued_;
