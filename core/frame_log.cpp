@@ -1381,7 +1381,15 @@ Result<FrameLogRecovery> recover(const std::filesystem::path& path, bool verify_
   // scans the whole file, verifying every record, which is the scan the recovery needs.
   FrameLogReaderOptions options;
   options.verify_payloads = verify_indexed_payloads;
-  FVV_ASSIGN_OR_RETURN(auto reader, FrameLogReader::open(path, options));
+  auto opened = FrameLogReader::open(path, options);
+  if (!opened.ok() && verify_indexed_payloads) {
+    // A closed log whose payloads cannot all be read (an I/O error): counted from its index, as
+    // without the check (a recovery cannot mend it, and must not fail for it).
+    options.verify_payloads = false;
+    opened = FrameLogReader::open(path, options);
+  }
+  if (!opened.ok()) return opened.error();
+  auto reader = std::move(*opened);
   const FrameLogScanReport& report = reader->report();
   result.frames = reader->frame_count();
   if (result.frames > 0) {

@@ -380,9 +380,13 @@ Result<FrameLogHeader> read_frame_log_header(const std::filesystem::path& path);
 // What recover() did.
 struct FrameLogRecovery {
   bool changed = false;                // false: the log was closed cleanly, nothing to do
-  std::uint64_t frames = 0;            // intact frames, all in the new index
+  // Intact frames, all in the new index; of a closed log (changed false), the frames its index
+  // lists, or with verify_indexed_payloads those of them whose records are intact.
+  std::uint64_t frames = 0;
   std::uint64_t truncated_bytes = 0;   // torn tail (and stale index) bytes removed
-  std::vector<BadRecord> bad_records;  // damaged ranges left in place, not in the index
+  // Damaged ranges left in place and not in the new index; of a closed log (with
+  // verify_indexed_payloads), its damaged records, which its index still lists.
+  std::vector<BadRecord> bad_records;
   // The trigger indices of the first and last intact frame (none when there is no frame).
   std::optional<std::uint64_t> first_trigger, last_trigger;
 };

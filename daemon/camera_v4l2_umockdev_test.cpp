@@ -301,6 +301,7 @@ TEST_F(V4l2Camera, AStartRefusedOnceIsTriedAgain) {
   const Status st = (*cam)->start([](const FrameRecordMeta&, std::span<const std::uint8_t>) {});
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.error().message.find("VIDIOC_STREAMON"), std::string::npos) << st.error().message;
+  EXPECT_NE(st.error().message.find("(3 tries)"), std::string::npos) << st.error().message;
   EXPECT_EQ(fake.streamons() - before, StreamingCamera::kStartAttempts);
   fake.fail_streamon(0);
 }

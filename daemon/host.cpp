@@ -470,7 +470,8 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
   Status failure = given_failure;
   trigger_->stop();
   // The frames of the last pulses are still on their way (exposure, readout, transfer): wait
-  // until every camera has delivered the last pulse, or for at most a second.
+  // until every camera has delivered the last pulse, or for at most a second (delivered: handed
+  // to the recorder; the writers may be behind, and finish() writes what is queued).
   if (failure.ok()) {
     const std::uint64_t last_pulse = trigger_->stats().last_index;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(1);
@@ -478,7 +479,7 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
       const RecorderStats rs = t.recorder->stats();
       bool all = true;
       for (const auto& c : rs.cameras) {
-        all &= !c.trigger_indices.empty() && c.trigger_indices.back() >= last_pulse;
+        all &= c.last_submitted && *c.last_submitted >= last_pulse;
       }
       if (all) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(10));

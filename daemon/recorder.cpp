@@ -214,6 +214,7 @@ void Recorder::submit(int camera, const FrameRecordMeta& meta, std::span<const s
   std::unique_lock lock(m.mutex);
   if (camera < 0 || camera >= static_cast<int>(m.logs.size())) return;
   RecorderCameraStats& cs = m.stats.cameras[camera];
+  cs.last_submitted = meta.trigger_index;
   if (m.free_list.empty() || !m.status.ok() || m.done ||
       pixels.size() != m.headers[camera].frame_bytes()) {
     ++cs.dropped;

@@ -3,13 +3,15 @@
 // (sized from the config) and queued; writer threads (two by default, each with its own logs)
 // append the frames, which gather them into large (optionally O_DIRECT, block-aligned) writes. When the pool is empty
 // because the disk cannot keep up, the frame is dropped, counted per camera and reported
-// loudly, and recording goes on. A write error (a full disk) stops the writer: status() returns
-// it, later frames are counted as dropped, and every frame written before it stays readable.
+// loudly, and recording goes on. A write error (a full disk) stops the recording: status()
+// returns it, later frames are counted as dropped (a frame another writer thread is writing at
+// that moment is still written), and every frame written before it stays readable.
 #pragma once
 
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -26,12 +28,14 @@ struct RecorderOptions {
   std::size_t write_buffer_bytes = 4u << 20;   // per log: bytes gathered into one write
   // A log's gathered bytes go to the kernel at the latest this long after its first unwritten
   // frame, full buffer or not: a daemon killed (SIGKILL, a crash) loses at most this much of a
-  // slow camera's take, which `fvv recover` cannot bring back. 0: only when the buffer is full.
+  // slow camera's take, which `fvv recover` cannot bring back. 0: only when the buffer is full
+  // (or a sync, below, is due).
   std::chrono::milliseconds flush_after{200};
   // A log with frames the kernel holds but the disk may not (page cache, the inode's new size,
   // the drive's write cache) is fdatasync'ed at the latest this long after the first of them: a
-  // power cut loses at most this much more of the take than a kill does (without it, the
-  // kernel's writeback delay: about 30 s). 0: leave it to the kernel (and close()).
+  // power cut loses at most this much more of the take than a kill does (without it: through
+  // the page cache, the kernel's writeback delay, about 30 s; with O_DIRECT, the file's new
+  // length until the file system's next journal commit). 0: leave it to the kernel (and close()).
   std::chrono::milliseconds sync_after{1000};
   // Writer threads, each appending to its own logs (camera i to thread i % N; at most one per
   // camera): one thread's copying and CRC overlap another's writes.
@@ -46,6 +50,9 @@ struct RecorderCameraStats {
   std::uint64_t syncs = 0;    // fdatasyncs of the log during the take (sync_after)
   std::uint64_t synced_frames = 0;  // frames on the disk as of the last of them
   std::vector<std::uint64_t> trigger_indices;  // of the frames appended, in order
+  // The trigger index of the last frame the camera handed in (queued or dropped): what it has
+  // delivered, whether or not the disk has it yet.
+  std::optional<std::uint64_t> last_submitted;
 };
 
 struct RecorderStats {

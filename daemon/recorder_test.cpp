@@ -135,6 +135,7 @@ TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
     auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 64, 48}}, ro);
     ASSERT_TRUE(rec.ok()) << rec.error().message;
     std::vector<std::uint8_t> px(64 * 48, 7);
+    const auto t0 = std::chrono::steady_clock::now();
     for (std::uint64_t i = 0; i < 20; ++i) {
       FrameRecordMeta m;
       m.trigger_index = i;
@@ -142,16 +143,20 @@ TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
       std::this_thread::sleep_for(std::chrono::milliseconds(30));
     }
     const std::uint64_t during = (*rec)->stats().cameras[0].syncs;
+    // On a busy machine the sleeps stretch: at most one sync per sync_after of it, and one more.
+    const double elapsed_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     std::this_thread::sleep_for(std::chrono::milliseconds(400));
     const RecorderCameraStats after = (*rec)->stats().cameras[0];
     ASSERT_TRUE((*rec)->finish().ok());
+    EXPECT_EQ(after.last_submitted, 19u);  // what the take's end waits for
     if (sync_ms == 0) {
       EXPECT_EQ(after.syncs, 0u);
       EXPECT_EQ(after.synced_frames, 0u);
     } else {
       EXPECT_GE(during, 2u);  // 0.6 s of frames: a sync at most 0.1 s + a poll after the oldest
-      EXPECT_LE(during, 7u);  // not one per frame
-      EXPECT_LE(after.syncs, during + 1);  // the last frames', then none while no frame comes
+      EXPECT_LE(static_cast<double>(during), elapsed_ms / sync_ms + 1) << "not one per frame";
+      EXPECT_LE(after.syncs, during + 2);  // the last frames', then none while no frame comes
       EXPECT_EQ(after.synced_frames, 20u);
     }
   }

@@ -19,7 +19,15 @@ Status StreamingCamera::start(FrameSink sink) {
       if (s.ok()) break;
       close_locked();
     }
-    if (attempt == kStartAttempts) return s;
+    // A format, size or setting the camera refuses is refused the next time too.
+    const ErrorCode code = s.error().code;
+    if (code == ErrorCode::kUnsupported || code == ErrorCode::kInvalidArgument ||
+        code == ErrorCode::kOutOfRange) {
+      return s;
+    }
+    if (attempt == kStartAttempts) {
+      return make_error(code, "{} ({} tries)", s.error().message, kStartAttempts);
+    }
     spdlog::warn("camera '{}': {}; trying again ({} of {})", config_.id, s.error().message,
                  attempt + 1, kStartAttempts);
     std::this_thread::sleep_for(std::chrono::milliseconds(250 * attempt));

@@ -26,7 +26,9 @@ class StreamingCamera : public Camera {
   // (begin_take), then runs run() on the capture thread. kInvalidArgument when started already.
   // A start that fails is tried again from a closed device, kStartAttempts in all (a GigE
   // camera's register write that times out on a busy network, a control channel the camera
-  // dropped, a UVC STREAMON refused once): a take does not fail on one lost packet.
+  // dropped, a UVC STREAMON refused once): a take does not fail on one lost packet. A format,
+  // size or setting the camera refuses (kUnsupported, kInvalidArgument, kOutOfRange) is not
+  // tried again.
   Status start(FrameSink sink) override;
   static constexpr int kStartAttempts = 3;
   // Ends the capture thread (after its last sink call), then stops streaming; the device stays

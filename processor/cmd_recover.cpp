@@ -38,11 +38,16 @@ int run_recover(const RecoverArgs& a) {
       entry["frames"] = l.frames;
       entry["truncated_bytes"] = l.truncated_bytes;
       entry["bad_records"] = l.bad_records;
+      std::string detail;
+      if (l.changed) {
+        detail = fmt::format(", {} torn bytes cut, {} damaged records left out", l.truncated_bytes,
+                             l.bad_records);
+      } else if (l.bad_records > 0) {
+        detail = fmt::format(" ({} damaged records in it, left as they are: `fvv inspect` names them)",
+                             l.bad_records);
+      }
       std::fprintf(stderr, "  %-40s %s: %llu frames%s\n", l.path.c_str(), l.changed ? "repaired" : "intact",
-                   static_cast<unsigned long long>(l.frames),
-                   l.changed ? fmt::format(", {} torn bytes cut, {} damaged records left out",
-                                           l.truncated_bytes, l.bad_records).c_str()
-                             : "");
+                   static_cast<unsigned long long>(l.frames), detail.c_str());
     }
     report["logs"].push_back(entry);
   }

@@ -118,9 +118,10 @@ def test_check(captured, tmp, source_dir):
 
 # Catches: frames lost or duplicated between the trigger, the cameras and the disk over a long
 # take (a pool that leaks buffers, a writer that falls behind, a pulse counter that drifts): a
-# 20-second take of two 640x480 cameras at 30 fps (1,200 frames through a 64 MiB pool of 218
-# frame buffers: round it five times; `--seconds` for a longer soak) must hold every pulse on
-# both cameras, and fvv inspect must find no gap.
+# 20-second take of two 640x480 cameras at 30 fps (1,200 frames against a 64 MiB pool of 218
+# frame buffers: a writer that failed to return one buffer in five frames would run it dry;
+# `--seconds` for a longer soak, which finds slower leaks) must hold every pulse on both
+# cameras, and fvv inspect must find no gap.
 def test_long_take(fvv, captured, tmp, seconds):
     root = os.path.join(tmp, "rec")
     os.makedirs(root)
