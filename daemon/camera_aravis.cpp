@@ -97,6 +97,9 @@ class AravisCamera final : public StreamingCamera {
   bool is_open_locked() const override { return camera_ != nullptr; }
   void begin_take() override {
     have_pulse_ = false;  // pulses of an earlier take (or the preflight) do not count
+    // Streaming has just started: an outage an earlier take ended in is over (its next loss is
+    // logged and counted again).
+    reconnecting_ = false;
   }
 
   Status open_locked() override {

@@ -147,6 +147,7 @@ class V4l2Camera final : public StreamingCamera {
       pulses_.clear();  // pulses of an earlier take (or the preflight) do not count
     }
     have_last_ = false;
+    lost_device_ = false;  // streaming has just started: an earlier take's outage is over
   }
 
   Status open_locked() override {

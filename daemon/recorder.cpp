@@ -241,6 +241,11 @@ void Recorder::submit(int camera, const FrameRecordMeta& meta, std::span<const s
   buf.camera = camera;
   buf.meta = meta;
   lock.lock();
+  if (m.done) {  // finish() began during the copy: its writers may have gone
+    ++cs.dropped;
+    m.free_list.push_back(b);
+    return;
+  }
   Impl::Lane& lane = *m.lanes[static_cast<std::size_t>(camera) % m.lanes.size()];
   lane.queue.push_back(b);
   m.stats.queued = ++m.queued;

@@ -20,6 +20,7 @@ class StreamingCamera : public Camera {
   // is an error before the take; also used to check a config before a take).
   Status open() {
     std::lock_guard lock(device_mutex_);
+    if (is_open_locked()) close_locked();  // opened afresh, never twice over
     return open_locked();
   }
   // Opens the device if it is not open, starts streaming, forgets the last take
