@@ -67,6 +67,18 @@ TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
   ASSERT_TRUE((*trig)->start().ok());
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));
   (*trig)->stop();
+  // As the take's end does (CaptureHost::end_take_locked): the last pulse's frames are still on
+  // their way when the trigger stops (under a sanitizer, on a loaded machine, for milliseconds);
+  // stopping the cameras at once would drop them before the recorder saw them.
+  const std::uint64_t last_pulse = (*trig)->stats().last_index;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  for (bool all = false; !all && std::chrono::steady_clock::now() < deadline;) {
+    all = true;
+    for (const auto& c : (*rec)->stats().cameras) {
+      all &= c.last_submitted && *c.last_submitted >= last_pulse;
+    }
+    if (!all) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
   for (auto& c : cams) c->stop();
   ASSERT_TRUE((*rec)->finish().ok());
   const RecorderStats stats = (*rec)->stats();
