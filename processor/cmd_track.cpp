@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "core/fv_package.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 #include "processor/track/track_session.h"
@@ -22,6 +23,7 @@ struct TrackArgs {
   int bridge = 1;
   double lod = 0.35;
   bool no_shape = false;
+  std::string shape;  // a shape.json fitted before
   bool no_pelvis_width = false;
   double elbow_twist_limit_deg = 100;
   bool no_arm_search = false;
@@ -43,6 +45,11 @@ int run_track(const TrackArgs& a) {
   o.track.fit_pelvis_width = !a.no_pelvis_width;
   o.track.elbow_twist_limit_deg = a.elbow_twist_limit_deg;
   o.track.arm_search = !a.no_arm_search;
+  if (!a.shape.empty()) {
+    auto shape = read_shape_json(a.shape);
+    if (!shape.ok()) return report_error(shape.error().with_context("--shape"));
+    o.track.shape = *shape;
+  }
   const bool tty = isatty(STDERR_FILENO);
   auto progress = [tty](int done, int total, double fps) {
     if (!tty && done != total) return;
@@ -63,6 +70,7 @@ int run_track(const TrackArgs& a) {
                 {"seconds_per_frame", s->seconds_per_frame},
                 {"passes", s->passes},
                 {"arm_search", o.track.arm_search},
+                {"shape", a.shape.empty() ? (a.no_shape ? "generic" : "fitted") : "given"},
                 {"improved_per_pass", s->improved_per_pass},
                 {"bridge", o.bridge},
                 {"bridged", s->bridged},
@@ -116,9 +124,15 @@ void add_track_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2));
   cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
       ->check(CLI::Range(0.1, 1.0));
-  cmd->add_flag("--no-shape", a->no_shape, "Keep the generic shape (no shape fitting)");
-  cmd->add_flag("--no-pelvis-width", a->no_pelvis_width,
-                "Skip the second shape search with the pelvis width (halves the initialization)");
+  auto* no_shape = cmd->add_flag("--no-shape", a->no_shape, "Keep the generic shape (no shape fitting)");
+  auto* no_width = cmd->add_flag(
+      "--no-pelvis-width", a->no_pelvis_width,
+      "Skip the second shape search with the pelvis width (halves the initialization)");
+  cmd->add_option("--shape", a->shape,
+                  "Track with this actor's shape, fitted before (an earlier take's shape.json): "
+                  "no shape fitting (the initialization takes a second instead of about 18)")
+      ->excludes(no_shape)
+      ->excludes(no_width);
   cmd->add_option("--elbow-twist-limit", a->elbow_twist_limit_deg,
                   "Degrees of upper-arm twist beyond which an arm hanging down is invalid, like one "
                   "outside the silhouettes (0: off; 100 measured on the mocap clips, "

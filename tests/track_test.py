@@ -20,6 +20,12 @@ walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), 
   - the bridge (the default 1 against `--bridge 0`, both 6 passes): no frame's energy higher, the
     frames whose energy it lowered are the JSON's `bridged` — catches the bridge keeping a worse
     fit, or not wired to the command line; `--bridge 4` is refused;
+  - the shape fitted once and given to every later run (`--shape`, as for the takes of one
+    actor): a missing or malformed file and --shape with --no-shape refused naming the option,
+    the given shape kept exactly, the shape search's ~200,000 evaluations not spent, and the
+    accuracy above reached with it — catches a given shape ignored or refitted, and the
+    initialization pose found with the generic shape not carried over to the given one (the
+    walk's arms lost: 87.8 mm mean);
   - bad input: a missing session and `eval track` before `track` fail with one
     "fvv: error: ..." line naming what to do, and a non-zero exit.
 
@@ -111,9 +117,47 @@ def main():
               "a calibration of another size names the camera and both sizes: " + r.stderr.strip()[-300:])
         shutil.rmtree(other)
 
+        # The shape fitted once (the one run that fits it: 18 of its 21 s), then given to every
+        # later run with --shape, as a studio does for the takes of one actor.
         r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--json"])
-        check(r.returncode == 0, "fvv track --passes 1 failed: " + r.stderr)
+        check(r.returncode == 0, "fvv track --passes 1 (the shape fitted) failed: " + r.stderr)
+        fitted = json.loads(r.stdout) if r.returncode == 0 else {}
+        check(fitted.get("shape") == "fitted", "the JSON's shape is %s" % fitted.get("shape"))
+        shape = os.path.join(tmp, "actor_shape.json")
+        shutil.copy(os.path.join(session, "shape.json"), shape)
+        # Catches: a broken shape fit (the C++ tests fit shapes on truth masks only).
+        r = run([a.fvv, "eval", "track", session, "--json"])
+        ev = json.loads(r.stdout) if r.returncode == 0 else {"all": {"mean_mm": 1e9}}
+        check(ev["all"]["mean_mm"] < 40,
+              "one pass with the shape fitted: mean joint error %.1f mm >= 40 (measured 30.0)"
+              % ev["all"]["mean_mm"])
+        # Catches: --shape read wrongly or not at all: a missing or malformed file, or one
+        # given with --no-shape, refused naming the option; a given shape refitted (the session's
+        # shape.json must come back unchanged) or the shape search run anyway (its evaluations).
+        r = run([a.fvv, "track", session, "--shape", os.path.join(tmp, "none.json")])
+        check(r.returncode != 0 and "--shape" in r.stderr and "none.json" in r.stderr,
+              "a missing --shape file names the option and the file: " + r.stderr)
+        bad = os.path.join(tmp, "bad_shape.json")
+        with open(bad, "w") as f:
+            f.write('{"bone_scale": [1, 2]}')
+        r = run([a.fvv, "track", session, "--shape", bad])
+        check(r.returncode != 0 and "--shape" in r.stderr and "bad_shape.json" in r.stderr,
+              "a malformed --shape file names the option and the file: " + r.stderr)
+        r = run([a.fvv, "track", session, "--shape", shape, "--no-shape"])
+        check(r.returncode != 0 and "--no-shape" in r.stderr,
+              "--shape with --no-shape must be refused: " + r.stderr)
+
+        r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--shape", shape,
+                 "--json"])
+        check(r.returncode == 0, "fvv track --passes 1 --shape failed: " + r.stderr)
         one = json.loads(r.stdout) if r.returncode == 0 else {}
+        check(one.get("shape") == "given", "the JSON's shape with --shape is %s" % one.get("shape"))
+        check(json.load(open(os.path.join(session, "shape.json"))) == json.load(open(shape)),
+              "the given shape was not kept as given")
+        if one and fitted:
+            check(fitted["evaluations"] - one["evaluations"] > 100000,
+                  "the given shape saved %d evaluations (the shape search takes ~200,000)"
+                  % (fitted["evaluations"] - one["evaluations"]))
         check(one.get("passes") == 1, "--passes 1 ran %s passes" % one.get("passes"))
         one_energy = {}
         if r.returncode == 0:
@@ -125,7 +169,7 @@ def main():
         # answers small changes chaotically frame to frame, so one short take cannot show it;
         # docs/tracking.md has the four clips.)
         r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--no-arm-search",
-                 "--json"])
+                 "--shape", shape, "--json"])
         check(r.returncode == 0, "fvv track --no-arm-search failed: " + r.stderr)
         if r.returncode == 0 and one:
             plain = json.loads(r.stdout)
@@ -135,7 +179,7 @@ def main():
             extra = (one["evaluations"] - plain["evaluations"]) / max(1, one["frames"] - 1)
             check(extra > 1000, "the arm search added %.0f evaluations a frame" % extra)
 
-        r = run([a.fvv, "track", session, "--bridge", "0", "--json"])
+        r = run([a.fvv, "track", session, "--bridge", "0", "--shape", shape, "--json"])
         check(r.returncode == 0, "fvv track --bridge 0 failed: " + r.stderr)
         unbridged = {}
         if r.returncode == 0:
@@ -143,7 +187,7 @@ def main():
             unbridged = {p["frame"]: p["energy"]
                          for p in map(json.loads, open(os.path.join(session, "poses.jsonl")))}
 
-        r = run([a.fvv, "track", session, "--json"])
+        r = run([a.fvv, "track", session, "--shape", shape, "--json"])
         check(r.returncode == 0, "fvv track failed: " + r.stderr)
         summary = json.loads(r.stdout)
         if unbridged:
@@ -204,7 +248,8 @@ def main():
             lost.add(damage_record(os.path.join(damaged, "cam%d.frames" % c), init + 4))
         r = run([a.fvv, "silhouettes", damaged, "--no-contact-sheet"])
         check(r.returncode == 0, "silhouettes of the damaged take: " + r.stderr[-300:])
-        r = run([a.fvv, "track", damaged, "--passes", "1", "--bridge", "0", "--no-arm-search", "--json"])
+        r = run([a.fvv, "track", damaged, "--passes", "1", "--bridge", "0", "--no-arm-search",
+                 "--shape", shape, "--json"])
         check(r.returncode == 0 and "lacks 1" in r.stderr,
               "track of the damaged take warns of the pulses missing: " + r.stderr[-400:])
         if r.returncode == 0:

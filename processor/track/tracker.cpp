@@ -739,7 +739,17 @@ Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose&
   m.pattern(&turned, root, {0.05, 0.05, 0.03, 0.05, 0.05, 0.1}, 1, 2);
   const std::int64_t e_pose = m.fit(&pose, wide), e_turned = m.fit(&turned, wide);
   if (e_turned < e_pose) pose = turned;
-  if (m.options.fit_shape) {
+  if (m.options.shape) {
+    // The pose found with the generic shape carried over to the given one (the same joint
+    // angles: the generic initialization pose's tips would bend a longer limb), then fitted
+    // as often as the shape search alternates. (The given shape set from the start, fitted
+    // once: the walk of tests/track_test.py lost its arms, 7,430 XOR pixels a frame and
+    // 97.6 mm mean joint error in one pass, against 1,577 and 30.0 with the shape fitted.)
+    const BodyModel generic = *m.workers[0].model;
+    m.set_shape_all(*m.options.shape);
+    pose = Impl::carry_pose(generic, *m.workers[0].model, pose);
+    for (int round = 0; round < std::max(1, m.options.shape_rounds); ++round) m.fit(&pose, wide);
+  } else if (m.options.fit_shape) {
     auto search = [&](Pose* p, std::vector<double>* f, bool pelvis_width) {
       m.scan_pelvis_width = pelvis_width;
       m.set_shape_all(make_shape(*f));

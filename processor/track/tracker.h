@@ -19,6 +19,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -33,6 +34,10 @@ struct TrackOptions {
   double lod = 0.35;          // tracking mesh resolution (BodyModel resolution, 0.1..1)
   int threads = 2;            // 1 or 2 evaluation threads
   bool fit_shape = true;      // fit segment scales and widths at initialization
+  // A shape fitted before (an earlier take of the same actor: shape.json, `fvv track --shape`):
+  // the initialization fits the global position and pose with it and fits no shape (fit_shape
+  // and fit_pelvis_width do not apply).
+  std::optional<body::Shape> shape;
   int shape_rounds = 3;       // alternations of shape and pose at initialization
   double lost_factor = 1.3;   // energy above this times the recent median: lost frame
   // The shape search runs a second time with the pelvis width (the hip joints' lateral place)

@@ -71,8 +71,14 @@ Result<SilhouetteSource> true_masks(const Take& t, const std::vector<Camera>& ca
   return SilhouetteSource::open(session, cameras, MaskSource::kTruth);
 }
 
-// A tracker initialized on the take's initialization frame (true masks), with a small shape
-// search: the tests that use it are about tracking, not the shape.
+// A tracker initialized on the take's initialization frame (true masks) with the actor's true
+// shape given (TrackOptions::shape, `fvv track --shape`): the tests that use it are about
+// tracking, not the shape. Catches, on the way: a given shape not used as given or fitted again
+// (the model's shape must be it exactly), and an initialization that does not find the actor
+// with it (its joints must lie within 40 mm of the truth on average; 2.2 mm today). (That the
+// pose found with the generic shape must be carried over to the given one is caught by
+// tests/track_test.py: on these true masks even the initialization without it came within
+// 3.3 mm, on the walk's extracted silhouettes it lost the arms.)
 struct Initialized {
   std::unique_ptr<Tracker> tracker;
   std::optional<SilhouetteSource> source;
@@ -86,8 +92,7 @@ void initialize_on_true_masks(const Take& t, Initialized* out) {
   auto source = true_masks(t, rig->cameras);
   ASSERT_TRUE(source.ok()) << source.error().message;
   TrackOptions o;
-  o.shape_rounds = 1;
-  o.fit_pelvis_width = false;
+  o.shape = t.plan.actor_shape;
   auto tracker = Tracker::create(rig->cameras, o);
   ASSERT_TRUE(tracker.ok());
   std::vector<BitMask> masks;
@@ -95,6 +100,18 @@ void initialize_on_true_masks(const Take& t, Initialized* out) {
   const body::BodyModel generic = body::BodyModel::generic({o.lod});
   auto init = (*tracker)->initialize(masks, generic.initialization_pose());
   ASSERT_TRUE(init.ok()) << init.error().message;
+  const body::Shape& shape = (*tracker)->model().shape();
+  ASSERT_EQ(shape.bone_scale, t.plan.actor_shape.bone_scale);
+  ASSERT_EQ(shape.bezier, t.plan.actor_shape.bezier);
+  body::BodyModel actor = body::BodyModel::generic({o.lod});
+  actor.set_shape(t.plan.actor_shape);
+  body::JointPositions truth, fitted;
+  actor.joint_positions(t.plan.poses[static_cast<std::size_t>(t.plan.init_frame)], &truth);
+  (*tracker)->model().joint_positions(init->pose, &fitted);
+  double mean = 0;
+  for (int j : body::evaluation_joints()) mean += (fitted[j] - truth[j]).norm() / body::kNumEvaluationJoints;
+  std::printf("initialized with the true shape: joints %.1f mm off the truth on average\n", 1000 * mean);
+  ASSERT_LT(mean, 0.040);
   out->tracker = std::move(*tracker);
   out->source = std::move(*source);
   out->init = *init;
