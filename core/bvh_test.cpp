@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -439,20 +440,43 @@ TEST(Bvh, EndSiteNamesAreUnique) {
 
 // Catches: work that grows faster than the file: end-site naming quadratic in the number of end
 // sites under one parent, or detection evaluating every declared frame of a file with no
-// channels (both took over 2 s for these ~300 KB files before they were made linear).
+// channels (both took over 2 s for these ~300 KB files before they were made linear). Judged by
+// how the time grows, not by a time limit (a sanitizer build on a loaded machine is 20-50x
+// slower): 4x the end sites must take under 10x the time (linear: about 4; quadratic: 16), and
+// 10,000,000 declared frames under 4x the time of 1,000 (one evaluation per declared frame:
+// thousands of times), each the best of 3 parses.
 TEST(Bvh, LargeSkeletonsStayCheap) {
-  std::string ends = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";
-  for (int i = 0; i < 9999; ++i) ends += "End Site\n{\nOFFSET 0 0 0\n}\n";
-  ends += "}\nMOTION\nFrames: 1\nFrame Time: 1\n";
-  std::string frames = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";
-  for (int i = 0; i < 9998; ++i) frames += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\n}\n";
-  frames += "}\nMOTION\nFrames: 10000000\nFrame Time: 1\n";
-  const auto start = std::chrono::steady_clock::now();
-  const BvhMotion e = parse_ok(ends);
-  const BvhMotion f = parse_ok(frames);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  EXPECT_LT(seconds, 1.0);  // about 0.05 s in a release build
+  auto end_sites = [](int n) {
+    std::string s = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";
+    for (int i = 0; i < n - 1; ++i) s += "End Site\n{\nOFFSET 0 0 0\n}\n";
+    return s + "}\nMOTION\nFrames: 1\nFrame Time: 1\n";
+  };
+  auto declared_frames = [](long frames) {
+    std::string s = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";
+    for (int i = 0; i < 9998; ++i) s += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\n}\n";
+    return s + "}\nMOTION\nFrames: " + std::to_string(frames) + "\nFrame Time: 1\n";
+  };
+  auto best_of_3 = [](const std::string& text, std::optional<BvhMotion>* out) {
+    double best = 1e9;
+    for (int k = 0; k < 3; ++k) {
+      const auto start = std::chrono::steady_clock::now();
+      out->reset();
+      out->emplace(parse_ok(text));
+      best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    }
+    return best;
+  };
+  std::optional<BvhMotion> e_, f_, small;
+  const double t_quarter = best_of_3(end_sites(2500), &small);
+  const double t_ends = best_of_3(end_sites(10000), &e_);
+  const double t_few = best_of_3(declared_frames(1000), &small);
+  const double t_frames = best_of_3(declared_frames(10000000), &f_);
+  std::printf("2,500 / 10,000 end sites %.4f / %.4f s; 1,000 / 10,000,000 declared frames %.4f / %.4f s\n",
+              t_quarter, t_ends, t_few, t_frames);
+  EXPECT_LT(t_ends, 10 * t_quarter);
+  EXPECT_LT(t_frames, 4 * t_few);
+  const BvhMotion& e = *e_;
+  const BvhMotion& f = *f_;
   ASSERT_EQ(e.joint_count(), 10000);
   EXPECT_EQ(e.joints()[1].name, "r_End");
   EXPECT_EQ(e.joints()[2].name, "r_End2");

@@ -3,6 +3,7 @@
 
 #include "core/clock.h"
 #include <algorithm>
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <mutex>
@@ -70,8 +71,11 @@ class SimCamera final : public Camera {
   void on_pulse(const trigger::Pulse& p) {
     std::lock_guard lock(mutex_);
     if (!running_) return;
-    // A camera that cannot keep up loses frames, like a sensor whose trigger comes too soon.
-    if (pending_.size() >= 4) {
+    // A camera that cannot keep up loses frames, like a sensor whose trigger comes too soon:
+    // once a quarter of a second of pulses (at least 8) waits, as a real camera's stream
+    // buffers hold (aravis: 16). It was 4 pulses, 20 ms at 200 Hz: one scheduling stall of
+    // a loaded test machine (under a sanitizer) lost a frame there.
+    if (pending_.size() >= queue_pulses_) {
       ++stats_.lost;
       return;
     }
@@ -164,6 +168,8 @@ class SimCamera final : public Camera {
   mutable std::mutex mutex_;
   std::condition_variable ready_;
   std::deque<trigger::Pulse> pending_;
+  const std::size_t queue_pulses_ =
+      std::max<std::size_t>(8, static_cast<std::size_t>(std::ceil(0.25 * std::max(1.0, config_.fps))));
   bool running_ = false;
   FrameSink sink_;
   CameraStats stats_;

@@ -209,7 +209,7 @@ TEST_F(V4l2Camera, UserptrGreyCountsLostFramesAndSetsRateAndExposure) {
     take.frames.emplace_back(px.begin(), px.end());
   }).ok());
   ASSERT_TRUE((*trig)->start().ok());
-  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
   (*trig)->stop();
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   (*cam)->stop();
@@ -283,7 +283,7 @@ TEST_F(V4l2Camera, AStartRefusedOnceIsTriedAgain) {
   Take take;
   CameraStats stats;
   const std::vector<std::uint8_t> px(kW * kH, 9);
-  record(uvc_config(PixelFormat::kMono8), fake, [&](const trigger::Pulse&) { return px; }, 0.6,
+  record(uvc_config(PixelFormat::kMono8), fake, [&](const trigger::Pulse&) { return px; }, 0.8,
          &take, &stats);
   EXPECT_EQ(fake.streamons(), 2);
   {

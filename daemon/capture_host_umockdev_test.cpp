@@ -162,7 +162,17 @@ TEST_F(CaptureHostOnHardware, GpiodListenerNumbersTheFramesByTheWiresPulses) {
     ASSERT_EQ(::write(chip.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
     camera_.push_frame(t + 1'000'000, std::vector<std::uint8_t>(kHostW * kHostH, static_cast<std::uint8_t>(k)));
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  // The listener must have read the last edge and the camera its frame before the take stops
+  // (stopping it ends the trigger first): waited for, not slept for (a loaded machine).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  for (;;) {
+    const auto st = (*host)->status();
+    if ((st["trigger"]["pulses"] >= 44 && st["cameras"][0]["frames"] >= 44) ||
+        std::chrono::steady_clock::now() >= deadline) {
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   auto report = (*host)->stop_take();
   ASSERT_TRUE(report.ok()) << report.error().message;
   SCOPED_TRACE(report->dump());

@@ -269,6 +269,7 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
   // 3. Every camera streaming on the trigger for a second.
   {
     std::vector<std::atomic<std::uint64_t>> counts(cameras_.size());
+    double window_s = 1.0;
     bool started = true;
     std::string problem;
     for (std::size_t i = 0; i < cameras_.size() && started; ++i) {
@@ -289,14 +290,18 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
         while (trigger_->stats().pulses == 0 && std::chrono::steady_clock::now() < give_up) {
           std::this_thread::sleep_for(std::chrono::milliseconds(2));
         }
+        // The pulses are judged against the window this thread really slept (a loaded
+        // machine oversleeps a second by a tenth and more), from the first pulse to the stop.
+        const auto counting_from = std::chrono::steady_clock::now();
         std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+        window_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - counting_from).count();
         trigger_->stop();
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
       }
       for (auto& cam : cameras_) cam->stop();
     }
     const std::uint64_t pulses = trigger_->stats().pulses;  // counted from this start()
-    const double expected = config_.trigger.rate_hz * 1.0 + 1;
+    const double expected = std::round(config_.trigger.rate_hz * window_s) + 1;
     nlohmann::ordered_json cams = nlohmann::ordered_json::object();
     std::string silent;
     for (std::size_t i = 0; i < cameras_.size(); ++i) {
@@ -307,8 +312,8 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
     const bool trigger_ok = problem.empty() && std::abs(static_cast<double>(pulses) - expected) <= 0.1 * expected + 1;
     verdict("trigger", trigger_ok, {{"pulses", pulses}, {"expected", expected}},
             make_error(ErrorCode::kTimeout, "preflight: {}",
-                       problem.empty() ? fmt::format("the trigger gave {} pulses in 1 s, expected {:.0f}",
-                                                     pulses, expected)
+                       problem.empty() ? fmt::format("the trigger gave {} pulses in {:.2f} s, expected {:.0f}",
+                                                     pulses, window_s, expected)
                                        : problem));
     verdict("cameras", problem.empty() && silent.empty(), {{"frames", cams}},
             make_error(ErrorCode::kTimeout, "preflight: {}",

@@ -28,6 +28,29 @@ Result<Session> make_session(const std::filesystem::path& folder, const std::vec
   return Session::create(folder, info);
 }
 
+// Polls `done` every 5 ms until it holds or `limit` has passed; whether it held. (A loaded
+// machine under a sanitizer stretches every step: tests wait for what they need, not for a time.)
+template <class Done>
+bool wait_until(Done done, std::chrono::milliseconds limit = std::chrono::seconds(5)) {
+  const auto deadline = std::chrono::steady_clock::now() + limit;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return true;
+}
+
+// `n` frames of camera 0 (pulses 0..n-1, every pixel 7), `gap` apart: a slow camera.
+void submit_slowly(Recorder& rec, std::uint64_t n, std::chrono::milliseconds gap, int w, int h) {
+  const std::vector<std::uint8_t> px(static_cast<std::size_t>(w) * h, 7);
+  for (std::uint64_t i = 0; i < n; ++i) {
+    FrameRecordMeta m;
+    m.trigger_index = i;
+    rec.submit(0, m, px);
+    std::this_thread::sleep_for(gap);
+  }
+}
+
 // Catches: frames written under the wrong camera or pulse index, lost or duplicated frames when
 // three camera threads submit at once to two writer threads (cam0 and cam2 share one), pixels
 // corrupted on the way through the buffer pool (each frame's burnt-in pulse index must read
@@ -54,7 +77,7 @@ TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
     headers.push_back({id, FrameFormat::kMono8, 320, 240});
   }
   RecorderOptions ro;
-  ro.pool_bytes = 16u << 20;
+  ro.pool_bytes = 64u << 20;  // 0.7 s of the lane with two cameras, should a sync stall it
   ro.writer_threads = 2;
   auto rec = Recorder::create(*session, headers, ro);
   ASSERT_TRUE(rec.ok()) << rec.error().message;
@@ -71,14 +94,12 @@ TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
   // their way when the trigger stops (under a sanitizer, on a loaded machine, for milliseconds);
   // stopping the cameras at once would drop them before the recorder saw them.
   const std::uint64_t last_pulse = (*trig)->stats().last_index;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
-  for (bool all = false; !all && std::chrono::steady_clock::now() < deadline;) {
-    all = true;
+  wait_until([&] {
     for (const auto& c : (*rec)->stats().cameras) {
-      all &= c.last_submitted && *c.last_submitted >= last_pulse;
+      if (!c.last_submitted || *c.last_submitted < last_pulse) return false;
     }
-    if (!all) std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
+    return true;
+  });
   for (auto& c : cams) c->stop();
   ASSERT_TRUE((*rec)->finish().ok());
   const RecorderStats stats = (*rec)->stats();
@@ -102,8 +123,8 @@ TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
 
 // Catches: frames of a slow camera held in the log's write buffer (4 MiB: minutes of a small
 // camera's take) that a daemon killed mid-take would lose although the API counted them: 10
-// small frames, and 0.5 s later, with the take still open, every one is in the file (read
-// as `fvv recover` would, the index rebuilt from the records).
+// small frames, and with the take still open every one reaches the file (read as `fvv recover`
+// would, the index rebuilt from the records) within 5 s (flush_after 100 ms: about 0.2 s).
 TEST(Recorder, FramesReachTheFileWithinFlushAfter) {
   testing::TempDir dir("fvv_recorder");
   auto session = make_session(dir.path() / "take1", {"cam0"}, 64, 48);
@@ -113,27 +134,26 @@ TEST(Recorder, FramesReachTheFileWithinFlushAfter) {
   ro.flush_after = std::chrono::milliseconds(100);
   auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 64, 48}}, ro);
   ASSERT_TRUE(rec.ok()) << rec.error().message;
-  std::vector<std::uint8_t> px(64 * 48, 7);
-  for (std::uint64_t i = 0; i < 10; ++i) {
-    FrameRecordMeta m;
-    m.trigger_index = i;
-    (*rec)->submit(0, m, px);
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  {
+  submit_slowly(**rec, 10, std::chrono::milliseconds(10), 64, 48);
+  std::size_t in_file = 0;
+  bool rebuilt = false;
+  wait_until([&] {
     auto log = FrameLogReader::open(*session->log_path("cam0", LogKind::kTake));
-    ASSERT_TRUE(log.ok()) << log.error().message;
-    EXPECT_TRUE((*log)->report().index_rebuilt);
-    EXPECT_EQ((*log)->frame_count(), 10u);
-  }
+    if (!log.ok()) return false;
+    in_file = (*log)->frame_count();
+    rebuilt = (*log)->report().index_rebuilt;
+    return in_file == 10;
+  });
+  EXPECT_TRUE(rebuilt) << "the take is still open: no index yet";
+  EXPECT_EQ(in_file, 10u);
   ASSERT_TRUE((*rec)->finish().ok());
 }
 
 // Catches: a recorder that leaves a take's frames to the kernel's writeback (about 30 s of
 // them in the page cache, and the log's new size in the journal, for a power cut to lose):
-// with sync_after 100 ms, frames coming for 0.6 s get the log fdatasync'ed every 0.1-0.2 s and
-// the last one is synced 0.4 s later; with 0, never during the take.
+// with sync_after 100 ms, frames coming for 1.2 s get the log fdatasync'ed every 0.1-0.2 s,
+// the last one synced soon after (within 5 s here), then no sync while no frame comes; with 0,
+// never during the take.
 TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
   for (const int sync_ms : {100, 0}) {
     SCOPED_TRACE("sync_after " + std::to_string(sync_ms) + " ms");
@@ -146,30 +166,32 @@ TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
     ro.sync_after = std::chrono::milliseconds(sync_ms);
     auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 64, 48}}, ro);
     ASSERT_TRUE(rec.ok()) << rec.error().message;
-    std::vector<std::uint8_t> px(64 * 48, 7);
     const auto t0 = std::chrono::steady_clock::now();
-    for (std::uint64_t i = 0; i < 20; ++i) {
-      FrameRecordMeta m;
-      m.trigger_index = i;
-      (*rec)->submit(0, m, px);
-      std::this_thread::sleep_for(std::chrono::milliseconds(30));
-    }
+    submit_slowly(**rec, 40, std::chrono::milliseconds(30), 64, 48);
     const std::uint64_t during = (*rec)->stats().cameras[0].syncs;
     // On a busy machine the sleeps stretch: at most one sync per sync_after of it, and one more.
     const double elapsed_ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    std::this_thread::sleep_for(std::chrono::milliseconds(400));
-    const RecorderCameraStats after = (*rec)->stats().cameras[0];
-    ASSERT_TRUE((*rec)->finish().ok());
-    EXPECT_EQ(after.last_submitted, 19u);  // what the take's end waits for
     if (sync_ms == 0) {
-      EXPECT_EQ(after.syncs, 0u);
-      EXPECT_EQ(after.synced_frames, 0u);
+      std::this_thread::sleep_for(std::chrono::milliseconds(400));
     } else {
-      EXPECT_GE(during, 2u);  // 0.6 s of frames: a sync at most 0.1 s + a poll after the oldest
+      EXPECT_TRUE(wait_until([&] { return (*rec)->stats().cameras[0].synced_frames == 40; }))
+          << "the last frames were never synced";
+    }
+    const RecorderCameraStats after = (*rec)->stats().cameras[0];
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const RecorderCameraStats later = (*rec)->stats().cameras[0];
+    ASSERT_TRUE((*rec)->finish().ok());
+    EXPECT_EQ(after.last_submitted, 39u);  // what the take's end waits for
+    if (sync_ms == 0) {
+      EXPECT_EQ(later.syncs, 0u);
+      EXPECT_EQ(later.synced_frames, 0u);
+    } else {
+      EXPECT_GE(during, 2u);  // 1.2 s of frames: a sync at most 0.1 s + a poll after the oldest
       EXPECT_LE(static_cast<double>(during), elapsed_ms / sync_ms + 1) << "not one per frame";
-      EXPECT_LE(after.syncs, during + 2);  // the last frames', then none while no frame comes
-      EXPECT_EQ(after.synced_frames, 20u);
+      EXPECT_LE(after.syncs, during + 2);  // the last frames'
+      EXPECT_EQ(later.syncs, after.syncs) << "synced while no frame came";
+      EXPECT_EQ(later.synced_frames, 40u);
     }
   }
 }

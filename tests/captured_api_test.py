@@ -123,14 +123,15 @@ def test_take_through_the_api(captured, tmp):
         first = {}
         th = threading.Thread(target=lambda: first.update(r=d.json("POST", "/v1/preflight", json.dumps({"seconds": 10}))))
         th.start()
-        running, waited, deadline = False, 0.0, time.time() + 2.5
+        # (Bounds with room for a loaded machine: the fault held every request for the whole 3 s.)
+        running, waited, deadline = False, 0.0, time.time() + 5.0
         while time.time() < deadline and not running:  # until the preflight has begun
             t0 = time.time()
             s, mid = d.json("GET", "/v1/status")
             waited = max(waited, time.time() - t0)
             running = s == 200 and mid.get("preflight_running") is True
             time.sleep(0.05)
-        check(running and waited < 1.0,
+        check(running and waited < 2.0,
               f"status answers during a preflight (slowest {waited:.2f} s; seen running: {running})")
         s, body = d.json("POST", "/v1/preflight", json.dumps({"seconds": 10}))
         check(s == 409 and "another preflight" in body.get("error", ""), f"a second preflight at once is 409: {s} {body}")

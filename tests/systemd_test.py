@@ -56,25 +56,32 @@ def test_notify(captured, tmp):
     p = subprocess.Popen([captured, "--config", cfg], env=env, stderr=subprocess.PIPE, text=True)
     messages = []
 
-    def drain(seconds):
+    def drain(seconds, until=None):
+        """Collects messages for `seconds`, or until one contains `until` (then at most
+        `seconds`: a loaded machine may start the daemon late, but not never)."""
         end = time.time() + seconds
         while time.time() < end:
             try:
                 messages.append(sock.recv(4096).decode())
+                if until and until in messages[-1]:
+                    return
             except socket.timeout:
                 pass
 
     try:
-        drain(1.5)
+        drain(20, until="READY=1")
+        at_ready = len(messages)
+        drain(1.5)  # 0.1 s pings: 15 expected
         ready = [m for m in messages if "READY=1" in m]
         check(len(ready) == 1 and "STATUS=idle: 1 cameras open" in ready[0], f"READY=1 with a status: {messages[:3]}")
         # The API is up when READY=1 says so.
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/v1/status", timeout=5) as r:
             check(json.load(r)["state"] == "idle", "READY means the API answers")
-        check(sum("WATCHDOG=1" in m for m in messages) >= 5, f"watchdog pings: {sum('WATCHDOG=1' in m for m in messages)}")
+        pings = sum("WATCHDOG=1" in m for m in messages[at_ready:])
+        check(pings >= 5, f"watchdog pings in the 1.5 s after READY: {pings}")
         req = urllib.request.Request(f"http://127.0.0.1:{port}/v1/takes", data=b'{"session": "n1"}', method="POST")
         urllib.request.urlopen(req, timeout=5).close()
-        drain(0.6)
+        drain(10, until="STATUS=recording n1")
         check(any("STATUS=recording n1" in m for m in messages), "STATUS= names the take")
         p.send_signal(signal.SIGTERM)
         p.wait(timeout=20)

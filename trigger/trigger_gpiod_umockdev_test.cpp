@@ -7,6 +7,7 @@
 #include <linux/gpio.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -58,8 +59,8 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
     std::lock_guard l(m);
     got.push_back(p);
   });
-  ASSERT_TRUE((*trig)->start(realtime_ns() + 30'000'000).ok());
-  std::this_thread::sleep_for(std::chrono::milliseconds(630));
+  ASSERT_TRUE((*trig)->start(realtime_ns() + 200'000'000).ok());  // room for a late thread start
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
   (*trig)->stop();
   const TriggerStats s = (*trig)->stats();
 
@@ -74,7 +75,10 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
   ASSERT_GE(got.size(), 45u);
   EXPECT_EQ(s.pulses, got.size());
   for (std::size_t i = 1; i < got.size(); ++i) EXPECT_GT(got[i].index, got[i - 1].index);
-  EXPECT_EQ(got.back().index - got.front().index + 1, got.size() + s.missing.size());
+  // (Pulses before the first delivered one are missing if the thread started late.)
+  const auto missing_inside = static_cast<std::size_t>(std::count_if(
+      s.missing.begin(), s.missing.end(), [&](std::uint64_t i) { return i >= got.front().index; }));
+  EXPECT_EQ(got.back().index - got.front().index + 1, got.size() + missing_inside);
   // The line: high, low, high, low, ... one high per delivered pulse, low at the end.
   std::vector<std::int64_t> rises;
   std::int64_t high_ns = 0;
@@ -95,7 +99,9 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
     }
     return best;
   };
-  EXPECT_LT(std::abs(earliest_offset_ms(rises.size() - 10, rises.size()) - earliest_offset_ms(0, 10)), 1.5);
+  // (3 ms: the stamps are taken by the bed's normal-priority thread; relative sleeps of 10 ms
+  // drift by several ms over these 60 periods.)
+  EXPECT_LT(std::abs(earliest_offset_ms(rises.size() - 10, rises.size()) - earliest_offset_ms(0, 10)), 3.0);
   const double mean_high_ms = high_ns / 1e6 / static_cast<double>(rises.size());
   EXPECT_NEAR(mean_high_ms, 5.0, 2.0) << "50 % duty at 100 Hz";
   EXPECT_GT(s.jitter_mean_us, 0.0);

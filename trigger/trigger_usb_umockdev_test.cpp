@@ -7,6 +7,7 @@
 #include <linux/usbdevice_fs.h>
 #include <sys/ioctl.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <deque>
@@ -59,7 +60,7 @@ class UsbTrigger : public ::testing::Test {
 // missing reset, a wrong baud divisor, pulses that are not one high and one low byte each, a
 // pulse count that disagrees with what went over the wire, and a serial number not matched.
 TEST_F(UsbTrigger, WritesTheBitbangSetupAndOneHighLowPairPerPulse) {
-  const TriggerStats s = run("0403:6001:FVVTRIG1", 500);
+  const TriggerStats s = run("0403:6001:FVVTRIG1", 1000);
   std::lock_guard lock(ftdi_.mutex);
   ASSERT_EQ(ftdi_.controls.size(), 3u);
   EXPECT_EQ(ftdi_.controls[0].type, 0x40);
@@ -82,7 +83,9 @@ TEST_F(UsbTrigger, WritesTheBitbangSetupAndOneHighLowPairPerPulse) {
   std::lock_guard l(pulses_mutex_);
   EXPECT_EQ(pulses_.size(), s.pulses);
   // (A loaded machine may skip a pulse it woke too late for: then it is reported missing.)
-  EXPECT_EQ(s.pulses + s.missing.size(), s.last_index - pulses_.front().index + 1);
+  const auto missing_inside = static_cast<std::size_t>(std::count_if(
+      s.missing.begin(), s.missing.end(), [&](std::uint64_t i) { return i >= pulses_.front().index; }));
+  EXPECT_EQ(s.pulses + missing_inside, s.last_index - pulses_.front().index + 1);
   EXPECT_EQ(s.disconnects, 0u);
 }
 
