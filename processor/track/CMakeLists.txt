@@ -18,9 +18,11 @@ if(FVV_BUILD_TESTS)
   target_link_libraries(track_tests PRIVATE fvv_track fvv_sim fvv_warnings GTest::gtest_main)
   gtest_discover_tests(track_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77
                        LABELS unit TIMEOUT 300 ${FVV_TRACK_TEST_ENV})
-  # The tracker on a rendered simulated take (about 25 s in release; not a unit test).
+  # The tracker on a rendered simulated take (about 25 s in release; not a unit test). Its two
+  # evaluation threads hand work to each other every 50-300 us: beside another busy test on a
+  # 2-core machine each hand-over waits for a time slice, so they take both cores (PROCESSORS).
   add_executable(track_sim_tests tracker_test.cpp)
   target_link_libraries(track_sim_tests PRIVATE fvv_track fvv_sim fvv_warnings GTest::gtest_main)
   gtest_discover_tests(track_sim_tests DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_RETURN_CODE 77
-                       TIMEOUT 600 ${FVV_TRACK_TEST_ENV})
+                       TIMEOUT 600 PROCESSORS 2 ${FVV_TRACK_TEST_ENV})
 endif()
