@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -444,7 +445,8 @@ TEST(Bvh, EndSiteNamesAreUnique) {
 // how the time grows, not by a time limit (a sanitizer build on a loaded machine is 20-50x
 // slower): 4x the end sites must take under 10x the time (linear: about 4; quadratic: 16), and
 // 10,000,000 declared frames under 4x the time of 1,000 (one evaluation per declared frame:
-// thousands of times), each the best of 3 parses.
+// thousands of times), each the best of 3 parses. (Not a speed test: a parser linear but slower
+// passes; bench/ measures speed.)
 TEST(Bvh, LargeSkeletonsStayCheap) {
   auto end_sites = [](int n) {
     std::string s = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n";

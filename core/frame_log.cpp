@@ -1375,6 +1375,16 @@ Result<BitMask> FrameLogReader::read_mask(std::size_t i) const {
 
 // ---- recover -------------------------------------------------------------------------------
 
+FrameLogRecovery counts_of(const FrameLogReader& reader) {
+  FrameLogRecovery counts;
+  counts.frames = reader.frame_count();
+  if (counts.frames > 0) {
+    counts.first_trigger = reader.meta(0).trigger_index;
+    counts.last_trigger = reader.meta(reader.frame_count() - 1).trigger_index;
+  }
+  return counts;
+}
+
 Result<FrameLogRecovery> recover(const std::filesystem::path& path, bool verify_indexed_payloads) {
   FrameLogRecovery result;
   // One read: a log with a valid index is read through it (and left alone); without one, open
@@ -1391,11 +1401,7 @@ Result<FrameLogRecovery> recover(const std::filesystem::path& path, bool verify_
   if (!opened.ok()) return opened.error();
   auto reader = std::move(*opened);
   const FrameLogScanReport& report = reader->report();
-  result.frames = reader->frame_count();
-  if (result.frames > 0) {
-    result.first_trigger = reader->meta(0).trigger_index;
-    result.last_trigger = reader->meta(reader->frame_count() - 1).trigger_index;
-  }
+  result = counts_of(*reader);
   if (report.index_used) {  // a cleanly closed log
     result.bad_records = report.bad_records;
     return result;

@@ -391,6 +391,11 @@ struct FrameLogRecovery {
   std::optional<std::uint64_t> first_trigger, last_trigger;
 };
 
+// The counts of a log as `reader` finds it (frames, first and last trigger; nothing changed,
+// no damaged record named): what recover() reports, and recover_session for a log it could
+// only read.
+FrameLogRecovery counts_of(const FrameLogReader& reader);
+
 // Makes a log whose writer died whole again: scans it (ignoring any index), cuts the file after
 // the last intact frame or padding record, appends a fresh index and footer, and syncs. Nothing
 // that was complete on disk is lost; damaged records in the middle stay where they are and are

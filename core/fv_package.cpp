@@ -159,7 +159,7 @@ Status write_shape_json(const body::Shape& shape, const std::filesystem::path& p
 }
 
 Result<body::Shape> read_shape_json(const std::filesystem::path& path) {
-  auto j = read_json(path, " (fvv track writes it at initialization)");
+  auto j = read_json(path, " (fvv track writes it into the session it tracks)");
   if (!j.ok()) return j.error();
   return shape_from_json(*j, path.string());
 }

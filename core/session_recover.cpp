@@ -39,14 +39,7 @@ Result<SessionRecovery> recover_session(Session& session) {
         if (take) {
           // A log recover() could not write (read-only) is still counted as a reader finds it
           // (it was counted 0 before).
-          if (auto log = FrameLogReader::open(*path); log.ok()) {
-            counted.emplace();
-            counted->frames = (*log)->frame_count();
-            if ((*log)->frame_count() > 0) {
-              counted->first_trigger = (*log)->meta(0).trigger_index;
-              counted->last_trigger = (*log)->meta((*log)->frame_count() - 1).trigger_index;
-            }
-          }
+          if (auto log = FrameLogReader::open(*path); log.ok()) counted = counts_of(**log);
         }
       } else {
         out.changed |= r->changed;

@@ -562,7 +562,8 @@ nlohmann::ordered_json CaptureHost::end_take_locked(const Status& given_failure)
         {"disconnects", cst.disconnects},
         {"missing_pulses", first == UINT64_MAX ? std::vector<std::uint64_t>{}
                                                : missing_indices(on_disk_indices[i], first, last)},
-        {"bytes", c.bytes}};
+        {"bytes", c.bytes},
+        {"syncs", c.syncs}};
   }
   std::error_code ec;
   std::filesystem::remove(t.reserve, ec);  // the room session.json is written into
@@ -632,7 +633,9 @@ nlohmann::ordered_json CaptureHost::status() const {
                             {"lost", cst.lost},
                             {"disconnects", cst.disconnects},
                             {"rate_fps", seconds > 0.5 ? frames / seconds : 0.0},
-                            {"bytes", rs ? rs->cameras[i].bytes : 0}});
+                            {"bytes", rs ? rs->cameras[i].bytes : 0},
+                            {"syncs", rs ? rs->cameras[i].syncs : 0},
+                            {"synced_frames", rs ? rs->cameras[i].synced_frames : 0}});
   }
   return s;
 }
@@ -655,7 +658,10 @@ std::string CaptureHost::metrics() const {
   const char* per_camera[][3] = {{"frames", "fvv_camera_frames_total", "Frames recorded in the current take"},
                                  {"dropped", "fvv_camera_dropped_total", "Frames dropped by the recorder (no buffer or a write error)"},
                                  {"lost", "fvv_camera_lost_total", "Frames the camera or its link lost"},
-                                 {"bytes", "fvv_camera_bytes_total", "Payload bytes recorded in the current take"}};
+                                 {"bytes", "fvv_camera_bytes_total", "Payload bytes recorded in the current take"},
+                                 {"syncs", "fvv_camera_syncs_total", "fdatasyncs of the camera's log in the current take"},
+                                 {"synced_frames", "fvv_camera_synced_frames_total",
+                                  "Frames of the current take on the disk as of its log's last fdatasync (a power cut loses at most the rest)"}};
   for (const auto& m : per_camera) {
     metric(m[1], "counter", m[2]);
     for (const auto& c : s["cameras"]) {

@@ -77,7 +77,7 @@ TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
     headers.push_back({id, FrameFormat::kMono8, 320, 240});
   }
   RecorderOptions ro;
-  ro.pool_bytes = 64u << 20;  // 0.7 s of the lane with two cameras, should a sync stall it
+  ro.pool_bytes = 64u << 20;  // the whole take's frames (873 buffers), should a sync stall a writer
   ro.writer_threads = 2;
   auto rec = Recorder::create(*session, headers, ro);
   ASSERT_TRUE(rec.ok()) << rec.error().message;
@@ -132,6 +132,7 @@ TEST(Recorder, FramesReachTheFileWithinFlushAfter) {
   RecorderOptions ro;
   ro.pool_bytes = 1u << 20;
   ro.flush_after = std::chrono::milliseconds(100);
+  ro.sync_after = std::chrono::milliseconds(0);  // a sync flushes too: only flush_after may here
   auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 64, 48}}, ro);
   ASSERT_TRUE(rec.ok()) << rec.error().message;
   submit_slowly(**rec, 10, std::chrono::milliseconds(10), 64, 48);

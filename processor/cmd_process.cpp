@@ -5,6 +5,7 @@
 // stage that finished. What ran, when and how it ended is kept in SESSION/process.json
 // (rewritten atomically after every stage); the systemd unit systemd/fvv-process@.service and
 // `fvv rig collect` (rig.toml `process`) start this command.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +17,7 @@
 
 #include "core/atomic_file.h"
 #include "core/clock.h"
+#include "core/fv_package.h"
 #include "core/session.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
@@ -45,6 +47,7 @@ struct ProcessArgs {
   std::string only;  // comma-separated stage names
   bool force = false;
   bool json = false;
+  std::string shape;  // for the track stage: an actor's shape fitted before
 };
 
 // The subcommand exists in this build (CLI11 throws for an unknown name).
@@ -60,11 +63,13 @@ bool available(CLI::App* root, const Stage& stage) {
   return true;
 }
 
-// Runs `fvv WORDS... SESSION`, its output going where ours goes.
-int run_child(const std::vector<std::string>& words, const std::string& session) {
+// Runs `fvv WORDS... SESSION EXTRA...`, its output going where ours goes.
+int run_child(const std::vector<std::string>& words, const std::string& session,
+              const std::vector<std::string>& extra) {
   std::vector<std::string> args = {self_executable().string()};
   args.insert(args.end(), words.begin(), words.end());
   args.push_back(session);
+  args.insert(args.end(), extra.begin(), extra.end());
   return run(args);
 }
 
@@ -102,6 +107,14 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
   namespace fs = std::filesystem;
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv process"));
+  std::vector<std::string> track_extra;
+  if (!a.shape.empty()) {
+    // Checked before any stage runs (the track stage comes after minutes of calibration and
+    // silhouettes); the child gets an absolute path.
+    auto shape = read_shape_json(a.shape);
+    if (!shape.ok()) return report_error(shape.error().with_context("fvv process: --shape"));
+    track_extra = {"--shape", fs::weakly_canonical(fs::absolute(a.shape)).string()};
+  }
   std::vector<const Stage*> chosen;
   if (a.only.empty()) {
     for (const Stage& s : stages()) chosen.push_back(&s);
@@ -120,6 +133,12 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
       chosen.push_back(found);
     }
   }
+  const bool tracks = std::any_of(chosen.begin(), chosen.end(),
+                                  [](const Stage* s) { return std::string(s->name) == "track"; });
+  if (!track_extra.empty() && !tracks) {
+    return report_error(make_error(ErrorCode::kInvalidArgument,
+                                   "--shape is for the track stage, which --stages leaves out"));
+  }
   const fs::path state_path = session->folder() / "process.json";
   nlohmann::ordered_json state = read_state(state_path);
   state["session"] = session->info().id;
@@ -134,6 +153,12 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     auto& entry = state["stages"][s->name];
     if (!a.force && entry.is_object() && entry.value("state", "") == "done") {
       std::fprintf(stderr, "  %-12s done before (--force runs it again)\n", s->name);
+      if (std::string(s->name) == "track" && !track_extra.empty() &&
+          entry.value("shape", "") != track_extra[1]) {
+        std::fprintf(stderr, "fvv process: warning: the track stage finished before without the "
+                     "shape %s: `fvv process %s --force --stages track,texture --shape %s` tracks "
+                     "with it\n", track_extra[1].c_str(), a.session.c_str(), track_extra[1].c_str());
+      }
       continue;
     }
     if (!available(root, *s)) {
@@ -145,9 +170,11 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     }
     std::fprintf(stderr, "  %-12s %s\n", s->name, s->what);
     entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}};
+    const bool track = std::string(s->name) == "track";
+    if (track && !track_extra.empty()) entry["shape"] = track_extra[1];
     save();
     const auto t0 = std::chrono::steady_clock::now();
-    const int rc = run_child(s->words, a.session);
+    const int rc = run_child(s->words, a.session, track ? track_extra : std::vector<std::string>{});
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     entry["seconds"] = seconds;
     entry["exit_code"] = rc;
@@ -155,8 +182,10 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     save();
     if (rc != 0) {
       std::fprintf(stderr, "fvv process: stage %s failed (exit %d after %.1f s); the stages after "
-                   "it need its output. Fix the cause above and run `fvv process %s` again: it "
-                   "resumes here.\n", s->name, rc, seconds, a.session.c_str());
+                   "it need its output. Fix the cause above and run `fvv process %s%s%s` again: "
+                   "it resumes here.\n", s->name, rc, seconds, a.session.c_str(),
+                   track_extra.empty() ? "" : " --shape ",
+                   track_extra.empty() ? "" : track_extra[1].c_str());
       ++failed;
       break;
     }
@@ -182,6 +211,10 @@ void add_process_command(CLI::App& app, int* exit_code) {
                                        "(calibrate,silhouettes,track,texture)");
   cmd->add_flag("--force", a->force, "Run stages again even if they finished before");
   cmd->add_flag("--json", a->json, "Print process.json on stdout at the end");
+  cmd->add_option("--shape", a->shape,
+                  "The actor's shape fitted before (an earlier take's shape.json), for the track "
+                  "stage (fvv track --shape)")
+      ->check(CLI::ExistingFile);
   CLI::App* root = &app;
   cmd->callback([a, exit_code, root] { *exit_code = run_process(root, *a); });
 }

@@ -131,6 +131,7 @@ void add_track_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--shape", a->shape,
                   "Track with this actor's shape, fitted before (an earlier take's shape.json): "
                   "no shape fitting (the initialization takes a second instead of about 18)")
+      ->check(CLI::ExistingFile)
       ->excludes(no_shape)
       ->excludes(no_width);
   cmd->add_option("--elbow-twist-limit", a->elbow_twist_limit_deg,

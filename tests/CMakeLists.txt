@@ -31,7 +31,7 @@ foreach(serial aravis_test rig_test demo_test)
 endforeach()
 # The tracker's two evaluation threads hand work to each other every 50-300 us: beside another
 # busy test on a 2-core machine each hand-over waits for a time slice (track_test took 187 s
-# beside the demo, 82 s alone). They take both cores.
+# beside other tests, 84 s alone). They take both cores.
 if(TEST py.track_test)
   set_tests_properties(py.track_test PROPERTIES PROCESSORS 2)
 endif()

@@ -154,10 +154,23 @@ def test_take_through_the_api(captured, tmp):
         s, st = d.json("GET", "/v1/status")
         check(st["state"] == "recording" and all(c["frames"] > 30 for c in st["cameras"]),
               f"frames counted live: {[c['frames'] for c in st['cameras']]}")
+        # Catches: logs never synced during a take (a power cut loses the kernel's 30 s of
+        # writeback) or syncs an operator cannot see: every camera's log synced (sync_after 1 s)
+        # within 10 s, status and /metrics saying how far.
+        deadline = time.time() + 10
+        cams = st.get("cameras", [])
+        while not (cams and all(c["synced_frames"] > 0 for c in cams)) and time.time() < deadline:
+            time.sleep(0.1)
+            s, st = d.json("GET", "/v1/status")
+            cams = st.get("cameras", []) if s == 200 else []
+        check(cams and all(c["syncs"] >= 1 and 0 < c["synced_frames"] <= c["frames"] for c in cams),
+              f"the logs are synced during the take: {[(c['syncs'], c['synced_frames']) for c in cams]}")
         s, _, metrics = d.request("GET", "/metrics")
         text = metrics.decode()
         check(s == 200 and 'fvv_camera_frames_total{host="api-host",camera="cam0"}' in text
-              and "# TYPE fvv_recorder_queue_depth gauge" in text, f"Prometheus metrics: {text[:300]}")
+              and "# TYPE fvv_recorder_queue_depth gauge" in text
+              and 'fvv_camera_synced_frames_total{host="api-host",camera="cam1"}' in text,
+              f"Prometheus metrics: {text[:300]}")
         for cam in ("cam0", "cam1"):
             s, h, jpg = d.request("GET", f"/v1/cameras/{cam}/preview.jpg")
             check(s == 200 and h.get("Content-Type") == "image/jpeg" and jpg[:2] == b"\xff\xd8" and len(jpg) > 1000,
@@ -168,6 +181,7 @@ def test_take_through_the_api(captured, tmp):
             c = rep["cameras"][cam]
             check(c["frames"] == rep["triggers"] and c["missing_pulses"] == [] and c["dropped"] == 0,
                   f"{cam}: every pulse ({c['frames']} of {rep['triggers']})")
+            check(c.get("syncs", 0) >= 1, f"{cam}: the report counts the take's syncs: {c.get('syncs')}")
         s, body = d.json("POST", "/v1/takes/stop")
         check(s == 404, f"stop with no take is 404: {s}")
         s, lst = d.json("GET", "/v1/sessions")

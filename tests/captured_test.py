@@ -265,7 +265,7 @@ def test_kill_and_recover(fvv, captured, tmp):
             # log's tail counts as missing, but nothing inside it.
             inside = [m for m in log["missing"] if m[0] <= log["last_trigger"]]
             check(not inside, f"{cid}: no gap inside what was recorded: {log['missing']}")
-            check(log["missing_count"] <= 60, f"{cid}: at most 2 s of its tail lost in the kill: "
+            check(log["missing_count"] <= 30, f"{cid}: at most 1 s of its tail lost in the kill: "
                   f"{log['missing_count']} pulses")
             check(after["counts"]["cameras"][cid]["frames"] == scanned[cid], f"{cid}: counts updated")
     again = run([fvv, "recover", session, "--json"])

@@ -5,7 +5,7 @@ Renders a short simulated session driven by a real mocap clip (DATA/mocap/cmu-cc
 walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), runs
 `fvv track SESSION --json`, then `fvv eval track SESSION --json`, and checks:
   - the tracked joints against truth/poses.jsonl: mean < 40 mm and 95th percentile < 150 mm
-    (measured 29.3 and 105.4 mm with the default 6 passes and arm search, the ankles worst; docs/tracking.md;
+    (measured 29.6 and 106.6 mm with the default 6 passes, the shape given, the ankles worst; docs/tracking.md;
     a tracker that loses the actor scores hundreds of mm) — catches a broken
     tracker, a frame offset between poses.jsonl and the logs, joints computed with the wrong shape;
   - poses.jsonl follows ARCHITECTURE.md's schema (every frame, 35 params, the 15 evaluation
@@ -21,11 +21,12 @@ walk; 8 cameras at 320x240, 10 frames of motion after the initialization pose), 
     frames whose energy it lowered are the JSON's `bridged` — catches the bridge keeping a worse
     fit, or not wired to the command line; `--bridge 4` is refused;
   - the shape fitted once and given to every later run (`--shape`, as for the takes of one
-    actor): a missing or malformed file and --shape with --no-shape refused naming the option,
-    the given shape kept exactly, the shape search's ~200,000 evaluations not spent, and the
-    accuracy above reached with it — catches a given shape ignored or refitted, and the
-    initialization pose found with the generic shape not carried over to the given one (the
-    walk's arms lost: 87.8 mm mean);
+    actor): a missing, malformed or folder argument and --shape with --no-shape or
+    --no-pelvis-width refused naming the option, the given shape kept exactly, the shape
+    search's ~200,000 evaluations not spent, one pass under 40 mm with it — catches a given
+    shape ignored or refitted, and the initialization pose found with the generic shape not
+    carried over to the given one (one pass lost the walk's arms: 97.6 mm mean); `fvv process
+    --shape` hands a shape no fit gives to its track stage, refuses it without that stage;
   - bad input: a missing session and `eval track` before `track` fail with one
     "fvv: error: ..." line naming what to do, and a non-zero exit.
 
@@ -143,9 +144,13 @@ def main():
         r = run([a.fvv, "track", session, "--shape", bad])
         check(r.returncode != 0 and "--shape" in r.stderr and "bad_shape.json" in r.stderr,
               "a malformed --shape file names the option and the file: " + r.stderr)
-        r = run([a.fvv, "track", session, "--shape", shape, "--no-shape"])
-        check(r.returncode != 0 and "--no-shape" in r.stderr,
-              "--shape with --no-shape must be refused: " + r.stderr)
+        for other_flag in ("--no-shape", "--no-pelvis-width"):
+            r = run([a.fvv, "track", session, "--shape", shape, other_flag])
+            check(r.returncode != 0 and other_flag in r.stderr,
+                  "--shape with %s must be refused: %s" % (other_flag, r.stderr))
+        r = run([a.fvv, "track", session, "--shape", session])
+        check(r.returncode != 0 and "--shape" in r.stderr and "directory" in r.stderr,
+              "a session folder given to --shape is refused as a folder: " + r.stderr)
 
         r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--shape", shape,
                  "--json"])
@@ -158,6 +163,13 @@ def main():
             check(fitted["evaluations"] - one["evaluations"] > 100000,
                   "the given shape saved %d evaluations (the shape search takes ~200,000)"
                   % (fitted["evaluations"] - one["evaluations"]))
+        # Catches: the initialization's pose not carried over to the given shape (one pass lost
+        # the walk's arms: 97.6 mm mean; the passes and the bridge below could hide it).
+        r = run([a.fvv, "eval", "track", session, "--json"])
+        ev = json.loads(r.stdout) if r.returncode == 0 else {"all": {"mean_mm": 1e9}}
+        check(ev["all"]["mean_mm"] < 40,
+              "one pass with the shape given: mean joint error %.1f mm >= 40 (measured 30.4)"
+              % ev["all"]["mean_mm"])
         check(one.get("passes") == 1, "--passes 1 ran %s passes" % one.get("passes"))
         one_energy = {}
         if r.returncode == 0:
@@ -234,6 +246,27 @@ def main():
         check(e["all"]["p95_mm"] < 150, "p95 joint error %.1f mm >= 150" % e["all"]["p95_mm"])
         check(os.path.getsize(e["plot"]) > 1000, "error plot missing: " + e["plot"])
         check(sorted(e["per_joint"]) == sorted(EVAL_JOINTS), "per-joint keys")
+
+        # Catches: fvv process not handing --shape to its track stage (the shape fitted anew),
+        # or checking the file only when the stage comes, after calibration and silhouettes.
+        r = run([a.fvv, "process", session, "--stages", "track", "--shape", os.path.join(tmp, "none.json")])
+        check(r.returncode != 0 and "--shape" in r.stderr and "none.json" in r.stderr
+              and "the body model fitted" not in r.stderr,
+              "fvv process --shape with a missing file fails before any stage: " + r.stderr)
+        r = run([a.fvv, "process", session, "--stages", "silhouettes", "--shape", shape])
+        check(r.returncode != 0 and "--stages leaves out" in r.stderr,
+              "fvv process --shape without the track stage is refused: " + r.stderr)
+        # A shape no fit of this session gives (3 % longer bones): the session's shape.json is
+        # it only if the track stage was given it.
+        given = json.load(open(shape))
+        given["bone_scale"] = [round(v * 1.03, 6) for v in given["bone_scale"]]
+        perturbed = os.path.join(tmp, "perturbed_shape.json")
+        with open(perturbed, "w") as f:
+            json.dump(given, f)
+        r = run([a.fvv, "process", session, "--stages", "track", "--force", "--shape", perturbed, "--json"])
+        check(r.returncode == 0 and json.loads(r.stdout)["stages"]["track"].get("shape") == os.path.abspath(perturbed)
+              and json.load(open(os.path.join(session, "shape.json"))) == given,
+              "fvv process --shape tracks with the given shape: " + r.stderr[-500:])
 
         # Catches: masks of different pulses fitted together when the cameras' logs lack
         # different records (a damaged take record is left out of that camera's silhouettes:

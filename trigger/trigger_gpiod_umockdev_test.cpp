@@ -60,7 +60,7 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
     got.push_back(p);
   });
   ASSERT_TRUE((*trig)->start(realtime_ns() + 200'000'000).ok());  // room for a late thread start
-  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200 + 2000));
   (*trig)->stop();
   const TriggerStats s = (*trig)->stats();
 
@@ -72,7 +72,7 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
   EXPECT_EQ(req.default_values[0], 0);
   EXPECT_STREQ(req.consumer_label, "fvv-captured");
 
-  ASSERT_GE(got.size(), 45u);
+  ASSERT_GE(got.size(), 150u);
   EXPECT_EQ(s.pulses, got.size());
   for (std::size_t i = 1; i < got.size(); ++i) EXPECT_GT(got[i].index, got[i - 1].index);
   // (Pulses before the first delivered one are missing if the thread started late.)
@@ -99,8 +99,8 @@ TEST_F(GpiodTrigger, GeneratorDrivesASquarePulseTrainOnTheLine) {
     }
     return best;
   };
-  // (3 ms: the stamps are taken by the bed's normal-priority thread; relative sleeps of 10 ms
-  // drift by several ms over these 60 periods.)
+  // (3 ms: the stamps are taken by the bed's normal-priority thread; relative sleeps of 10 ms,
+  // drifting by 50 us or more a period, move 9 ms over these 190 periods.)
   EXPECT_LT(std::abs(earliest_offset_ms(rises.size() - 10, rises.size()) - earliest_offset_ms(0, 10)), 3.0);
   const double mean_high_ms = high_ns / 1e6 / static_cast<double>(rises.size());
   EXPECT_NEAR(mean_high_ms, 5.0, 2.0) << "50 % duty at 100 Hz";

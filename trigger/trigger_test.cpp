@@ -24,8 +24,8 @@ struct Received {
 // same start that disagree about which pulse is which (frames are matched by index across hosts).
 // Timing judged as a loaded machine under a sanitizer allows (a thread may wake tens of ms
 // late now and then): drift as the earliest lateness of the last 10 pulses against that of the
-// first 10 (relative sleeps of 10 ms drift by 50 us or more a pulse: over 2 ms here), the two
-// triggers' agreement by the median difference of one index's times.
+// first 10 (about 140 pulses apart: relative sleeps of 10 ms, drifting by 50 us or more a
+// pulse, move 7 ms), the two triggers' agreement by the median difference of one index's times.
 TEST(SimTrigger, TwoTriggersShareTheScheduleAndReportMissingPulses) {
   TriggerOptions o;
   o.rate_hz = 100;
@@ -40,10 +40,10 @@ TEST(SimTrigger, TwoTriggersShareTheScheduleAndReportMissingPulses) {
   (*b)->subscribe([&](const Pulse& p) { std::lock_guard l(rb.mutex); rb.pulses.push_back(p); });
   ASSERT_TRUE((*a)->start().ok());
   ASSERT_TRUE((*b)->start().ok());
-  std::this_thread::sleep_for(std::chrono::milliseconds(300 + 400));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300 + 1500));
   (*a)->stop();
   (*b)->stop();
-  ASSERT_GE(rb.pulses.size(), 30u);
+  ASSERT_GE(rb.pulses.size(), 100u);
   std::vector<double> late_ms;
   for (size_t i = 0; i < rb.pulses.size(); ++i) {
     EXPECT_EQ(rb.pulses[i].index, i);

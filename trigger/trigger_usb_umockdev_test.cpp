@@ -83,6 +83,7 @@ TEST_F(UsbTrigger, WritesTheBitbangSetupAndOneHighLowPairPerPulse) {
   std::lock_guard l(pulses_mutex_);
   EXPECT_EQ(pulses_.size(), s.pulses);
   // (A loaded machine may skip a pulse it woke too late for: then it is reported missing.)
+  ASSERT_FALSE(pulses_.empty());
   const auto missing_inside = static_cast<std::size_t>(std::count_if(
       s.missing.begin(), s.missing.end(), [&](std::uint64_t i) { return i >= pulses_.front().index; }));
   EXPECT_EQ(s.pulses + missing_inside, s.last_index - pulses_.front().index + 1);

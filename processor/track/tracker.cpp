@@ -711,6 +711,9 @@ Result<FrameFit> Tracker::initialize(std::span<const BitMask> masks, const Pose&
   Impl& m = *impl_;
   const std::int64_t evals_before = m.evaluations;
   FVV_TRY(m.set_masks(masks));
+  // With a given shape the search below starts from the generic one, as on a fresh tracker
+  // (a second initialize() would otherwise begin with the given shape already set).
+  if (m.options.shape) m.set_shape_all(body::Shape{});
   // Global position and heading: a grid over the floor at the coarsest level.
   std::vector<Pose> grid;
   for (int ix = -10; ix <= 10; ++ix) {

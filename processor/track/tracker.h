@@ -35,10 +35,12 @@ struct TrackOptions {
   int threads = 2;            // 1 or 2 evaluation threads
   bool fit_shape = true;      // fit segment scales and widths at initialization
   // A shape fitted before (an earlier take of the same actor: shape.json, `fvv track --shape`):
-  // the initialization fits the global position and pose with it and fits no shape (fit_shape
-  // and fit_pelvis_width do not apply).
+  // the initialization finds the global position and pose with the generic shape as usual,
+  // carries the pose over to this one and fits it shape_rounds times with it; no shape is
+  // fitted (fit_shape and fit_pelvis_width do not apply).
   std::optional<body::Shape> shape;
-  int shape_rounds = 3;       // alternations of shape and pose at initialization
+  int shape_rounds = 3;       // alternations of shape and pose at initialization (with `shape`:
+                              // the pose fits with it)
   double lost_factor = 1.3;   // energy above this times the recent median: lost frame
   // The shape search runs a second time with the pelvis width (the hip joints' lateral place)
   // in its length scan, and the fit with the lower energy is kept (twice the initialization
