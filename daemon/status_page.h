@@ -60,7 +60,8 @@ function card(c) {
   d.className = "cam";
   d.innerHTML = `<h2>${c.id} <small>${c.backend} ${c.serial} · ${c.width}x${c.height} ${c.pixel_format}</small></h2>
    <img alt="${c.id} preview"><table>
-   <tr><td>frames</td><td class="frames"></td></tr><tr><td>rate</td><td class="rate"></td></tr>
+   <tr><td>frames</td><td class="frames"></td></tr><tr><td>synced to disk</td><td class="synced"></td></tr>
+   <tr><td>rate</td><td class="rate"></td></tr>
    <tr><td>dropped</td><td class="dropped"></td></tr><tr><td>lost by camera</td><td class="lost"></td></tr>
    <tr><td>reconnects</td><td class="disc"></td></tr></table>`;
   document.getElementById("cams").appendChild(d);
@@ -85,6 +86,7 @@ async function refresh() {
     for (const c of s.cameras) {
       const d = card(c);
       d.querySelector(".frames").textContent = c.frames;
+      d.querySelector(".synced").textContent = c.synced_frames;
       d.querySelector(".rate").textContent = c.rate_fps.toFixed(1) + " / " + c.fps + " fps";
       for (const [k, v] of [["dropped", c.dropped], ["lost", c.lost], ["disc", c.disconnects]]) {
         const e = d.querySelector("." + k); e.textContent = v; e.className = k + (v ? " bad" : " ok");

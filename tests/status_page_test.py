@@ -61,6 +61,10 @@ def test_page(captured, browser, tmp, keep_png):
             check(f"<h2>{cam} <small>sim {serial}" in dom, f"{cam}'s card with its serial")
         frames = [int(x) for x in re.findall(r'<td class="frames">(\d+)</td>', dom)]
         check(len(frames) == 2 and all(n > 0 for n in frames), f"frame counts above zero: {frames}")
+        # (The frames on the disk as of the last sync: at most the frames.)
+        synced = [int(x) for x in re.findall(r'<td class="synced">(\d+)</td>', dom)]
+        check(len(synced) == 2 and all(s <= f for s, f in zip(synced, frames)),
+              f"synced frames shown, at most the frames: {synced} of {frames}")
         check(len(re.findall(r'<img alt="cam\d preview" src="blob:', dom)) == 2, "a thumbnail in each card")
         check(re.search(r'<div id="error"></div>', dom) is not None, "no error on the page")
         shot = os.path.join(tmp, "status.png")
