@@ -451,6 +451,10 @@ Error errno_error(int err, const std::filesystem::path& path, std::string_view w
                                                         : ErrorCode::kIo;
   std::string hint;
   if (code == ErrorCode::kNoSpace) hint = "; free disk space (the frames so far are kept)";
+  if (err == EFBIG) {
+    hint = "; the file system's (or this process's) largest file is reached: FAT32 holds 4 GiB, "
+           "record to ext4 or xfs (the frames so far are kept)";
+  }
   return make_error(code, "{}: {}: {}{}", path.string(), what, std::strerror(err), hint);
 }
 

@@ -3,7 +3,11 @@
 
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <sys/resource.h>
+
 #include <chrono>
+#include <cstdio>
 #include <thread>
 
 #include "core/test_temp_dir.h"
@@ -13,16 +17,19 @@
 namespace fvv::daemon {
 namespace {
 
+// A session of mono8 cameras, camera i of size sizes[i] (all the size of sizes[0] if shorter).
 Result<Session> make_session(const std::filesystem::path& folder, const std::vector<std::string>& ids,
-                             int w, int h) {
+                             std::vector<std::pair<int, int>> sizes) {
   SessionInfo info;
   info.id = folder.filename().string();
   info.rig = "test";
   SessionHost host{"host0", ids};
   info.hosts.push_back(host);
-  for (const auto& id : ids) {
-    info.cameras.push_back({id, "SIM-" + id, "sim", w, h, PixelFormat::kMono8, 200.0});
-    info.counts.cameras[id] = {0, 0};
+  sizes.resize(ids.size(), sizes.front());
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    info.cameras.push_back({ids[i], "SIM-" + ids[i], "sim", sizes[i].first, sizes[i].second,
+                            PixelFormat::kMono8, 200.0});
+    info.counts.cameras[ids[i]] = {0, 0};
   }
   info.trigger = {"sim", "", 200.0};
   return Session::create(folder, info);
@@ -57,7 +64,7 @@ void submit_slowly(Recorder& rec, std::uint64_t n, std::chrono::milliseconds gap
 // back), and logs that are not closed properly.
 TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
   testing::TempDir dir("fvv_recorder");
-  auto session = make_session(dir.path() / "take1", {"cam0", "cam1", "cam2"}, 320, 240);
+  auto session = make_session(dir.path() / "take1", {"cam0", "cam1", "cam2"}, {{320, 240}});
   ASSERT_TRUE(session.ok()) << session.error().message;
   trigger::TriggerOptions to;
   to.rate_hz = 200;
@@ -127,7 +134,7 @@ TEST(Recorder, RecordsEveryPulseOfThreeSimCamerasOnTwoWriters) {
 // would, the index rebuilt from the records) within 5 s (flush_after 100 ms: about 0.2 s).
 TEST(Recorder, FramesReachTheFileWithinFlushAfter) {
   testing::TempDir dir("fvv_recorder");
-  auto session = make_session(dir.path() / "take1", {"cam0"}, 64, 48);
+  auto session = make_session(dir.path() / "take1", {"cam0"}, {{64, 48}});
   ASSERT_TRUE(session.ok()) << session.error().message;
   RecorderOptions ro;
   ro.pool_bytes = 1u << 20;
@@ -159,7 +166,7 @@ TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
   for (const int sync_ms : {100, 0}) {
     SCOPED_TRACE("sync_after " + std::to_string(sync_ms) + " ms");
     testing::TempDir dir("fvv_recorder");
-    auto session = make_session(dir.path() / "take1", {"cam0"}, 64, 48);
+    auto session = make_session(dir.path() / "take1", {"cam0"}, {{64, 48}});
     ASSERT_TRUE(session.ok()) << session.error().message;
     RecorderOptions ro;
     ro.pool_bytes = 1u << 20;
@@ -197,13 +204,88 @@ TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
   }
 }
 
+// Catches: a write error on one writer thread (cam0's log reaches the largest file allowed:
+// RLIMIT_FSIZE at 3 MiB, as FAT32's 4 GiB would) that crashes or hangs the recorder, goes
+// unreported, loses what the other writer had taken (cam1's appended frames must all be in its
+// log, closed with its index), or miscounts: the error names cam0's log and the limit, every
+// frame is written or counted dropped, cam0's log holds its frames up to the failure, intact
+// and in order.
+TEST(Recorder, AWriteErrorOnOneWriterStopsTheTakeAndKeepsWhatWasWritten) {
+  testing::TempDir dir("fvv_recorder");
+  auto session = make_session(dir.path() / "limit", {"cam0", "cam1"}, {{640, 480}, {64, 48}});
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  RecorderOptions ro;
+  ro.pool_bytes = 16u << 20;
+  ro.writer_threads = 2;
+  ro.write_buffer_bytes = 1u << 20;
+  ro.flush_after = std::chrono::milliseconds(20);
+  auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 640, 480},
+                                         {"cam1", FrameFormat::kMono8, 64, 48}}, ro);
+  ASSERT_TRUE(rec.ok()) << rec.error().message;
+  rlimit before{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
+  rlimit limited = before;
+  limited.rlim_cur = 3u << 20;
+  auto* old_handler = signal(SIGXFSZ, SIG_IGN);  // a write past the limit fails with EFBIG
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &limited), 0);
+  std::vector<std::uint8_t> big(640 * 480), small(64 * 48);
+  constexpr std::uint64_t kFrames = 60;  // cam0: 18 MiB, far past the limit; cam1: 180 KiB
+  for (std::uint64_t i = 0; i < kFrames; ++i) {
+    FrameRecordMeta m;
+    m.trigger_index = i;
+    std::fill(big.begin(), big.end(), static_cast<std::uint8_t>(i));
+    std::fill(small.begin(), small.end(), static_cast<std::uint8_t>(i));
+    (*rec)->submit(0, m, big);
+    (*rec)->submit(1, m, small);
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  const bool stopped = wait_until([&] { return !(*rec)->status().ok(); });
+  const Status finished = (*rec)->finish();
+  setrlimit(RLIMIT_FSIZE, &before);
+  signal(SIGXFSZ, old_handler);
+  ASSERT_TRUE(stopped) << "no write error reported";
+  ASSERT_FALSE(finished.ok());
+  EXPECT_NE(finished.error().message.find("cam0"), std::string::npos) << finished.error().message;
+  EXPECT_NE(finished.error().message.find("largest file"), std::string::npos) << finished.error().message;
+  const RecorderStats stats = (*rec)->stats();
+  for (int c = 0; c < 2; ++c) {
+    EXPECT_EQ(stats.cameras[c].frames + stats.cameras[c].dropped, kFrames) << "camera " << c;
+  }
+  EXPECT_GT(stats.cameras[0].dropped, 0u);
+  std::printf("cam0 %llu frames appended, %llu dropped; cam1 %llu, %llu\n",
+              static_cast<unsigned long long>(stats.cameras[0].frames),
+              static_cast<unsigned long long>(stats.cameras[0].dropped),
+              static_cast<unsigned long long>(stats.cameras[1].frames),
+              static_cast<unsigned long long>(stats.cameras[1].dropped));
+  const char* ids[] = {"cam0", "cam1"};
+  for (int c = 0; c < 2; ++c) {
+    SCOPED_TRACE(ids[c]);
+    auto log = FrameLogReader::open(*session->log_path(ids[c], LogKind::kTake));
+    ASSERT_TRUE(log.ok()) << log.error().message;
+    if (c == 1) {
+      EXPECT_FALSE((*log)->report().index_rebuilt) << "cam1's log was closed properly";
+      EXPECT_EQ((*log)->frame_count(), stats.cameras[1].frames);
+    } else {
+      EXPECT_GE((*log)->frame_count(), 5u);  // 3 MiB: 10 frames, less what the failed write held
+      EXPECT_LE((*log)->frame_count(), stats.cameras[0].frames);
+    }
+    for (std::size_t f = 0; f < (*log)->frame_count(); ++f) {
+      auto bytes = (*log)->read_bytes(f);
+      ASSERT_TRUE(bytes.ok()) << bytes.error().message;
+      EXPECT_EQ((*log)->meta(f).trigger_index, f);
+      EXPECT_EQ((*bytes)[0], static_cast<std::uint8_t>(f));
+      EXPECT_EQ(bytes->back(), static_cast<std::uint8_t>(f));
+    }
+  }
+}
+
 // Catches: a recorder that blocks the camera thread when the disk is slow (submit must return
 // at once), or that loses frames without counting them: with a pool of only 4 buffers and a
 // burst of 2,000 frames from one thread, frames written + frames dropped = frames submitted,
 // drops are counted, and every written frame is intact and in order.
 TEST(Recorder, APoolThatRunsOutCountsEveryDrop) {
   testing::TempDir dir("fvv_recorder");
-  auto session = make_session(dir.path() / "burst", {"cam0"}, 640, 480);
+  auto session = make_session(dir.path() / "burst", {"cam0"}, {{640, 480}});
   ASSERT_TRUE(session.ok());
   RecorderOptions ro;
   ro.pool_bytes = 4 * 640 * 480;
