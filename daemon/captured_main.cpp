@@ -220,6 +220,10 @@ int main(int argc, char** argv) {
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
   signal(SIGPIPE, SIG_IGN);
+  // A write past the largest file (FAT32's 4 GiB, systemd's LimitFSIZE) fails with EFBIG and
+  // ends the take cleanly, its frames kept and session.json written, instead of killing the
+  // daemon mid-take.
+  signal(SIGXFSZ, SIG_IGN);
   daemon::HostOptions ho;
   ho.sim_missing_pulses = sim_missing;
   auto host = daemon::CaptureHost::create(*config, ho);

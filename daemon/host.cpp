@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/resource.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
 
@@ -11,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <set>
 #include <thread>
 
@@ -22,6 +24,21 @@
 
 namespace fvv::daemon {
 namespace {
+
+// The largest file the recorder can write under `root`, in bytes (infinity: no limit below
+// 2^63): the file system's (pathconf _PC_FILESIZEBITS: 32 on FAT32, 64 on ext4 and xfs) and
+// this process's RLIMIT_FSIZE.
+double largest_file_bytes(const std::filesystem::path& root) {
+  double largest = std::numeric_limits<double>::infinity();
+  errno = 0;
+  const long bits = ::pathconf(root.c_str(), _PC_FILESIZEBITS);
+  if (bits > 0 && bits < 64) largest = std::ldexp(1.0, static_cast<int>(bits)) - 1;
+  rlimit fsize{};
+  if (::getrlimit(RLIMIT_FSIZE, &fsize) == 0 && fsize.rlim_cur != RLIM_INFINITY) {
+    largest = std::min(largest, static_cast<double>(fsize.rlim_cur));
+  }
+  return largest;
+}
 
 // Free bytes on the file system that holds `path` (or would: the nearest folder that exists).
 std::uint64_t free_bytes(std::filesystem::path path) {
@@ -223,11 +240,41 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
           {{"need_bytes", need}, {"free_bytes", have}, {"seconds", seconds}, {"rate_bytes_per_s", bytes_per_s}},
           make_error(ErrorCode::kNoSpace, "preflight: {} s at {:.1f} MB/s need {:.0f} MB on {}, {:.0f} MB are free",
                      seconds, bytes_per_s / 1e6, need / 1e6, config_.recording_root.string(), have / 1e6));
+  // 1b. The largest file: a camera's take is one log, and a file system's largest file (FAT32:
+  // 4 GiB less a byte) or this process's limit (RLIMIT_FSIZE, systemd's LimitFSIZE) would stop
+  // the take half way with "File too large".
+  const double largest = largest_file_bytes(config_.recording_root);
+  {
+    std::string biggest_id;
+    double biggest = 0;
+    for (const auto& cam : cameras_) {
+      const auto& c = cam->config();
+      const double log_bytes =
+          static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height) +
+                              kFrameRecordMinBytes) *
+              std::max(c.fps, config_.trigger.rate_hz) * seconds +
+          (1u << 20);
+      if (log_bytes > biggest) {
+        biggest = log_bytes;
+        biggest_id = c.id;
+      }
+    }
+    nlohmann::ordered_json detail = {{"largest_log_bytes", biggest}, {"camera", biggest_id}};
+    detail["largest_file_bytes"] = std::isinf(largest) ? nlohmann::ordered_json() : nlohmann::ordered_json(largest);
+    verdict("file_size", biggest <= largest, std::move(detail),
+            make_error(ErrorCode::kNoSpace,
+                       "preflight: camera '{}' would write a log of {:.0f} MB in {} s, but the largest "
+                       "file on {} is {:.0f} MB (a FAT32 disk holds 4 GiB, systemd's LimitFSIZE or "
+                       "ulimit -f less): record to ext4 or xfs, or take at most {:.0f} s",
+                       biggest_id, biggest / 1e6, seconds, config_.recording_root.string(),
+                       largest / 1e6, std::floor(seconds * largest / std::max(biggest, 1.0))));
+  }
   // 2. Write speed.
   {
     const std::filesystem::path probe = config_.recording_root / ".fvv-preflight";
     const std::size_t block = 4u << 20;
-    const std::size_t limit = std::min<std::size_t>(256u << 20, static_cast<std::size_t>(std::max(have / 4, 0.0)));
+    const std::size_t limit = std::min<std::size_t>(
+        256u << 20, static_cast<std::size_t>(std::max(std::min(have / 4, largest / 2), 0.0)));
     int flags = O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC;
     if (config_.recording.o_direct) flags |= O_DIRECT;
     const int fd = ::open(probe.c_str(), flags, 0600);

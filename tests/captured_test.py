@@ -5,6 +5,7 @@ Each case states the fault it catches. Run by CTest with --fvv, --captured and -
 """
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -340,6 +341,48 @@ def test_full_disk(fvv, captured, tmp):
         run(["umount", mnt])
 
 
+def limit_file_size(nbytes):
+    """For preexec_fn: the child's largest file is `nbytes` (ulimit -f, systemd's LimitFSIZE; a
+    FAT32 disk's 4 GiB behaves alike), and SIGXFSZ at its default, killing, as systemd starts a
+    service (Python ignores it, and children inherit that)."""
+    def apply():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+        signal.signal(signal.SIGXFSZ, signal.SIG_DFL)
+    return apply
+
+
+# Catches: a take that runs into the largest file allowed (a FAT32 disk's 4 GiB, LimitFSIZE):
+# the preflight must refuse it, naming the camera, the limit and what to do; without the
+# preflight the daemon must not be killed by SIGXFSZ mid-take (no session.json, no report) but end
+# the take aborted with "File too large", its frames readable and counted as on the disk.
+def test_file_size_limit(fvv, captured, tmp):
+    root = os.path.join(tmp, "rec")
+    os.makedirs(root)
+    cfg = write_config(tmp, root, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 320, 240)], 30)
+    r = subprocess.run([captured, "--config", cfg, "--record", "10", "--session", "toobig"],
+                       capture_output=True, text=True, timeout=60, preexec_fn=limit_file_size(32 << 20))
+    check(r.returncode == 1 and "file_size" in r.stderr and "camera 'cam0'" in r.stderr
+          and "largest file" in r.stderr and "ext4" in r.stderr,
+          f"a take past the largest file is refused by the preflight: {r.stderr[-800:]}")
+    check(not os.path.exists(os.path.join(root, "toobig")), "no session is created for a refused take")
+    r = subprocess.run([captured, "--config", cfg, "--record", "10", "--session", "cut", "--json",
+                        "--no-preflight"], capture_output=True, text=True, timeout=60,
+                       preexec_fn=limit_file_size(16 << 20))
+    check(r.returncode == 1 and "File too large" in r.stderr,
+          f"the take ends with the error, the daemon not killed (exit {r.returncode}): {r.stderr[-800:]}")
+    report = json.loads(r.stdout) if r.stdout.strip() else {}
+    doc = inspect(fvv, os.path.join(root, "cut"))
+    if doc:
+        check(doc["state"] == report.get("state") == "aborted",
+              f"session.json and the report say aborted: {doc['state']} / {report.get('state')}")
+        logs = take_logs(doc)
+        check(logs["cam0"]["frames"] >= 30 and logs["cam0"]["bad_record_count"] == 0,
+              f"cam0's frames up to the limit are readable: {logs['cam0']['frames']}")
+        for cid, log in logs.items():
+            check(report.get("cameras", {}).get(cid, {}).get("frames") == log["frames"],
+                  f"{cid}: the report's frames are those on the disk ({log['frames']})")
+
+
 def main():
     ap = arg_parser(__doc__, captured_required=True)
     ap.add_argument("--seconds", type=float, default=20)
@@ -352,6 +395,7 @@ def main():
                          ("restart", lambda d: test_restart_recovers(args.fvv, args.captured, d)),
                          ("full", lambda d: test_full_disk(args.fvv, args.captured, d)),
                          ("preflight", lambda d: test_preflight_refuses(args.captured, d)),
+                         ("file_size", lambda d: test_file_size_limit(args.fvv, args.captured, d)),
                          ("studio", lambda d: test_studio_playback(args.fvv, args.captured, d)),
                          ("long", lambda d: test_long_take(args.fvv, args.captured, d, args.seconds))]:
             d = os.path.join(tmp, name)
