@@ -452,8 +452,9 @@ Error errno_error(int err, const std::filesystem::path& path, std::string_view w
   std::string hint;
   if (code == ErrorCode::kNoSpace) hint = "; free disk space (the frames so far are kept)";
   if (err == EFBIG) {
-    hint = "; the file system's (or this process's) largest file is reached: FAT32 holds 4 GiB, "
-           "record to ext4 or xfs (the frames so far are kept)";
+    hint = "; the largest file is reached: a FAT disk's 4 GiB (record to ext4 or xfs) or this "
+           "process's limit (raise it: systemd LimitFSIZE=infinity, ulimit -f unlimited); the "
+           "frames so far are kept";
   }
   return make_error(code, "{}: {}: {}{}", path.string(), what, std::strerror(err), hint);
 }

@@ -220,9 +220,9 @@ int main(int argc, char** argv) {
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
   signal(SIGPIPE, SIG_IGN);
-  // A write past the largest file (FAT32's 4 GiB, systemd's LimitFSIZE) fails with EFBIG and
-  // ends the take cleanly, its frames kept and session.json written, instead of killing the
-  // daemon mid-take.
+  // A write past the process's largest file (systemd's LimitFSIZE, ulimit -f) fails with
+  // EFBIG, as one past a FAT disk's 4 GiB does, and ends the take cleanly, its frames kept and
+  // session.json written, instead of SIGXFSZ killing the daemon mid-take.
   signal(SIGXFSZ, SIG_IGN);
   daemon::HostOptions ho;
   ho.sim_missing_pulses = sim_missing;

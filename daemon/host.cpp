@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <sys/file.h>
 #include <sys/resource.h>
+#include <sys/statfs.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
 
@@ -25,19 +26,28 @@
 namespace fvv::daemon {
 namespace {
 
-// The largest file the recorder can write under `root`, in bytes (infinity: no limit below
-// 2^63): the file system's (pathconf _PC_FILESIZEBITS: 32 on FAT32, 64 on ext4 and xfs) and
-// this process's RLIMIT_FSIZE.
-double largest_file_bytes(const std::filesystem::path& root) {
-  double largest = std::numeric_limits<double>::infinity();
-  errno = 0;
-  const long bits = ::pathconf(root.c_str(), _PC_FILESIZEBITS);
-  if (bits > 0 && bits < 64) largest = std::ldexp(1.0, static_cast<int>(bits)) - 1;
-  rlimit fsize{};
-  if (::getrlimit(RLIMIT_FSIZE, &fsize) == 0 && fsize.rlim_cur != RLIM_INFINITY) {
-    largest = std::min(largest, static_cast<double>(fsize.rlim_cur));
+// The largest file the recorder can write under `root`: the file system's (FAT, the one
+// file system for recording disks that caps files low: 4 GiB less a byte; glibc's pathconf
+// _PC_FILESIZEBITS says 32 for every type it does not know, tmpfs, exFAT, NFS and ZFS among
+// them, so it cannot tell) and this process's RLIMIT_FSIZE, in bytes (infinity: neither).
+struct LargestFile {
+  double bytes = std::numeric_limits<double>::infinity();
+  bool by_rlimit = false;  // the process's limit is the lower
+};
+LargestFile largest_file(const std::filesystem::path& root) {
+  LargestFile out;
+  struct statfs fs {};
+  constexpr long kMsdosSuperMagic = 0x4d44;  // linux/magic.h MSDOS_SUPER_MAGIC (vfat, msdos)
+  if (::statfs(root.c_str(), &fs) == 0 && static_cast<long>(fs.f_type) == kMsdosSuperMagic) {
+    out.bytes = 4294967295.0;
   }
-  return largest;
+  rlimit fsize{};
+  if (::getrlimit(RLIMIT_FSIZE, &fsize) == 0 && fsize.rlim_cur != RLIM_INFINITY &&
+      static_cast<double>(fsize.rlim_cur) < out.bytes) {
+    out.bytes = static_cast<double>(fsize.rlim_cur);
+    out.by_rlimit = true;
+  }
+  return out;
 }
 
 // Free bytes on the file system that holds `path` (or would: the nearest folder that exists).
@@ -240,41 +250,51 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
           {{"need_bytes", need}, {"free_bytes", have}, {"seconds", seconds}, {"rate_bytes_per_s", bytes_per_s}},
           make_error(ErrorCode::kNoSpace, "preflight: {} s at {:.1f} MB/s need {:.0f} MB on {}, {:.0f} MB are free",
                      seconds, bytes_per_s / 1e6, need / 1e6, config_.recording_root.string(), have / 1e6));
-  // 1b. The largest file: a camera's take is one log, and a file system's largest file (FAT32:
-  // 4 GiB less a byte) or this process's limit (RLIMIT_FSIZE, systemd's LimitFSIZE) would stop
-  // the take half way with "File too large".
-  const double largest = largest_file_bytes(config_.recording_root);
+  // 1b. The largest file: a camera's take is one log, and a FAT disk's largest file or this
+  // process's limit (RLIMIT_FSIZE, systemd's LimitFSIZE) would stop the take half way with
+  // "File too large".
+  const LargestFile largest = largest_file(config_.recording_root);
   {
+    // A log: its header and slack (1 MiB), then per second its records, their index entries
+    // (24 bytes each) and, with O_DIRECT, the padding of every flush and sync (64 KiB).
+    constexpr double kFixed = 1u << 20, kIndexEntry = 24, kPaddingPerSecond = 64u << 10;
     std::string biggest_id;
-    double biggest = 0;
+    double per_second = 0;
     for (const auto& cam : cameras_) {
       const auto& c = cam->config();
-      const double log_bytes =
-          static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height) +
-                              kFrameRecordMinBytes) *
-              std::max(c.fps, config_.trigger.rate_hz) * seconds +
-          (1u << 20);
-      if (log_bytes > biggest) {
-        biggest = log_bytes;
+      const double s = static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height) +
+                                           kFrameRecordMinBytes + kIndexEntry) *
+                           std::max(c.fps, config_.trigger.rate_hz) +
+                       kPaddingPerSecond;
+      if (s > per_second) {
+        per_second = s;
         biggest_id = c.id;
       }
     }
+    const double biggest = kFixed + per_second * seconds;
     nlohmann::ordered_json detail = {{"largest_log_bytes", biggest}, {"camera", biggest_id}};
-    detail["largest_file_bytes"] = std::isinf(largest) ? nlohmann::ordered_json() : nlohmann::ordered_json(largest);
-    verdict("file_size", biggest <= largest, std::move(detail),
-            make_error(ErrorCode::kNoSpace,
-                       "preflight: camera '{}' would write a log of {:.0f} MB in {} s, but the largest "
-                       "file on {} is {:.0f} MB (a FAT32 disk holds 4 GiB, systemd's LimitFSIZE or "
-                       "ulimit -f less): record to ext4 or xfs, or take at most {:.0f} s",
-                       biggest_id, biggest / 1e6, seconds, config_.recording_root.string(),
-                       largest / 1e6, std::floor(seconds * largest / std::max(biggest, 1.0))));
+    if (!std::isinf(largest.bytes)) detail["largest_file_bytes"] = largest.bytes;
+    const double longest_s = std::floor(std::max(largest.bytes - kFixed, 0.0) / std::max(per_second, 1.0));
+    verdict("file_size", biggest <= largest.bytes, std::move(detail),
+            make_error(ErrorCode::kOutOfRange,
+                       "preflight: camera '{}' would write a log of {:.0f} MiB in {} s, but {} is {:.0f} "
+                       "MiB: {}, or takes of at most {:.0f} s",
+                       biggest_id, biggest / (1u << 20), seconds,
+                       largest.by_rlimit ? "the daemon's largest file (RLIMIT_FSIZE)"
+                                         : "the largest file on " + config_.recording_root.string() +
+                                               " (a FAT disk)",
+                       largest.bytes / (1u << 20),
+                       largest.by_rlimit ? "raise it (systemd LimitFSIZE=infinity, ulimit -f unlimited)"
+                                         : "record to ext4 or xfs",
+                       longest_s));
   }
   // 2. Write speed.
   {
     const std::filesystem::path probe = config_.recording_root / ".fvv-preflight";
     const std::size_t block = 4u << 20;
-    const std::size_t limit = std::min<std::size_t>(
-        256u << 20, static_cast<std::size_t>(std::max(std::min(have / 4, largest / 2), 0.0)));
+    // (The probe is one file too: it stays under the largest file.)
+    const double probe_max = std::min({have / 4, largest.bytes - (1u << 20), 256.0 * (1u << 20)});
+    const std::size_t limit = static_cast<std::size_t>(std::max(probe_max, 0.0));
     int flags = O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC;
     if (config_.recording.o_direct) flags |= O_DIRECT;
     const int fd = ::open(probe.c_str(), flags, 0600);

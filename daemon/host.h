@@ -49,7 +49,8 @@ class CaptureHost {
   const DaemonConfig& config() const { return config_; }
 
   // Before a take of `seconds`: free space for it (frames at the configured rates, plus the
-  // write buffers), a write-speed test of the recording root against those rates (2 s or
+  // write buffers), every camera's log within the largest file allowed (a FAT disk's 4 GiB,
+  // RLIMIT_FSIZE; kOutOfRange), a write-speed test of the recording root against those rates (2 s or
   // 256 MiB of 4 MiB writes, O_DIRECT when configured; at least 1.5x the rate is needed), and
   // 1 s of every camera streaming on the trigger (every camera at least 80 % of the pulses, the
   // trigger at its rate within 10 %). The report lists each check with what it measured;

@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <optional>
 #include <thread>
 
 #include "core/test_temp_dir.h"
@@ -205,11 +206,11 @@ TEST(Recorder, LogsAreSyncedWithinSyncAfter) {
 }
 
 // Catches: a write error on one writer thread (cam0's log reaches the largest file allowed:
-// RLIMIT_FSIZE at 3 MiB, as FAT32's 4 GiB would) that crashes or hangs the recorder, goes
-// unreported, loses what the other writer had taken (cam1's appended frames must all be in its
-// log, closed with its index), or miscounts: the error names cam0's log and the limit, every
-// frame is written or counted dropped, cam0's log holds its frames up to the failure, intact
-// and in order.
+// RLIMIT_FSIZE at 3 MiB, as a FAT disk's 4 GiB would) that crashes or hangs the recorder, goes
+// unreported, loses what the other writer had appended before the take stopped (cam1's must
+// all be in its log, closed with its index), or miscounts: the error names cam0's log and the
+// largest file, every frame is counted appended or dropped, cam0's log holds the 10 frames
+// below the limit, intact and in order.
 TEST(Recorder, AWriteErrorOnOneWriterStopsTheTakeAndKeepsWhatWasWritten) {
   testing::TempDir dir("fvv_recorder");
   auto session = make_session(dir.path() / "limit", {"cam0", "cam1"}, {{640, 480}, {64, 48}});
@@ -222,12 +223,26 @@ TEST(Recorder, AWriteErrorOnOneWriterStopsTheTakeAndKeepsWhatWasWritten) {
   auto rec = Recorder::create(*session, {{"cam0", FrameFormat::kMono8, 640, 480},
                                          {"cam1", FrameFormat::kMono8, 64, 48}}, ro);
   ASSERT_TRUE(rec.ok()) << rec.error().message;
-  rlimit before{};
-  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
-  rlimit limited = before;
-  limited.rlim_cur = 3u << 20;
-  auto* old_handler = signal(SIGXFSZ, SIG_IGN);  // a write past the limit fails with EFBIG
-  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &limited), 0);
+  // The limit and SIGXFSZ ignored (a write past the limit then fails with EFBIG) for this test
+  // only, whatever way it ends (gtest may run the other tests in this process).
+  struct FileSizeLimit {
+    rlimit before{};
+    void (*old_handler)(int) = SIG_DFL;
+    bool set = false;
+    explicit FileSizeLimit(rlim_t bytes) {
+      if (getrlimit(RLIMIT_FSIZE, &before) != 0) return;
+      rlimit limited = before;
+      limited.rlim_cur = bytes;
+      old_handler = signal(SIGXFSZ, SIG_IGN);
+      set = setrlimit(RLIMIT_FSIZE, &limited) == 0;
+    }
+    ~FileSizeLimit() {
+      setrlimit(RLIMIT_FSIZE, &before);
+      signal(SIGXFSZ, old_handler);
+    }
+  };
+  std::optional<FileSizeLimit> limit(std::in_place, 3u << 20);
+  ASSERT_TRUE(limit->set);
   std::vector<std::uint8_t> big(640 * 480), small(64 * 48);
   constexpr std::uint64_t kFrames = 60;  // cam0: 18 MiB, far past the limit; cam1: 180 KiB
   for (std::uint64_t i = 0; i < kFrames; ++i) {
@@ -241,8 +256,7 @@ TEST(Recorder, AWriteErrorOnOneWriterStopsTheTakeAndKeepsWhatWasWritten) {
   }
   const bool stopped = wait_until([&] { return !(*rec)->status().ok(); });
   const Status finished = (*rec)->finish();
-  setrlimit(RLIMIT_FSIZE, &before);
-  signal(SIGXFSZ, old_handler);
+  limit.reset();
   ASSERT_TRUE(stopped) << "no write error reported";
   ASSERT_FALSE(finished.ok());
   EXPECT_NE(finished.error().message.find("cam0"), std::string::npos) << finished.error().message;
@@ -266,15 +280,19 @@ TEST(Recorder, AWriteErrorOnOneWriterStopsTheTakeAndKeepsWhatWasWritten) {
       EXPECT_FALSE((*log)->report().index_rebuilt) << "cam1's log was closed properly";
       EXPECT_EQ((*log)->frame_count(), stats.cameras[1].frames);
     } else {
-      EXPECT_GE((*log)->frame_count(), 5u);  // 3 MiB: 10 frames, less what the failed write held
+      // A write is cut exactly at the limit: the 10 frames wholly below 3 MiB are kept (a
+      // writer that threw away its partly written buffer on the error would keep fewer).
+      EXPECT_EQ((*log)->frame_count(), 10u);
       EXPECT_LE((*log)->frame_count(), stats.cameras[0].frames);
     }
-    for (std::size_t f = 0; f < (*log)->frame_count(); ++f) {
+    const auto& appended = stats.cameras[c].trigger_indices;  // in order, as appended
+    for (std::size_t f = 0; f < (*log)->frame_count() && f < appended.size(); ++f) {
       auto bytes = (*log)->read_bytes(f);
       ASSERT_TRUE(bytes.ok()) << bytes.error().message;
-      EXPECT_EQ((*log)->meta(f).trigger_index, f);
-      EXPECT_EQ((*bytes)[0], static_cast<std::uint8_t>(f));
-      EXPECT_EQ(bytes->back(), static_cast<std::uint8_t>(f));
+      const std::uint64_t k = appended[f];
+      EXPECT_EQ((*log)->meta(f).trigger_index, k);
+      EXPECT_EQ((*bytes)[0], static_cast<std::uint8_t>(k));
+      EXPECT_EQ(bytes->back(), static_cast<std::uint8_t>(k));
     }
   }
 }

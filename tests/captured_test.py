@@ -342,12 +342,10 @@ def test_full_disk(fvv, captured, tmp):
 
 
 def limit_file_size(nbytes):
-    """For preexec_fn: the child's largest file is `nbytes` (ulimit -f, systemd's LimitFSIZE; a
-    FAT32 disk's 4 GiB behaves alike), and SIGXFSZ at its default, killing, as systemd starts a
-    service (Python ignores it, and children inherit that)."""
+    """For preexec_fn: the child's largest file is `nbytes` (ulimit -f, systemd's LimitFSIZE).
+    (subprocess gives the child SIGXFSZ at its default, killing, as systemd starts a service.)"""
     def apply():
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
-        signal.signal(signal.SIGXFSZ, signal.SIG_DFL)
     return apply
 
 
@@ -361,9 +359,9 @@ def test_file_size_limit(fvv, captured, tmp):
     cfg = write_config(tmp, root, [("cam0", "mono8", 640, 480), ("cam1", "mono8", 320, 240)], 30)
     r = subprocess.run([captured, "--config", cfg, "--record", "10", "--session", "toobig"],
                        capture_output=True, text=True, timeout=60, preexec_fn=limit_file_size(32 << 20))
-    check(r.returncode == 1 and "file_size" in r.stderr and "camera 'cam0'" in r.stderr
-          and "largest file" in r.stderr and "ext4" in r.stderr,
-          f"a take past the largest file is refused by the preflight: {r.stderr[-800:]}")
+    check(r.returncode == 1 and "file_size" in r.stderr and "FAIL" in r.stderr and "camera 'cam0'" in r.stderr
+          and "RLIMIT_FSIZE" in r.stderr and "LimitFSIZE=infinity" in r.stderr,
+          f"a take past the largest file is refused by the preflight, saying to raise the limit: {r.stderr[-800:]}")
     check(not os.path.exists(os.path.join(root, "toobig")), "no session is created for a refused take")
     r = subprocess.run([captured, "--config", cfg, "--record", "10", "--session", "cut", "--json",
                         "--no-preflight"], capture_output=True, text=True, timeout=60,
@@ -376,7 +374,8 @@ def test_file_size_limit(fvv, captured, tmp):
         check(doc["state"] == report.get("state") == "aborted",
               f"session.json and the report say aborted: {doc['state']} / {report.get('state')}")
         logs = take_logs(doc)
-        check(logs["cam0"]["frames"] >= 30 and logs["cam0"]["bad_record_count"] == 0,
+        # 16 MiB hold 54 frames of 640x480; the last buffer's write may be cut anywhere.
+        check(logs["cam0"]["frames"] >= 50 and logs["cam0"]["bad_record_count"] == 0,
               f"cam0's frames up to the limit are readable: {logs['cam0']['frames']}")
         for cid, log in logs.items():
             check(report.get("cameras", {}).get(cid, {}).get("frames") == log["frames"],

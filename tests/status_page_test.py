@@ -61,10 +61,11 @@ def test_page(captured, browser, tmp, keep_png):
             check(f"<h2>{cam} <small>sim {serial}" in dom, f"{cam}'s card with its serial")
         frames = [int(x) for x in re.findall(r'<td class="frames">(\d+)</td>', dom)]
         check(len(frames) == 2 and all(n > 0 for n in frames), f"frame counts above zero: {frames}")
-        # (The frames on the disk as of the last sync: at most the frames.)
+        # The frames on the disk as of the last sync: at most the frames, and above 0 once the
+        # take is 2 s old (a log is synced 1 s after its oldest unsynced frame).
         synced = [int(x) for x in re.findall(r'<td class="synced">(\d+)</td>', dom)]
-        check(len(synced) == 2 and all(s <= f for s, f in zip(synced, frames)),
-              f"synced frames shown, at most the frames: {synced} of {frames}")
+        check(len(synced) == 2 and all(s <= f and (f < 60 or s > 0) for s, f in zip(synced, frames)),
+              f"synced frames shown, at most the frames, not 0 after 2 s: {synced} of {frames}")
         check(len(re.findall(r'<img alt="cam\d preview" src="blob:', dom)) == 2, "a thumbnail in each card")
         check(re.search(r'<div id="error"></div>', dom) is not None, "no error on the page")
         shot = os.path.join(tmp, "status.png")
