@@ -235,12 +235,14 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
     (*report)[name] = std::move(detail);
     if (!ok && first_failure.ok()) first_failure = std::move(failure);
   };
-  // 1. Free space.
+  // 1. Free space. (Per camera: its frame bytes and frames per second, for 1b too.)
   double bytes_per_s = 0;
+  std::vector<std::pair<double, double>> frame_rates;  // camera i: frame bytes, frames per second
   for (const auto& cam : cameras_) {
     const auto& c = cam->config();
-    bytes_per_s += static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height)) *
-                   std::max(c.fps, config_.trigger.rate_hz);
+    frame_rates.emplace_back(static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height)),
+                             std::max(c.fps, config_.trigger.rate_hz));
+    bytes_per_s += frame_rates.back().first * frame_rates.back().second;
   }
   std::error_code ec;
   std::filesystem::create_directories(config_.recording_root, ec);
@@ -260,15 +262,12 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
     constexpr double kFixed = 1u << 20, kIndexEntry = 24, kPaddingPerSecond = 64u << 10;
     std::string biggest_id;
     double per_second = 0;
-    for (const auto& cam : cameras_) {
-      const auto& c = cam->config();
-      const double s = static_cast<double>(frame_bytes(to_frame_format(c.pixel_format), c.width, c.height) +
-                                           kFrameRecordMinBytes + kIndexEntry) *
-                           std::max(c.fps, config_.trigger.rate_hz) +
-                       kPaddingPerSecond;
+    for (std::size_t i = 0; i < cameras_.size(); ++i) {
+      const auto [bytes, fps] = frame_rates[i];
+      const double s = (bytes + kFrameRecordMinBytes + kIndexEntry) * fps + kPaddingPerSecond;
       if (s > per_second) {
         per_second = s;
-        biggest_id = c.id;
+        biggest_id = cameras_[i]->config().id;
       }
     }
     const double biggest = kFixed + per_second * seconds;
