@@ -49,6 +49,18 @@ LargestFile largest_file(const std::filesystem::path& root) {
   }
   return out;
 }
+// What caps the file and what to do about it, for messages.
+std::string largest_file_what(const LargestFile& l, const std::filesystem::path& root) {
+  return l.by_rlimit ? "the daemon's largest file (RLIMIT_FSIZE)"
+                     : "the largest file on " + root.string() + " (a FAT disk)";
+}
+const char* largest_file_remedy(const LargestFile& l) {
+  return l.by_rlimit ? "raise it (systemd LimitFSIZE=infinity, ulimit -f unlimited)" : "record to ext4 or xfs";
+}
+
+// A camera log's bytes besides its records: the header and slack (1 MiB); per frame its index
+// entry (24 bytes); per second, with O_DIRECT, the padding of every flush and sync (64 KiB).
+constexpr double kLogFixedBytes = 1u << 20, kLogIndexEntryBytes = 24, kLogPaddingPerSecond = 64u << 10;
 
 // Free bytes on the file system that holds `path` (or would: the nearest folder that exists).
 std::uint64_t free_bytes(std::filesystem::path path) {
@@ -96,6 +108,10 @@ struct CaptureHost::Take {
   std::unique_ptr<Recorder> recorder;
   std::filesystem::path reserve;
   std::uint64_t min_free = 0;
+  // The largest file (FAT, RLIMIT_FSIZE) and, per camera, its frame's bytes and its log's bytes
+  // per second: a take that would pass it ends before, its logs closed whole.
+  LargestFile largest;
+  std::vector<double> frame_bytes, log_bytes_per_s;
   std::chrono::steady_clock::time_point started;
 };
 
@@ -257,35 +273,28 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
   // "File too large".
   const LargestFile largest = largest_file(config_.recording_root);
   {
-    // A log: its header and slack (1 MiB), then per second its records, their index entries
-    // (24 bytes each) and, with O_DIRECT, the padding of every flush and sync (64 KiB).
-    constexpr double kFixed = 1u << 20, kIndexEntry = 24, kPaddingPerSecond = 64u << 10;
+    // A log: its fixed bytes, then per second its records, their index entries and padding.
     std::string biggest_id;
     double per_second = 0;
     for (std::size_t i = 0; i < cameras_.size(); ++i) {
       const auto [bytes, fps] = frame_rates[i];
-      const double s = (bytes + kFrameRecordMinBytes + kIndexEntry) * fps + kPaddingPerSecond;
+      const double s = (bytes + kFrameRecordMinBytes + kLogIndexEntryBytes) * fps + kLogPaddingPerSecond;
       if (s > per_second) {
         per_second = s;
         biggest_id = cameras_[i]->config().id;
       }
     }
-    const double biggest = kFixed + per_second * seconds;
+    const double biggest = kLogFixedBytes + per_second * seconds;
     nlohmann::ordered_json detail = {{"largest_log_bytes", biggest}, {"camera", biggest_id}};
     if (!std::isinf(largest.bytes)) detail["largest_file_bytes"] = largest.bytes;
-    const double longest_s = std::floor(std::max(largest.bytes - kFixed, 0.0) / std::max(per_second, 1.0));
+    const double longest_s = std::floor(std::max(largest.bytes - kLogFixedBytes, 0.0) / std::max(per_second, 1.0));
     verdict("file_size", biggest <= largest.bytes, std::move(detail),
             make_error(ErrorCode::kOutOfRange,
                        "preflight: camera '{}' would write a log of {:.0f} MiB in {} s, but {} is {:.0f} "
                        "MiB: {}, or takes of at most {:.0f} s",
                        biggest_id, biggest / (1u << 20), seconds,
-                       largest.by_rlimit ? "the daemon's largest file (RLIMIT_FSIZE)"
-                                         : "the largest file on " + config_.recording_root.string() +
-                                               " (a FAT disk)",
-                       largest.bytes / (1u << 20),
-                       largest.by_rlimit ? "raise it (systemd LimitFSIZE=infinity, ulimit -f unlimited)"
-                                         : "record to ext4 or xfs",
-                       longest_s));
+                       largest_file_what(largest, config_.recording_root), largest.bytes / (1u << 20),
+                       largest_file_remedy(largest), longest_s));
   }
   // 2. Write speed.
   {
@@ -414,7 +423,12 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
                             c.height, c.pixel_format, c.fps});
     info.counts.cameras[c.id] = {0, 0};
     headers.push_back({c.id, to_frame_format(c.pixel_format), c.width, c.height});
+    const double fb = static_cast<double>(headers.back().frame_bytes());
+    t->frame_bytes.push_back(fb);
+    t->log_bytes_per_s.push_back((fb + kFrameRecordMinBytes + kLogIndexEntryBytes) * std::max(c.fps, config_.trigger.rate_hz) +
+                                  kLogPaddingPerSecond);
   }
+  t->largest = largest_file(config_.recording_root);
   info.hosts.push_back(host);
   info.trigger = {std::string(to_string(config_.trigger.backend)), trigger_->device(),
                   config_.trigger.rate_hz};
@@ -518,9 +532,34 @@ Status CaptureHost::poll_locked() {
                            left >> 20, config_.recording_root.string(), take_->min_free >> 20);
     }
   }
+  if (failure.ok()) failure = check_largest_file_locked();
   if (failure.ok()) return {};
   pending_report_ = end_take_locked(failure);
   return failure;
+}
+
+Status CaptureHost::check_largest_file_locked() const {
+  const Take& t = *take_;
+  if (std::isinf(t.largest.bytes)) return {};
+  const RecorderStats rs = t.recorder->stats();
+  for (std::size_t i = 0; i < rs.cameras.size() && i < t.frame_bytes.size(); ++i) {
+    const RecorderCameraStats& c = rs.cameras[i];
+    // The log if the take ended now: what it holds (its write buffer too), the index of its
+    // frames, the footer and the last flush's padding, every frame waiting in the pool (at most all of them this
+    // camera's), and a second more of frames (the next check, the cameras' stop).
+    const double at_end = static_cast<double>(c.log_bytes) +
+                          static_cast<double>(c.frames) * kLogIndexEntryBytes + (64u << 10) +
+                          static_cast<double>(rs.queued) * t.frame_bytes[i] + t.log_bytes_per_s[i];
+    if (at_end >= t.largest.bytes) {
+      return make_error(ErrorCode::kOutOfRange,
+                        "camera '{}': its log is at {:.0f} MiB and {} is {:.0f} MiB: the take was ended "
+                        "before it, every log closed whole; {}",
+                        c.id, static_cast<double>(c.log_bytes) / (1u << 20),
+                        largest_file_what(t.largest, config_.recording_root), t.largest.bytes / (1u << 20),
+                        largest_file_remedy(t.largest));
+    }
+  }
+  return {};
 }
 
 Result<nlohmann::ordered_json> CaptureHost::stop_take() {

@@ -106,6 +106,9 @@ class CaptureHost {
   void on_frame(int camera, const FrameRecordMeta& meta, std::span<const std::uint8_t> pixels);
   nlohmann::ordered_json end_take_locked(const Status& failure);
   Status poll_locked();
+  // kOutOfRange when a camera's log would pass the largest file (FAT, RLIMIT_FSIZE) within the
+  // next second or so.
+  Status check_largest_file_locked() const;
 
   DaemonConfig config_;
   std::unique_ptr<trigger::Trigger> trigger_;

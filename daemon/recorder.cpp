@@ -144,6 +144,7 @@ struct Recorder::Impl {
         if (s.ok()) {
           ++cs.frames;
           cs.bytes += bytes;
+          cs.log_bytes = logs[camera]->bytes_written();
           cs.trigger_indices.push_back(buf.meta.trigger_index);
         } else {
           ++cs.dropped;

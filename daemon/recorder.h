@@ -47,6 +47,7 @@ struct RecorderCameraStats {
   std::uint64_t frames = 0;   // appended to the log
   std::uint64_t dropped = 0;  // lost: no free buffer, or after a write error
   std::uint64_t bytes = 0;    // payload bytes appended
+  std::uint64_t log_bytes = 0;  // the log file's length so far (header, records, padding; buffered bytes too)
   std::uint64_t syncs = 0;    // fdatasyncs of the log during the take (sync_after)
   std::uint64_t synced_frames = 0;  // frames on the disk as of the last of them
   std::vector<std::uint64_t> trigger_indices;  // of the frames appended, in order

@@ -350,9 +350,11 @@ def limit_file_size(nbytes):
 
 
 # Catches: a take that runs into the largest file allowed (a FAT32 disk's 4 GiB, LimitFSIZE):
-# the preflight must refuse it, naming the camera, the limit and what to do; without the
-# preflight the daemon must not be killed by SIGXFSZ mid-take (no session.json, no report) but end
-# the take aborted with "File too large", its frames readable and counted as on the disk.
+# the preflight must refuse it, naming the camera, the limit and what to do; a take that runs on
+# toward it anyway (no preflight, or an open-ended take) must end before it, aborted, naming the
+# limit, with every log closed whole (its index written, no cut record) and counted as on the
+# disk; and where a file does hit the limit the daemon must not be killed by SIGXFSZ (no
+# session.json, no report) but report "File too large".
 def test_file_size_limit(fvv, captured, tmp):
     root = os.path.join(tmp, "rec")
     os.makedirs(root)
@@ -363,23 +365,31 @@ def test_file_size_limit(fvv, captured, tmp):
           and "RLIMIT_FSIZE" in r.stderr and "LimitFSIZE=infinity" in r.stderr,
           f"a take past the largest file is refused by the preflight, saying to raise the limit: {r.stderr[-800:]}")
     check(not os.path.exists(os.path.join(root, "toobig")), "no session is created for a refused take")
+    # 48 MiB: cam0 writes 9.2 MB/s; the take ends about a second of frames before the limit.
     r = subprocess.run([captured, "--config", cfg, "--record", "10", "--session", "cut", "--json",
                         "--no-preflight"], capture_output=True, text=True, timeout=60,
-                       preexec_fn=limit_file_size(16 << 20))
-    check(r.returncode == 1 and "File too large" in r.stderr,
-          f"the take ends with the error, the daemon not killed (exit {r.returncode}): {r.stderr[-800:]}")
+                       preexec_fn=limit_file_size(48 << 20))
+    check(r.returncode == 1 and "camera 'cam0'" in r.stderr and "RLIMIT_FSIZE" in r.stderr
+          and "the take was ended before it" in r.stderr and "File too large" not in r.stderr,
+          f"the take ends before the limit, naming it (exit {r.returncode}): {r.stderr[-800:]}")
     report = json.loads(r.stdout) if r.stdout.strip() else {}
     doc = inspect(fvv, os.path.join(root, "cut"))
     if doc:
         check(doc["state"] == report.get("state") == "aborted",
               f"session.json and the report say aborted: {doc['state']} / {report.get('state')}")
         logs = take_logs(doc)
-        # 16 MiB hold 54 frames of 640x480; the last buffer's write may be cut anywhere.
-        check(logs["cam0"]["frames"] >= 50 and logs["cam0"]["bad_record_count"] == 0,
-              f"cam0's frames up to the limit are readable: {logs['cam0']['frames']}")
+        # 48 MiB hold 163 frames of 640x480: 1 s of them (30) and the pool's queue are the margin.
+        check(100 <= logs["cam0"]["frames"] <= 163, f"cam0 recorded up to near the limit: {logs['cam0']['frames']}")
         for cid, log in logs.items():
+            check(log["bad_record_count"] == 0 and log["index"]["used"],
+                  f"{cid}: the log is closed whole (index written, no cut record): {log['index']}")
             check(report.get("cameras", {}).get(cid, {}).get("frames") == log["frames"],
                   f"{cid}: the report's frames are those on the disk ({log['frames']})")
+    # 256 KiB: the take's first files hit the limit (the 1 MiB reserve): an error, not SIGXFSZ.
+    r = subprocess.run([captured, "--config", cfg, "--record", "10", "--session", "tiny", "--no-preflight"],
+                       capture_output=True, text=True, timeout=60, preexec_fn=limit_file_size(256 << 10))
+    check(r.returncode == 1 and "File too large" in r.stderr,
+          f"a file at the limit is an error, the daemon not killed (exit {r.returncode}): {r.stderr[-800:]}")
 
 
 def main():

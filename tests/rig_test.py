@@ -110,6 +110,18 @@ def test_full_take(rig, fvv, tmp, seconds):
     if st:
         check(all(len(h["cameras"]) == 2 and "clock_offset_ms" in h for h in st["hosts"].values()),
               "every host's cameras and clock offset")
+    # Catches: a refused preflight whose hosts' reports of every check are lost (the JSON kept
+    # only the error text), or a rig armed although the hosts refused. A day does not fit here.
+    rc, rep, err = rig.fvv(fvv, "record", "--session", "day", "--seconds", "86400", timeout=120)
+    check(rc == 1 and rep and rep.get("stage") == "preflight" and "nothing was armed" in rep.get("error", ""),
+          f"a day's take is refused by the preflight: {err[-1500:]}")
+    if rep and "preflight" in rep:
+        for name, h in rep["preflight"].items():
+            checks = h.get("checks", {})
+            check(not h["ok"] and checks.get("disk_space", {}).get("ok") is False
+                  and checks["disk_space"].get("seconds") == 86400 and "write_speed" in checks
+                  and "MB are free" in h.get("error", ""),
+                  f"{name}: its report of every check, disk_space failed: {h}")
     rc, rep, err = rig.fvv(fvv, "record", "--session", "full", "--seconds", str(seconds), timeout=seconds + 120)
     if not check(rc == 0 and rep and rep["ok"], f"the {seconds} s take on every host: {err[-1500:]}"):
         return

@@ -46,9 +46,10 @@ class HostClient {
   Result<nlohmann::json> get(const std::string& path, int attempts = 0) const {
     return request("GET", path, "", attempts > 0 ? attempts : o_.attempts);
   }
-  // Not retried: a take must not be started twice.
-  Result<nlohmann::json> post(const std::string& path, const json& body) const {
-    return request("POST", path, body.dump(), 1);
+  // Not retried: a take must not be started twice. An HTTP error's JSON body goes to
+  // *error_body (a refused preflight's report of every check).
+  Result<nlohmann::json> post(const std::string& path, const json& body, json* error_body = nullptr) const {
+    return request("POST", path, body.dump(), 1, error_body);
   }
 
   // The file `remote` (a path in the session) into `local`, continuing a partial file, then
@@ -130,7 +131,7 @@ class HostClient {
   }
 
   Result<nlohmann::json> request(const char* method, const std::string& path, const std::string& body,
-                                 int attempts) const {
+                                 int attempts, json* error_body = nullptr) const {
     if (!token_error_.empty()) {
       return make_error(token_error_code_, "host '{}': {}", host_.name, token_error_);
     }
@@ -154,7 +155,7 @@ class HostClient {
         const std::string why = doc.is_object() && doc.contains("error") && doc["error"].is_string()
                                     ? doc["error"].get<std::string>()
                                     : res->body.substr(0, 200);
-        nlohmann::json e = doc;
+        if (error_body) *error_body = doc;
         return make_error(res->status == 412 ? ErrorCode::kUnsupported
                           : res->status == 409 ? ErrorCode::kBusy
                           : res->status == 404 ? ErrorCode::kNotFound
@@ -254,8 +255,18 @@ json record(const RigConfig& rig, const std::string& session, double seconds, co
   std::vector<std::string> refused;
   json pre = json::object();
   for (auto& [name, r] : each_host(rig, o, [&](const HostClient& c) -> json {
-         auto p = c.post("/v1/preflight", {{"seconds", seconds > 0 ? seconds : 600.0}});
-         if (!p.ok()) return failure(p.error());
+         json refused_report;
+         auto p = c.post("/v1/preflight", {{"seconds", seconds > 0 ? seconds : 600.0}}, &refused_report);
+         if (!p.ok()) {
+           json f = failure(p.error());
+           // A host that ran the checks and refused: its report of every check, as a passing
+           // host's (without the error, which is the host's "error" already).
+           if (refused_report.is_object() && !refused_report.empty()) {
+             refused_report.erase("error");
+             if (!refused_report.empty()) f["checks"] = std::move(refused_report);
+           }
+           return f;
+         }
          return {{"ok", true}, {"checks", *p}};
        })) {
     if (!r["ok"].get<bool>()) refused.push_back(name);
