@@ -19,6 +19,7 @@
 #include "core/frame_log.h"
 #include "core/session.h"
 #include "core/test_temp_dir.h"
+#include "core/test_wait.h"
 #include "daemon/host.h"
 #include "tests/fake_ftdi.h"
 #include "tests/fake_gpio.h"
@@ -164,15 +165,12 @@ TEST_F(CaptureHostOnHardware, GpiodListenerNumbersTheFramesByTheWiresPulses) {
   }
   // The listener must have read the last edge and the camera its frame before the take stops
   // (stopping it ends the trigger first): waited for, not slept for (a loaded machine).
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-  for (;;) {
-    const auto st = (*host)->status();
-    if ((st["trigger"]["pulses"] >= 44 && st["cameras"][0]["frames"] >= 44) ||
-        std::chrono::steady_clock::now() >= deadline) {
-      break;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  fvv::testing::wait_until(
+      [&] {
+        const auto st = (*host)->status();
+        return st["trigger"]["pulses"] >= 44 && st["cameras"][0]["frames"] >= 44;
+      },
+      std::chrono::seconds(10), std::chrono::milliseconds(10));
   auto report = (*host)->stop_take();
   ASSERT_TRUE(report.ok()) << report.error().message;
   SCOPED_TRACE(report->dump());

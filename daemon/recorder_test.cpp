@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "core/test_temp_dir.h"
+#include "core/test_wait.h"
 #include "daemon/camera.h"
 #include "trigger/trigger.h"
 
@@ -36,17 +37,7 @@ Result<Session> make_session(const std::filesystem::path& folder, const std::vec
   return Session::create(folder, info);
 }
 
-// Polls `done` every 5 ms until it holds or `limit` has passed; whether it held. (A loaded
-// machine under a sanitizer stretches every step: tests wait for what they need, not for a time.)
-template <class Done>
-bool wait_until(Done done, std::chrono::milliseconds limit = std::chrono::seconds(5)) {
-  const auto deadline = std::chrono::steady_clock::now() + limit;
-  while (!done()) {
-    if (std::chrono::steady_clock::now() >= deadline) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return true;
-}
+using fvv::testing::wait_until;
 
 // `n` frames of camera 0 (pulses 0..n-1, every pixel 7), `gap` apart: a slow camera.
 void submit_slowly(Recorder& rec, std::uint64_t n, std::chrono::milliseconds gap, int w, int h) {
