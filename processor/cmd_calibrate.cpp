@@ -188,6 +188,7 @@ ordered_json rig_report_json(const calib::RigCalibrationReport& r, const std::st
   j["floor_frame"] = r.floor_frame;
   j["white_frame"] = r.white_frame;
   j["boards_used"] = r.boards_used;
+  j["board_scale_ratio"] = r.board_scale_ratio;
   j["iterations"] = r.iterations;
   j["detect_seconds"] = r.detect_seconds;
   j["seconds"] = r.seconds;
@@ -262,6 +263,17 @@ int run_rig(const RigArgs& a) {
     }
     std::fprintf(stderr, "  kept the simulator's true calibration as %s\n", truth_copy.c_str());
   }
+  // The calibration it replaces is kept beside it (one typo in --board, a take of the targets
+  // gone wrong: the studio's last good calibration is not lost).
+  if (fs::is_regular_file(out, ec)) {
+    const fs::path prev = out.string() + ".prev";
+    fs::copy_file(out, prev, fs::copy_options::overwrite_existing, ec);
+    if (ec) {
+      return report_error(make_error(ErrorCode::kIo, "{}: cannot keep the calibration it replaces: {}",
+                                     prev.string(), ec.message()));
+    }
+    std::fprintf(stderr, "  kept the calibration it replaces as %s\n", prev.c_str());
+  }
   if (auto st = write_calibration(r->rig, out); !st.ok()) return report_error(st.error());
   std::fprintf(stderr, "  %d cameras, %d held-board frames + the floor board (frame %d), %d iterations: "
                "RMS %.3f px (detection %.1f s, total %.1f s)\n",
@@ -280,6 +292,10 @@ int run_rig(const RigArgs& a) {
   }
   std::fprintf(stderr, "  held-out corners: %zu, triangulation error RMS %.2f mm, max %.2f mm\n",
                r->held_out.size(), r->held_out_rms_mm, r->held_out_max_mm);
+  if (r->board_scale_ratio > 0) {
+    std::fprintf(stderr, "  the held and floor boards agree on the scale within %.2f %%\n",
+                 100 * std::abs(r->board_scale_ratio - 1));
+  }
   if (r->white_frame < 0) {
     std::fprintf(stderr, "  warning: no usable view of the white column: every camera's colour gains "
                  "left at 1 (--white-frame picks the frame)\n");

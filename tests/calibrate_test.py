@@ -189,6 +189,10 @@ def simulated_rig(fvv, tmp, s):
     est = json.load(open(os.path.join(s, "calibration.json")))
     truth = json.load(open(truth_path))
     check(est != truth, "calibration.json was replaced by the estimate, the truth kept in truth/")
+    # Catches: a calibration run that overwrites the one before it with nothing kept.
+    prev = os.path.join(s, "calibration.json.prev")
+    check(os.path.exists(prev) and json.load(open(prev)) == truth, "the calibration it replaced is kept as .prev")
+    check(abs(r["board_scale_ratio"] - 1) < 0.005, f"the two boards agree on the scale: {r['board_scale_ratio']}")
     tc = {c["id"]: c for c in truth["cameras"]}
     ratios = []
     for c in est["cameras"]:
@@ -233,13 +237,28 @@ def simulated_rig(fvv, tmp, s):
 
 # Catches: one camera that misses the white column (its calibration log cut before the white
 # frame) costing every camera its colour gains, silently: the others must still match the
-# truth up to one factor per channel, the cut one keep gain 1 and be named.
+# truth up to one factor per channel, the cut one keep gain 1 and be named. And frames matched
+# by position instead of trigger index: one damaged record in cam1's log (its reader skips it)
+# shifted every later frame of cam1 against the others, and the take could not be calibrated
+# at all ("the logs are not of the same instants", and fvv recover did not help).
 def cut_camera_gains(fvv, tmp, s):
     log = os.path.join(s, "calibration", "cam3.frames")
     os.truncate(log, os.path.getsize(log) // 10)
+    log1 = os.path.join(s, "calibration", "cam1.frames")
+    with open(log1, "r+b") as f:  # a held-board frame early in the take
+        f.seek(os.path.getsize(log1) // 4)
+        b = f.read(1)
+        f.seek(-1, os.SEEK_CUR)
+        f.write(bytes([b[0] ^ 0xFF]))
     p = run(fvv, ["calibrate", "rig", s, "--json", "--out", os.path.join(tmp, "cut.json")])
-    if not check(p.returncode == 0, f"calibrate rig with cam3's log cut: {p.stderr[-300:]}"):
+    if not check(p.returncode == 0, f"calibrate rig with cam3's log cut and a record of cam1 damaged: {p.stderr[-300:]}"):
         return
+    check("cam1.frames lacks 1 of the" in p.stderr, f"cam1's missing frame is said: {p.stderr[-400:]}")
+    est = {c["id"]: c for c in json.load(open(os.path.join(tmp, "cut.json")))["cameras"]}
+    true = {c["id"]: c for c in json.load(open(os.path.join(s, "truth", "calibration.json")))["cameras"]}
+    for cid in ("cam1", "cam2"):
+        dc = 1000 * math.dist(center(est[cid]), center(true[cid]))
+        check(dc < SIM_MAX_CENTER_MM, f"{cid}: centre {dc:.1f} mm from the truth with cam1's frame lost (< {SIM_MAX_CENTER_MM})")
     r = json.loads(p.stdout)
     truth = {c["id"]: c for c in json.load(open(os.path.join(s, "truth", "calibration.json")))["cameras"]}
     cams = {c["id"]: c for c in r["cameras"]}
@@ -253,6 +272,12 @@ def cut_camera_gains(fvv, tmp, s):
                  "sees the board there", "a white frame showing the board")
     expect_error(fvv, ["calibrate", "rig", s, "--white-frame", "99999", "--out", os.path.join(tmp, "w.json")],
                  "hold frames 0..", "a white frame past the logs")
+    # Catches: a wrong square size (the held board is 130 mm) calibrating the rig metres off
+    # with a healthy RMS, and writing over the calibration.
+    before = open(os.path.join(tmp, "cut.json"), "rb").read()
+    expect_error(fvv, ["calibrate", "rig", s, "--board", "chessboard:7x5:100", "--out", os.path.join(tmp, "cut.json")],
+                 "disagree on the scale by 30 %", "a held board's square size given 100 mm for 130")
+    check(open(os.path.join(tmp, "cut.json"), "rb").read() == before, "the refused run leaves the calibration as it was")
     ratios = [[a / b for a, b in zip(c["color_gains"], truth[i]["color_gains"])]
               for i, c in cams.items() if i != "cam3"]
     spread = gain_spread(ratios)

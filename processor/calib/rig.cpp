@@ -15,6 +15,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/frame_log.h"
+#include "core/log.h"
 #include "core/image.h"
 #include "core/srgb.h"
 #include "processor/calib/calibrate.h"
@@ -254,8 +255,33 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
   DetectOptions detect;
   detect.subpix_half_window = 0;
   detect.sector_first = true;
-  int last_found = -1, n_frames = 0;
-  for (int c = 0; c < n_cam; ++c) n_frames = std::max(n_frames, static_cast<int>(logs[c]->frame_count()));
+  // Frames are matched by trigger index, never by position: frame k is the k-th pulse any
+  // camera recorded, and record_of[c][k] camera c's record of it (-1: none; a frame lost in one
+  // camera, a damaged record its reader skipped, shifts every later position of that log).
+  std::vector<std::uint64_t> pulses;
+  for (const auto& log : logs) {
+    for (std::size_t f = 0; f < log->frame_count(); ++f) pulses.push_back(log->meta(f).trigger_index);
+  }
+  std::sort(pulses.begin(), pulses.end());
+  pulses.erase(std::unique(pulses.begin(), pulses.end()), pulses.end());
+  const int n_frames = static_cast<int>(pulses.size());
+  std::vector<std::vector<int>> record_of(n_cam, std::vector<int>(pulses.size(), -1));
+  std::vector<std::vector<int>> frame_of(n_cam);  // camera -> record -> frame
+  for (int c = 0; c < n_cam; ++c) {
+    for (std::size_t f = 0; f < logs[c]->frame_count(); ++f) {
+      const auto k = std::lower_bound(pulses.begin(), pulses.end(), logs[c]->meta(f).trigger_index) - pulses.begin();
+      if (record_of[c][static_cast<std::size_t>(k)] >= 0) {
+        return make_error(ErrorCode::kCorrupt,
+                          "calibration/{}.frames: trigger {} twice (records {} and {}): the log is "
+                          "not one take of the targets (re-record them)",
+                          info.cameras[c].id, pulses[static_cast<std::size_t>(k)],
+                          record_of[c][static_cast<std::size_t>(k)], f);
+      }
+      record_of[c][static_cast<std::size_t>(k)] = static_cast<int>(f);
+      frame_of[c].push_back(static_cast<int>(k));
+    }
+  }
+  int last_found = -1;
   for (const auto& [name, frame] : {std::pair{"--floor-frame", o.floor_frame}, std::pair{"--white-frame", o.white_frame}}) {
     if (frame < -1 || frame >= n_frames) {
       return make_error(ErrorCode::kOutOfRange,
@@ -267,8 +293,9 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
   // would be fitted as the white surface (gains of about 0.5 everywhere). Checked before the
   // whole detection, on that frame alone.
   for (int c = 0; c < n_cam && o.white_frame >= 0; ++c) {
-    if (o.white_frame >= static_cast<int>(logs[c]->frame_count())) continue;
-    FVV_ASSIGN_OR_RETURN(Image img, logs[c]->read(o.white_frame));
+    const int record = record_of[c][static_cast<std::size_t>(o.white_frame)];
+    if (record < 0) continue;
+    FVV_ASSIGN_OR_RETURN(Image img, logs[c]->read(static_cast<std::size_t>(record)));
     FVV_ASSIGN_OR_RETURN(Image grey, convert(img, PixelFormat::kMono8));
     if (find_chessboard(as_mat(grey), o.board, detect)) {
       return make_error(ErrorCode::kInvalidArgument,
@@ -306,8 +333,9 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
       }
       std::lock_guard lock(mutex);
       if (corners) {
-        found[c][static_cast<int>(f)] = std::move(*corners);
-        last_found = std::max(last_found, static_cast<int>(f));
+        const int k = frame_of[c][f];
+        found[c][k] = std::move(*corners);
+        last_found = std::max(last_found, k);
       }
       if (progress) progress(++done, total);
     }
@@ -333,17 +361,12 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
   report.floor_frame = o.floor_frame >= 0 ? o.floor_frame : last_found;
   report.white_frame = o.white_frame >= 0 ? o.white_frame
                        : report.floor_frame + 1 < n_frames ? report.floor_frame + 1 : -1;
-  // Frames must be the same instant in every camera: the same trigger at each position.
-  for (int c = 1; c < n_cam; ++c) {
-    const size_t n = std::min(logs[0]->frame_count(), logs[c]->frame_count());
-    for (size_t f = 0; f < n; ++f) {
-      if (logs[c]->meta(f).trigger_index != logs[0]->meta(f).trigger_index) {
-        return make_error(ErrorCode::kCorrupt,
-                          "calibration/{}.frames frame {} has trigger {} but {} has {}: the logs are "
-                          "not of the same instants (run fvv recover, or re-record the targets)",
-                          info.cameras[c].id, f, logs[c]->meta(f).trigger_index, info.cameras[0].id,
-                          logs[0]->meta(f).trigger_index);
-      }
+  for (int c = 0; c < n_cam; ++c) {
+    const int missing = n_frames - static_cast<int>(logs[c]->frame_count());
+    if (missing > 0) {
+      spdlog::warn("calibration/{}.frames lacks {} of the {} calibration frames (matched by trigger "
+                   "index; `fvv inspect` names them)",
+                   info.cameras[c].id, missing, n_frames);
     }
   }
 
@@ -469,6 +492,41 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
     if (rotation_angle_deg(floor_ref.R, rig_from_floor(turned).R) <
         rotation_angle_deg(floor_ref.R, rig_from_floor(obs[k]).R)) {
       obs[k] = std::move(turned);
+    }
+  }
+  // The two boards' square sizes must agree with each other: the held boards scale the chain of
+  // camera poses, the floor board each camera's own view of it. Between two cameras that see the
+  // floor board, the baseline through the floor board over the baseline through the chain is
+  // the ratio of the two scales (1 when both sizes are right; a --board or --floor-board typo
+  // gave a calibration metres off with a healthy-looking RMS).
+  {
+    std::vector<double> ratios;
+    for (std::size_t x = 0; x < floor_obs.size(); ++x) {
+      for (std::size_t y = x + 1; y < floor_obs.size(); ++y) {
+        const Observation& a = obs[floor_obs[x]];
+        const Observation& b = obs[floor_obs[y]];
+        if (a.camera == b.camera) continue;
+        const double by_floor = (a.cam_from_board * b.cam_from_board.inverse()).t.norm();
+        const double by_chain = (rig_from_cam[a.camera]->inverse() * *rig_from_cam[b.camera]).t.norm();
+        if (by_chain > 0.1) ratios.push_back(by_floor / by_chain);
+      }
+    }
+    if (!ratios.empty()) {
+      std::nth_element(ratios.begin(), ratios.begin() + static_cast<std::ptrdiff_t>(ratios.size() / 2), ratios.end());
+      const double ratio = ratios[ratios.size() / 2];
+      report.board_scale_ratio = ratio;
+      if (std::abs(ratio - 1) > o.max_board_scale_disagreement) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "the held board and the floor board disagree on the scale by {:.0f} %: with "
+                          "the held board's squares at {:.1f} mm the floor board's measure {:.1f} mm "
+                          "(given: {:.1f} mm), or with the floor board's at {:.1f} mm the held board's "
+                          "measure {:.1f} mm (given: {:.1f} mm); measure the printed squares and give "
+                          "them with --board and --floor-board",
+                          100 * std::abs(ratio - 1), 1e3 * o.board.square_m,
+                          1e3 * o.floor_board.square_m / ratio, 1e3 * o.floor_board.square_m,
+                          1e3 * o.floor_board.square_m, 1e3 * o.board.square_m * ratio,
+                          1e3 * o.board.square_m);
+      }
     }
   }
   const double fw = (o.floor_board.cols - 1) * o.floor_board.square_m;
@@ -766,8 +824,9 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
     std::vector<std::vector<Eigen::Vector3d>> m(n_cam, std::vector<Eigen::Vector3d>(kAz * kZ, Eigen::Vector3d::Zero()));
     std::vector<std::vector<bool>> seen(n_cam, std::vector<bool>(kAz * kZ, false));
     for (int c = 0; c < n_cam; ++c) {
-      if (report.white_frame >= static_cast<int>(logs[c]->frame_count())) continue;
-      FVV_ASSIGN_OR_RETURN(Image img, logs[c]->read(report.white_frame));
+      const int record = record_of[c][static_cast<std::size_t>(report.white_frame)];
+      if (record < 0) continue;
+      FVV_ASSIGN_OR_RETURN(Image img, logs[c]->read(static_cast<std::size_t>(record)));
       FVV_ASSIGN_OR_RETURN(Image rgb, convert(img, PixelFormat::kRgb8));
       const Camera& cam = report.rig.cameras[c];
       for (int ia = 0; ia < kAz; ++ia) {

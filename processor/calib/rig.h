@@ -43,9 +43,9 @@ struct RigCalibrationOptions {
   ChessboardPattern board{7, 5, 0.13};        // the held board (inner corners, metres)
   ChessboardPattern floor_board{7, 5, 0.25};  // the floor board
   double floor_thickness_m = 0.001;  // the floor board's printed face above the floor
-  // Calibration-log frame positions (0-based) of the floor board and the white column; -1: the
-  // floor board is the last frame in which any camera finds the pattern, the white column the
-  // frame after it (absent if there is none).
+  // Calibration frames (0-based: the k-th pulse any camera recorded, matched by trigger index)
+  // of the floor board and the white column; -1: the floor board is the last frame in which any
+  // camera finds the pattern, the white column the frame after it (absent if there is none).
   int floor_frame = -1;
   int white_frame = -1;
   int hold_out_every = 5;   // every n-th corner (by (i + 2 j) mod n == 0) is held out; 0: none
@@ -71,11 +71,15 @@ struct RigCalibrationOptions {
   // The corners' measurement error (px, per axis) that weighs the prior against them: what the
   // refinement reaches on the simulator's renders (docs/calibration.md).
   double corner_sd_px = 0.025;
+  // The largest relative disagreement of the two boards' scales (a square size given wrong)
+  // that is accepted (measured: 0.06 % on the simulator's rig; a print scaled to fit the page is
+  // off by 2-6 %).
+  double max_board_scale_disagreement = 0.015;
   Status check() const;
 };
 
 struct RigObservationIssue {
-  int frame = 0;       // calibration-log frame position
+  int frame = 0;       // calibration frame
   std::string reason;  // why the view was left out
 };
 
@@ -97,7 +101,7 @@ struct RigCameraReport {
 };
 
 struct HeldOutCorner {
-  int frame = 0;  // calibration-log frame position of the held board
+  int frame = 0;  // calibration frame of the held board (the k-th pulse any camera recorded)
   int i = 0, j = 0;
   int cameras = 0;  // that saw it
   Eigen::Vector3d triangulated = Eigen::Vector3d::Zero();  // world, metres
@@ -111,6 +115,10 @@ struct RigCalibrationReport {
   int floor_frame = 0;
   int white_frame = -1;  // -1: none (colour gains left at 1)
   int boards_used = 0;   // held-board frames in the adjustment
+  // Baselines between cameras through their floor-board views over those through the held
+  // boards (median over camera pairs): 1 when both boards' square sizes are right; 0 when fewer
+  // than two cameras saw the floor board.
+  double board_scale_ratio = 0;
   double rms_px = 0;     // all cameras
   int iterations = 0;
   std::vector<HeldOutCorner> held_out;
