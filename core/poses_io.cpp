@@ -44,7 +44,7 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
   if (!in) return make_error(ErrorCode::kNotFound, "{}: cannot open the poses file", path.string());
   std::vector<PoseRecord> out;
   std::string line;
-  int line_no = 0;
+  int line_no = 0, last_line = 0;
   const auto& eval = body::evaluation_joints();
   while (std::getline(in, line)) {
     ++line_no;
@@ -61,10 +61,19 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
     if (!j.is_object()) return bad("expected a JSON object per line");
     PoseRecord r;
     try {
-      if (!j.contains("frame") || !j["frame"].is_number_integer()) return bad("key 'frame': expected an integer");
+      if (!j.contains("frame") || !j["frame"].is_number_integer() || j["frame"].get<std::int64_t>() < 0 ||
+          j["frame"].get<std::int64_t>() > kMaxPoseFrame) {
+        return bad(fmt::format("key 'frame': expected an integer in 0..{}", kMaxPoseFrame));
+      }
       r.frame = j["frame"].get<int>();
-      if (j.contains("trigger")) r.trigger = j["trigger"].get<uint64_t>();
-      if (j.contains("time_s")) r.time_s = j["time_s"].get<double>();
+      if (j.contains("trigger")) {
+        if (!j["trigger"].is_number_unsigned()) return bad("key 'trigger': expected a non-negative integer");
+        r.trigger = j["trigger"].get<uint64_t>();
+      }
+      if (j.contains("time_s")) {
+        if (!j["time_s"].is_number()) return bad("key 'time_s': expected a number");
+        r.time_s = j["time_s"].get<double>();
+      }
       if (!j.contains("params") || !j["params"].is_array() ||
           j["params"].size() != body::kNumPoseParams) {
         return bad("key 'params': expected an array of 35 numbers");
@@ -72,6 +81,13 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
       for (int p = 0; p < body::kNumPoseParams; ++p) {
         if (!j["params"][p].is_number()) return bad(fmt::format("key 'params[{}]': not a number", p));
         r.params[p] = j["params"][p].get<double>();
+        // Metres for the root's position (a studio is a few metres across), radians or metres
+        // for the rest (a heading unwound over many turns stays far below the bound).
+        const double bound = p <= body::param::kRootTz ? kMaxPoseMetres : kMaxPoseAngle;
+        if (!(std::abs(r.params[p]) <= bound)) {
+          return bad(fmt::format("key 'params[{}]': {} is beyond +-{} ({})", p, r.params[p], bound,
+                                 p <= body::param::kRootTz ? "metres: the root's position" : "radians or metres"));
+        }
       }
       if (!j.contains("joints") || !j["joints"].is_object()) return bad("key 'joints': expected an object");
       for (int i = 0; i < body::kNumEvaluationJoints; ++i) {
@@ -82,6 +98,9 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
           return bad("key 'joints." + name + "': expected [x, y, z]");
         }
         r.joints[i] = {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
+        if (!(r.joints[i].cwiseAbs().maxCoeff() <= kMaxPoseMetres)) {
+          return bad(fmt::format("key 'joints.{}': beyond +-{} m", name, kMaxPoseMetres));
+        }
       }
       if (j.contains("energy") && !j["energy"].is_null()) {
         if (!j["energy"].is_number()) return bad("key 'energy': expected a number or null");
@@ -90,6 +109,12 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
     } catch (const nlohmann::json::exception& e) {
       return bad(e.what());
     }
+    // In time order, each frame once: a file played backwards, or frames repeated, is not a take.
+    if (!out.empty() && r.frame <= out.back().frame) {
+      return bad(fmt::format("frame {} after frame {} (line {}): the frames must increase, each once",
+                             r.frame, out.back().frame, last_line));
+    }
+    last_line = line_no;
     out.push_back(r);
   }
   return out;

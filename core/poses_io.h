@@ -31,11 +31,19 @@ struct PoseRecord {
   void compute_joints(const body::BodyModel& model);
 };
 
+// What the reader accepts: frame numbers up to kMaxPoseFrame (a day at 1,000 fps), the root's
+// position and every joint within kMaxPoseMetres of the origin, every other parameter (angles,
+// limb tips relative to their joints) within kMaxPoseAngle.
+inline constexpr std::int64_t kMaxPoseFrame = 86'400'000;
+inline constexpr double kMaxPoseMetres = 100.0;
+inline constexpr double kMaxPoseAngle = 1000.0;
+
 // One JSON line (no newline).
 std::string format_pose_record(const PoseRecord& record);
 // Writes all records atomically (temporary file + rename).
 Status write_poses_jsonl(std::span<const PoseRecord> records, const std::filesystem::path& path);
-// Reads every line; kParse naming the file, the line and the key on malformed input.
+// Reads every line; kParse naming the file, the line and the key on malformed input, on a value
+// beyond the bounds above, and on frames that do not increase (each frame once, in time order).
 Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& path);
 
 }  // namespace fvv

@@ -51,5 +51,43 @@ TEST(PosesJsonl, RoundTripAndErrors) {
   fs::remove(p);
 }
 
+// Catches: a poses file that is not one take in time order, or holds absurd values, accepted
+// (the reviewer's cases: played backwards, frames repeated, a frame number truncated by the
+// reader, a root 1e12 m away, a rotation of 1e30 rad; texture and render took them all).
+TEST(PosesJsonl, RefusesFilesThatAreNotATakeInOrder) {
+  const body::BodyModel model = body::BodyModel::generic({0.2});
+  PoseRecord r;
+  r.params = model.initialization_pose();
+  r.compute_joints(model);
+  const fs::path p = fs::temp_directory_path() / "fvv_poses_order_test.jsonl";
+  auto line = [&](int frame, int param = -1, double value = 0) {
+    PoseRecord q = r;
+    q.frame = frame;
+    if (param >= 0) q.params[param] = value;
+    return format_pose_record(q) + "\n";
+  };
+  auto error_of = [&](const std::string& text) {
+    std::ofstream(p) << text;
+    auto got = read_poses_jsonl(p);
+    return got.ok() ? std::string("accepted") : got.error().message;
+  };
+  std::ofstream(p) << line(0) << line(1) << line(5);
+  ASSERT_TRUE(read_poses_jsonl(p).ok());  // gaps are fine (pulses a camera lacked)
+  EXPECT_NE(error_of(line(1) + line(0)).find(":2: frame 0 after frame 1 (line 1)"), std::string::npos)
+      << error_of(line(1) + line(0));
+  EXPECT_NE(error_of(line(0) + line(1) + line(1)).find(":3: frame 1 after frame 1"), std::string::npos);
+  EXPECT_NE(error_of(line(0) + line(1, body::param::kRootTx, 1e12)).find(":2: key 'params[0]'"),
+            std::string::npos);
+  EXPECT_NE(error_of(line(0, body::param::kRootRz, 1e30)).find("key 'params[5]'"), std::string::npos);
+  EXPECT_EQ(error_of(line(0, body::param::kRootRz, 200.0)), "accepted");  // 32 turns, unwound
+  std::string huge = line(0);
+  huge.replace(huge.find("\"frame\":0"), 9, "\"frame\":1000000000000");
+  EXPECT_NE(error_of(huge).find("key 'frame'"), std::string::npos) << error_of(huge);
+  std::string negative = line(0);
+  negative.replace(negative.find("\"frame\":0"), 9, "\"frame\":-4");
+  EXPECT_NE(error_of(negative).find("key 'frame'"), std::string::npos);
+  fs::remove(p);
+}
+
 }  // namespace
 }  // namespace fvv

@@ -23,6 +23,10 @@ int run_eval_track(const EvalTrackArgs& a) {
   auto e = track::evaluate_track(a.session, plot);
   if (!e.ok()) return report_error(e.error());
   if (a.json) {
+    if (e->frames < e->truth_frames) {
+      std::fprintf(stderr, "fvv eval track: warning: %d of the take's %d true frames were scored\n",
+                   e->frames, e->truth_frames);
+    }
     print_json(track::to_json(*e));
     return 0;
   }
@@ -37,6 +41,11 @@ int run_eval_track(const EvalTrackArgs& a) {
                  s.p95_mm, s.max_mm);
   }
   std::fprintf(stderr, "  plot: %s\n", e->plot.c_str());
+  if (e->frames < e->truth_frames) {
+    std::fprintf(stderr, "  warning: %d of the take's %d true frames were scored (poses.jsonl holds "
+                 "only these: fvv track --frames, or a camera without some frames)\n",
+                 e->frames, e->truth_frames);
+  }
   return 0;
 }
 

@@ -55,6 +55,24 @@ double mean(const std::vector<double>& v) {
 }
 
 int run_eval_render(const EvalRenderArgs& a) {
+  // The weightings, checked before the work (it takes minutes).
+  std::vector<std::string> names;
+  {
+    std::stringstream ss(a.weightings);
+    for (std::string w; std::getline(ss, w, ',');) {
+      auto weighting = texture::parse_weighting(w);
+      if (w.empty() || !weighting.ok()) {
+        return report_error(make_error(ErrorCode::kInvalidArgument,
+                                       "--weightings {}: {} (a comma-separated list of eq2, eq1, nearest)",
+                                       quote(a.weightings), w.empty() ? "an empty name" : weighting.error().message));
+      }
+      names.push_back(w);
+    }
+    if (names.empty()) {
+      return report_error(make_error(ErrorCode::kInvalidArgument,
+                                     "--weightings is empty: name at least one of eq2, eq1, nearest"));
+    }
+  }
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv eval render"));
   if (!session->info().find_camera(a.leave_out)) {
@@ -108,9 +126,6 @@ int run_eval_render(const EvalRenderArgs& a) {
   auto sub_poses = read_poses_jsonl(work / "poses.jsonl");
   if (!sub_poses.ok()) return report_error(sub_poses.error());
 
-  std::vector<std::string> names;
-  std::stringstream ss(a.weightings);
-  for (std::string w; std::getline(ss, w, ',');) names.push_back(w);
   nlohmann::ordered_json doc = {{"session", a.session}, {"left_out", a.leave_out}, {"frames", n},
                                 {"alpha", a.alpha}, {"texture_masks", a.masks},
                                 {"compared_inside", compare_truth ? "true silhouette" : "extracted silhouette"}};

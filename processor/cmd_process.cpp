@@ -6,8 +6,10 @@
 // (rewritten atomically after every stage); the systemd unit systemd/fvv-process@.service and
 // `fvv rig collect` (rig.toml `process`) start this command.
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -121,6 +123,7 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
   } else {
     std::stringstream ss(a.only);
     for (std::string name; std::getline(ss, name, ',');) {
+      if (name.empty()) continue;  // "track," or "a,,b"
       const Stage* found = nullptr;
       for (const Stage& s : stages()) {
         if (name == s.name) found = &s;
@@ -175,15 +178,19 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     save();
     const auto t0 = std::chrono::steady_clock::now();
     const int rc = run_child(s->words, a.session, track ? track_extra : std::vector<std::string>{});
+    const int start_errno = errno;  // rc -1: why it could not start
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     entry["seconds"] = seconds;
     entry["exit_code"] = rc;
     entry["state"] = rc == 0 ? "done" : "failed";
     save();
     if (rc != 0) {
-      std::fprintf(stderr, "fvv process: stage %s failed (exit %d after %.1f s); the stages after "
+      const std::string why = rc >= 0 ? fmt::format("exit {}", rc)
+                                       : fmt::format("could not start {}: {}", self_executable().string(),
+                                                     std::strerror(start_errno));
+      std::fprintf(stderr, "fvv process: stage %s failed (%s after %.1f s); the stages after "
                    "it need its output. Fix the cause above and run `fvv process %s%s%s` again: "
-                   "it resumes here.\n", s->name, rc, seconds, a.session.c_str(),
+                   "it resumes here.\n", s->name, why.c_str(), seconds, a.session.c_str(),
                    track_extra.empty() ? "" : " --shape ",
                    track_extra.empty() ? "" : track_extra[1].c_str());
       ++failed;
@@ -208,7 +215,13 @@ void add_process_command(CLI::App& app, int* exit_code) {
                  "the last stage that finished (state in SESSION/process.json)");
   cmd->add_option("SESSION", a->session, "Session folder")->required();
   cmd->add_option("--stages", a->only, "Only these stages, comma-separated "
-                                       "(calibrate,silhouettes,track,texture)");
+                                       "(calibrate,silhouettes,track,texture)")
+      ->check([](const std::string& v) {
+        // An empty variable in a script is not "every stage" (with --force that re-ran calibrate).
+        return v.find_first_not_of(" ,") == std::string::npos
+                   ? std::string("empty: name the stages (calibrate,silhouettes,track,texture), or leave --stages out for all")
+                   : std::string();
+      });
   cmd->add_flag("--force", a->force, "Run stages again even if they finished before");
   cmd->add_flag("--json", a->json, "Print process.json on stdout at the end");
   cmd->add_option("--shape", a->shape,

@@ -42,11 +42,18 @@ pid_t spawn(std::vector<std::string> args, const SpawnOptions& options) {
   posix_spawnattr_t attr;
   posix_spawnattr_init(&attr);
   if (options.new_session) posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSID);
+  // This very program runs through /proc/self/exe: the path may name another binary by now (an
+  // upgrade, a rebuild replaced it: the link reads "... (deleted)" and the stage could not start).
+  const bool self = args.front() == self_executable().string();
   pid_t pid = 0;
-  const int rc = posix_spawnp(&pid, argv[0], &actions, &attr, argv.data(), environ);
+  const int rc = posix_spawnp(&pid, self ? "/proc/self/exe" : argv[0], &actions, &attr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
   posix_spawnattr_destroy(&attr);
-  return rc == 0 ? pid : -1;
+  if (rc != 0) {
+    errno = rc;  // for the caller's message
+    return -1;
+  }
+  return pid;
 }
 
 int wait_child(pid_t pid) {

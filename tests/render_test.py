@@ -96,6 +96,12 @@ def test_leave_one_out(fvv, session, tmp):
         psnr[bool(extra)] = d["results"]["eq2"]["psnr_db"] if r.returncode == 0 and d else None
     check(None not in psnr.values() and psnr[False] > psnr[True] + 0.3,
           f"extracted silhouettes: reclaiming shadow-test pixels inside the model helps: {psnr}")
+    # Catches: an empty or misspelt weighting list found only after minutes of work, or an
+    # empty one answered with exit 0 and no result.
+    for weightings, needle in (("", "--weightings is empty"), ("eq2,,eq1", "an empty name"), ("eq2,foo", "foo")):
+        r = run(fvv, "eval", "render", session, "--leave-out", "cam3", "--poses", poses, "--weightings", weightings)
+        check(r.returncode != 0 and needle in r.stderr and "without cam3" not in r.stderr,
+              f"--weightings {weightings!r} refused before the work: {r.stderr.strip()[-200:]}")
 
 
 def raw_rgb(png, w, h):

@@ -109,6 +109,10 @@ def test_process(fvv, session):
     check(r.returncode == 0 and "done before" in r.stderr, f"a finished stage is not run again: {r.stderr}")
     r = run(fvv, "process", session, "--stages", "silhouette")
     check(r.returncode == 2 and "unknown stage" in r.stderr, f"a misspelt stage: {r.stderr.strip()}")
+    # Catches: an empty --stages (an unset variable in a script) taken as every stage.
+    r = run(fvv, "process", session, "--stages", "", "--force")
+    check(r.returncode != 0 and "--stages" in r.stderr and "empty" in r.stderr and "calibrate" not in r.stdout,
+          f"an empty --stages is refused: {r.stderr.strip()[-300:]}")
 
     # Catches: a hand-edited process.json of another shape ending in a JSON library's type
     # error instead of a warning naming the file (the stage then runs again).

@@ -118,6 +118,22 @@ def main():
               "a calibration of another size names the camera and both sizes: " + r.stderr.strip()[-300:])
         shutil.rmtree(other)
 
+        # Catches: a session it cannot write into (read-only, full) found only after the whole
+        # tracking (45 s of 41 frames in the review), not before.
+        ro = os.path.join(tmp, "read_only")
+        shutil.copytree(session, ro)
+        if subprocess.run(["mount", "--bind", ro, ro], capture_output=True).returncode == 0:
+            try:
+                if subprocess.run(["mount", "-o", "remount,bind,ro", ro], capture_output=True).returncode == 0:
+                    r = run([a.fvv, "track", ro, "--passes", "1"])
+                    check(r.returncode != 0 and "cannot write its outputs" in r.stderr and "initializ" not in r.stderr.lower(),
+                          "a read-only session is refused before the tracking: " + r.stderr.strip()[-300:])
+            finally:
+                subprocess.run(["umount", ro], capture_output=True)
+        else:
+            print("skip: the read-only case needs mount --bind (root)")
+        shutil.rmtree(ro, ignore_errors=True)
+
         # The shape fitted once (the one run that fits it: 18 of its 21 s), then given to every
         # later run with --shape, as a studio does for the takes of one actor.
         r = run([a.fvv, "track", session, "--passes", "1", "--bridge", "0", "--json"])
@@ -297,6 +313,20 @@ def main():
             check(ev.get("frames") == len(truth) - 2 and ev["all"]["mean_mm"] < 60,
                   "eval matches the poses by trigger: %s frames, mean %s mm %s"
                   % (ev.get("frames"), ev.get("all", {}).get("mean_mm"), r.stderr[-300:]))
+            # Catches: a run that scored fewer frames than the take has looking as good as any.
+            check(ev.get("truth_frames") == len(truth) and "%d of the take's %d true frames" % (len(truth) - 2, len(truth))
+                  in r.stderr, "eval says it scored 2 frames less than the truth has: " + r.stderr[-300:])
+            # Catches: eval scoring the stored joints while texture and render pose the model
+            # with the params (a root moved 1e3 mm in the params alone scored as before).
+            lines = open(os.path.join(damaged, "poses.jsonl")).read().splitlines()
+            edited = json.loads(lines[3])
+            edited["params"][0] += 1.0
+            lines[3] = json.dumps(edited)
+            with open(os.path.join(damaged, "poses.jsonl"), "w") as f:
+                f.write("\n".join(lines) + "\n")
+            r = run([a.fvv, "eval", "track", damaged, "--json"])
+            check(r.returncode != 0 and "frame %d: its joints lie up to 1000 mm from where its params put them"
+                  % edited["frame"] in r.stderr, "eval refuses joints that are not its params': " + r.stderr[-300:])
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 1 if failures else 0

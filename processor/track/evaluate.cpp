@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/fv_package.h"
 #include "core/image.h"
 #include "core/poses_io.h"
 
@@ -73,6 +74,29 @@ Result<TrackEvaluation> evaluate_track(const fs::path& session, const fs::path& 
   }
   FVV_ASSIGN_OR_RETURN(const std::vector<PoseRecord> a, read_poses_jsonl(tracked));
   FVV_ASSIGN_OR_RETURN(const std::vector<PoseRecord> b, read_poses_jsonl(truth));
+  // The joints are what is scored, the parameters what texture and render pose the model with:
+  // with the session's shape they must agree (a hand-edited file, or one mixed from two runs,
+  // scored one pose and showed another).
+  if (const fs::path shape_path = session / "shape.json"; fs::exists(shape_path)) {
+    FVV_ASSIGN_OR_RETURN(const body::Shape shape, read_shape_json(shape_path));
+    body::BodyModel model = body::BodyModel::generic();
+    model.set_shape(shape);
+    for (const PoseRecord& r : a) {
+      PoseRecord again = r;
+      again.compute_joints(model);
+      double worst_m = 0;
+      for (int j = 0; j < body::kNumEvaluationJoints; ++j) {
+        worst_m = std::max(worst_m, (again.joints[j] - r.joints[j]).norm());
+      }
+      if (worst_m > 1e-3) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "{}: frame {}: its joints lie up to {:.0f} mm from where its params put "
+                          "them (with {}): the file was edited or mixed from two runs; re-run `fvv "
+                          "track {}`",
+                          tracked.string(), r.frame, 1e3 * worst_m, shape_path.string(), session.string());
+      }
+    }
+  }
   // Matched by trigger index, the pulse both were recorded on: a tracked frame number counts
   // only the pulses every camera recorded (track_session.h, SilhouetteSource).
   std::map<std::uint64_t, const PoseRecord*> by_trigger;
@@ -101,6 +125,7 @@ Result<TrackEvaluation> evaluate_track(const fs::path& session, const fs::path& 
                       truth.string());
   }
   e.frames = static_cast<int>(e.per_frame.size());
+  e.truth_frames = static_cast<int>(b.size());
   e.all = stats_of(all);
   for (int j = 0; j < body::kNumEvaluationJoints; ++j) e.per_joint[j] = stats_of(joints[j]);
   e.plot = plot;
@@ -114,6 +139,7 @@ nlohmann::json to_json(const TrackEvaluation& e) {
   };
   nlohmann::json doc;
   doc["frames"] = e.frames;
+  doc["truth_frames"] = e.truth_frames;
   doc["all"] = stats(e.all);
   doc["worst_frame"] = e.worst_frame;
   doc["plot"] = e.plot.string();

@@ -21,7 +21,8 @@ struct ErrorStats {
 };
 
 struct TrackEvaluation {
-  int frames = 0;  // frames present in both files
+  int frames = 0;        // frames present in both files
+  int truth_frames = 0;  // frames of truth/poses.jsonl
   ErrorStats all;  // over every joint of every frame
   std::array<ErrorStats, body::kNumEvaluationJoints> per_joint;
   struct Frame {

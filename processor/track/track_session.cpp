@@ -160,6 +160,18 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
                       options.bridge, kMaxBridge);
   }
   FVV_ASSIGN_OR_RETURN(Session s, Session::open(session));
+  // The outputs go into the session folder: found unwritable (read-only, full) before minutes of
+  // tracking, not after.
+  {
+    const fs::path probe = session / ".fvv-track-probe";
+    if (auto st = write_file_atomically(probe, "fvv track\n", false); !st.ok()) {
+      return st.error().with_context(
+          fmt::format("{}: the tracker cannot write its outputs (poses.jsonl, motion.bvh, shape.json) there",
+                      session.string()));
+    }
+    std::error_code ec;
+    fs::remove(probe, ec);
+  }
   FVV_ASSIGN_OR_RETURN(CameraRig rig, read_calibration(s.calibration_json_path()));
   FVV_ASSIGN_OR_RETURN(SilhouetteSource source, SilhouetteSource::open(s, rig.cameras,
                                                                        options.masks));
