@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -37,6 +38,7 @@ struct ExportArgs {
   std::string log = "take";
   std::uint64_t first = 0;
   std::int64_t count = -1;  // -1: to the end
+  bool overwrite = false;   // png/ppm: into a folder that holds pictures already
 };
 
 // png: Bayer demosaiced to RGB, mono8 grey, rgb8 colour, masks 0/255 grey (8-bit PNG).
@@ -156,6 +158,27 @@ Status prepare_folder(const fs::path& dir) {
   return {};
 }
 
+// Pictures are named by frame number alone (000042.png): a folder that already holds such
+// pictures (another camera's, another log's, an earlier export's) is refused unless --overwrite
+// says so. A script exporting every camera into one --out kept the last camera's frames only,
+// over the others', without a word.
+Status check_picture_folder(const fs::path& dir, bool overwrite) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() == 10 && std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); }) &&
+        (name.ends_with(".png") || name.ends_with(".ppm") || name.ends_with(".pgm"))) {
+      if (overwrite) return {};
+      return make_error(ErrorCode::kInvalidArgument,
+                        "--out {}: holds pictures already ({}, ...): they would be mixed with or "
+                        "replaced by these (pictures are named by frame number alone): name a new "
+                        "folder per camera and log, or pass --overwrite",
+                        dir.string(), name);
+    }
+  }
+  return {};
+}
+
 // `--log`'s choices: every log kind's name.
 std::vector<std::string> log_kind_names() {
   std::vector<std::string> names;
@@ -206,6 +229,7 @@ int run_export(const ExportArgs& args) {
                selected.size(), args.camera, args.log, args.out, stem, stem);
     return 0;
   }
+  if (auto st = check_picture_folder(args.out, args.overwrite); !st.ok()) return report_error(st.error());
   const bool png = args.format == "png";
   const char* extension =
       png ? ".png" : (r.header().format == FrameFormat::kRgb8 ? ".ppm" : ".pgm");
@@ -252,6 +276,9 @@ void add_export_command(CLI::App& app, int* exit_code) {
       ->required()
       ->check(CLI::IsMember({"png", "ppm", "mkv"}));
   exp->add_option("--out", args->out, "Output folder (created if missing)")->required();
+  exp->add_flag("--overwrite", args->overwrite,
+                "png/ppm: write into a folder that holds pictures already (same-numbered ones are "
+                "replaced, the others stay)");
   exp->add_option("--first", args->first, "First frame number to export (default 0)")
       ->check(kNonNegative);
   exp->add_option("--count", args->count, "How many frames (default: all from --first on)")

@@ -170,9 +170,10 @@ int run_render(const RenderArgs& a) {
   if (out.filename().empty() || out == out.root_path()) {
     return report_error(make_error(ErrorCode::kInvalidArgument, "--out {}: name a video or a folder", a.out));
   }
-  // A video is written beside its name under a hidden one and renamed into place when ffmpeg
-  // has finished: a render that fails leaves the earlier video as it was.
-  const fs::path staged = out.parent_path() / ("." + out.filename().string() + ".partial.mp4");
+  // The output is written beside its name under a hidden one and put in its place when it is
+  // complete (a video once ffmpeg has finished, a folder of frames once the last is written): a
+  // render that fails leaves the earlier output as it was (not a mix of old and new frames).
+  const fs::path staged = out.parent_path() / ("." + out.filename().string() + (mp4 ? ".partial.mp4" : ".partial"));
   const auto is_frame = [](const fs::path& p) {
     const std::string name = p.filename().string();
     return name.size() == 10 && name.ends_with(".png") &&
@@ -188,8 +189,8 @@ int run_render(const RenderArgs& a) {
                                      "--out {} is a file: name a folder for the PNG frames, or OUT.mp4",
                                      a.out));
     }
-    // Frames are written into the folder and an earlier, longer render's are removed after:
-    // so only a folder of frames fvv render wrote (a user's other files are not touched).
+    // The folder is replaced whole: so only a folder of frames fvv render wrote (a user's other
+    // files are not touched).
     for (const auto& e : fs::directory_iterator(out, ec)) {
       if (!is_frame(e.path())) {
         return report_error(make_error(ErrorCode::kInvalidArgument,
@@ -199,8 +200,8 @@ int run_render(const RenderArgs& a) {
       }
     }
   }
-  if (mp4) fs::remove(staged, ec);  // a failed run's
-  StagedPath staging(mp4 ? staged : fs::path());
+  fs::remove_all(staged, ec);  // a failed run's
+  StagedPath staging(staged);
   viewer::RenderSettings settings;
   settings.floor = !a.no_floor;
   settings.samples = a.samples;
@@ -235,15 +236,15 @@ int run_render(const RenderArgs& a) {
         if (!v.ok()) return report_error(v.error());
         video = std::move(*v);
       } else {
-        fs::create_directories(out, ec);
-        if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", out.string(), ec.message()));
+        fs::create_directories(staged, ec);
+        if (ec) return report_error(make_error(ErrorCode::kIo, "{}: cannot create: {}", staged.string(), ec.message()));
       }
     }
     if (video) {
       if (auto st = video->write(image); !st.ok()) return report_error(st.error());
     } else {
       cv::cvtColor(as_mat(image), bgr, cv::COLOR_RGB2BGR);
-      const fs::path p = out / fmt::format("{:06d}.png", i);
+      const fs::path p = staged / fmt::format("{:06d}.png", i);
       if (auto st = write_picture(p, bgr); !st.ok()) return report_error(st.error());
     }
     bar.update(i + 1, samples.size());
@@ -257,10 +258,8 @@ int run_render(const RenderArgs& a) {
     }
     staging.keep();
   } else {
-    for (const auto& e : fs::directory_iterator(out, ec)) {  // an earlier, longer render's
-      const std::string name = e.path().filename().string();
-      if (is_frame(e.path()) && std::stoul(name.substr(0, 6)) >= samples.size()) fs::remove(e.path(), ec);
-    }
+    if (auto st = replace_folder(staged, out); !st.ok()) return report_error(st.error());
+    staging.keep();
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::fprintf(stderr, "  wrote %s: %zu frames in %.1f s (rendering %.1f frames/s)\n", a.out.c_str(),

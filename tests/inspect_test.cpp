@@ -322,6 +322,22 @@ TEST(FvvExport, WritesDemosaicedPngAndRawNetpbmNamedByFrameNumber) {
     const auto want = mono_frame(trigger_of_frame[k]);
     EXPECT_EQ(bytes.substr(header.size()), std::string(want.begin(), want.end())) << 4 + k;
   }
+  // Catches: another camera's frames written over these (same names) without a word, as a
+  // script exporting every camera into one folder did; --overwrite says it is meant.
+  const CommandRun mixed = fvv("export " + folder.string() + " --camera cam1 --format ppm --count 2 --out " +
+                                   pgm_dir.string(),
+                               dir.path());
+  EXPECT_EQ(mixed.exit_code, 2) << mixed.err;
+  EXPECT_NE(mixed.err.find("holds pictures already (00000"), std::string::npos) << mixed.err;
+  EXPECT_NE(mixed.err.find("--overwrite"), std::string::npos) << mixed.err;
+  const auto kept = mono_frame(trigger_of_frame[0]);  // cam2's frame 4, not cam1's
+  EXPECT_EQ(slurp(pgm_dir / "000004.pgm").substr(fmt::format("P5\n{} {}\n255\n", kWidth, kHeight).size()),
+            std::string(kept.begin(), kept.end()));
+  const CommandRun again = fvv("export " + folder.string() +
+                                   " --camera cam2 --format ppm --first 4 --count 1 --overwrite --out " +
+                                   pgm_dir.string(),
+                               dir.path());
+  EXPECT_EQ(again.exit_code, 0) << again.err;
 
   // ppm of the Bayer camera: the raw mosaic, not demosaiced.
   const CommandRun raw = fvv("export " + folder.string() +

@@ -279,6 +279,23 @@ def test_bad_input(fvv, session, tmp):
     second = sorted(os.listdir(frames_dir))
     check(r.returncode == 0 and first > len(second) > 1 and second[-1] == "%06d.png" % (len(second) - 1),
           f"a second render replaces the folder's frames ({first} then {len(second)}): {r.stderr.strip()[-200:]}")
+    # Catches: a render that fails half way (a damaged record of the package) leaving the
+    # folder a mix of its new frames and the earlier render's.
+    damaged = os.path.join(tmp, "damaged_package")
+    shutil.copytree(session, damaged, ignore=lambda d, names: [n for n in names if n.endswith(".frames") and d == session])
+    tex = os.path.join(damaged, "texture", "cam2.frames")
+    with open(tex, "r+b") as f:
+        for k in range(1, 10):  # records all through the take
+            f.seek(os.path.getsize(tex) * k // 10)
+            b = f.read(1)
+            f.seek(-1, os.SEEK_CUR)
+            f.write(bytes([b[0] ^ 0xFF]))
+    before = {n: open(os.path.join(frames_dir, n), "rb").read() for n in os.listdir(frames_dir)}
+    r = run(fvv, "render", damaged, "--out", frames_dir, "--size", "32x24", "--samples", "1")
+    after = {n: open(os.path.join(frames_dir, n), "rb").read() for n in os.listdir(frames_dir)}
+    check(r.returncode != 0 and after == before and not [n for n in os.listdir(tmp) if "partial" in n],
+          f"a render failing half way leaves the folder's frames as they were: {r.stderr.strip()[-200:]}")
+    shutil.rmtree(damaged)
     with open(os.path.join(frames_dir, "notes.txt"), "w") as f:
         f.write("mine\n")
     r = run(fvv, "render", session, "--out", frames_dir, "--size", "64x48", "--fps", "1", "--samples", "1")
