@@ -187,6 +187,15 @@ Result<Distortion> Distortion::opencv(const std::array<double, 5>& coeffs) {
                         "opencv distortion coefficient {} is not finite ({})", kNames[i],
                         coeffs[i]);
     }
+    // Of normalized coordinates: a real lens's are below 1 (k1), a few (k2, k3) or 0.01 (p1,
+    // p2); beyond the bound the model folds the image over itself and a camera silently saw
+    // nothing.
+    if (std::abs(coeffs[i]) > kMaxDistortionCoefficient) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "opencv distortion coefficient {} = {:g} is beyond +-{:g} (of normalized "
+                        "coordinates; a real lens's are far below): not a calibration of a lens",
+                        kNames[i], coeffs[i], kMaxDistortionCoefficient);
+    }
   }
   Distortion d;
   d.model_ = DistortionModel::kOpenCv;
@@ -279,6 +288,11 @@ Status check_pose(const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
     return make_error(ErrorCode::kInvalidArgument,
                       "R is a reflection (determinant {:.6g}); a rotation has determinant +1", det);
   }
+  if (!(t.norm() <= kMaxCameraDistanceM)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "translation t is {:g} m long, beyond {:g} m (t is in metres: check its unit)",
+                      t.norm(), kMaxCameraDistanceM);
+  }
   return {};
 }
 
@@ -295,6 +309,14 @@ Result<Camera> Camera::create(std::string id, int width, int height, const Intri
                       "{}: image size {}x{} is outside 1..65535 pixels", context, width, height);
   }
   if (auto s = intrinsics.check(); !s.ok()) return s.error().with_context(context);
+  // The principal point near the image (within one image size of it: a real lens's is inside).
+  if (intrinsics.cx < -width || intrinsics.cx > 2.0 * width || intrinsics.cy < -height ||
+      intrinsics.cy > 2.0 * height) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "{}: principal point ({:g}, {:g}) is far outside the {}x{} image (a real "
+                      "camera's lies inside it): check K's cx and cy",
+                      context, intrinsics.cx, intrinsics.cy, width, height);
+  }
   if (auto s = check_pose(cam_from_world_rotation, cam_from_world_translation); !s.ok()) {
     return s.error().with_context(context);
   }

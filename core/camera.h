@@ -49,6 +49,11 @@
 
 namespace fvv {
 
+// Bounds of a camera that can exist: opencv distortion coefficients (normalized coordinates) and
+// the length of t (metres; a studio is tens of metres across, a unit error is a factor of 1000).
+inline constexpr double kMaxDistortionCoefficient = 1e3;
+inline constexpr double kMaxCameraDistanceM = 1e5;
+
 // Pinhole intrinsics in pixels; skew is always 0.
 struct Intrinsics {
   double fx = 0.0;  // focal length along x, pixels (for Tsai: sx * f / d'x)

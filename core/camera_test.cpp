@@ -399,6 +399,17 @@ TEST(Camera, CreateRejectsInvalidParameters) {
   EXPECT_FALSE(Intrinsics::from_matrix(bottom).ok());
 
   EXPECT_FALSE(Distortion::opencv({0, NAN, 0, 0, 0}).ok());
+  // Catches: values no camera has accepted (the camera then silently saw nothing): a k1 of 1e6,
+  // t of 1e300 m, the principal point 5000 px off a 640 px image.
+  EXPECT_TRUE(Distortion::opencv({-0.9, 5, 0.01, -0.01, 40}).ok());
+  EXPECT_NE(Distortion::opencv({1e6, 0, 0, 0, 0}).error().message.find("k1 = 1e+06"), std::string::npos);
+  c = Camera::create("cam0", 640, 480, ok, Distortion::none(), r, Eigen::Vector3d(0, 0, 1e300));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.error().message.find("beyond 100000 m"), std::string::npos) << c.error().message;
+  c = Camera::create("cam0", 640, 480, Intrinsics{500, 500, -5000, 240}, Distortion::none(), r, t);
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.error().message.find("principal point (-5000, 240)"), std::string::npos) << c.error().message;
+  EXPECT_TRUE(Camera::create("cam0", 640, 480, Intrinsics{500, 500, -10, 500}, Distortion::none(), r, t).ok());
   EXPECT_FALSE(Distortion::tsai(0.1, 0.0).ok());
   EXPECT_FALSE(Distortion::tsai(INFINITY, 1.0).ok());
   EXPECT_FALSE(parse_distortion_model("fisheye").ok());

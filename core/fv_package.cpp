@@ -168,7 +168,9 @@ Status read_package_weights(const FrameLogReader& log, std::uint64_t trigger, st
                             std::vector<std::uint8_t>* rows) {
   const auto i = log.find_by_trigger(trigger);
   if (!i) {
-    return make_error(ErrorCode::kCorrupt, "{}: no weights for trigger {}", log.path().string(), trigger);
+    return make_error(ErrorCode::kCorrupt, "{}: no weights for trigger {} (its record is missing or damaged: `fvv "
+                      "texture SESSION` writes the package again)",
+                      log.path().string(), trigger);
   }
   FVV_TRY(log.read_bytes(*i, rows));
   if (rows->size() < bytes) {
@@ -181,7 +183,9 @@ Status read_package_weights(const FrameLogReader& log, std::uint64_t trigger, st
 Result<Image> read_package_texture(const FrameLogReader& log, std::uint64_t trigger) {
   const auto i = log.find_by_trigger(trigger);
   if (!i) {
-    return make_error(ErrorCode::kCorrupt, "{}: no texture for trigger {}", log.path().string(), trigger);
+    return make_error(ErrorCode::kCorrupt, "{}: no texture for trigger {} (its record is missing or damaged: `fvv "
+                      "texture SESSION` writes the package again)",
+                      log.path().string(), trigger);
   }
   FVV_ASSIGN_OR_RETURN(Image tex, log.read(*i));
   if (tex.format != PixelFormat::kRgb8) {

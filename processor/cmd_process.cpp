@@ -44,6 +44,61 @@ const std::vector<Stage>& stages() {
   return s;
 }
 
+// The files a stage reads that earlier stages (or a person running one by hand) write: when
+// one of them has changed since the stage ran, its result is stale and it runs again (a
+// `fvv track` by hand left the texture package of the poses before it, and process said every
+// stage was done). A name ending in '/' is every file in that folder.
+std::vector<std::string> inputs_of(const std::string& stage) {
+  if (stage == "silhouettes") return {"calibration.json"};
+  if (stage == "track") return {"calibration.json", "silhouettes/"};
+  if (stage == "texture") return {"calibration.json", "silhouettes/", "poses.jsonl", "shape.json"};
+  return {};
+}
+
+// Size and modification time of each input file as it is now, by path in the session.
+nlohmann::ordered_json fingerprint(const std::filesystem::path& session, const std::string& stage) {
+  namespace fs = std::filesystem;
+  nlohmann::ordered_json out = nlohmann::ordered_json::object();
+  auto add = [&](const fs::path& p, const std::string& name) {
+    std::error_code ec;
+    const auto size = fs::file_size(p, ec);
+    if (ec) return;
+    const auto t = fs::last_write_time(p, ec);
+    if (ec) return;
+    out[name] = fmt::format("{} bytes, mtime {}", size, t.time_since_epoch().count());
+  };
+  for (const std::string& input : inputs_of(stage)) {
+    if (input.ends_with('/')) {
+      std::vector<std::string> names;
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(session / input, ec)) {
+        if (e.is_regular_file(ec)) names.push_back(e.path().filename().string());
+      }
+      std::sort(names.begin(), names.end());
+      for (const auto& n : names) add(session / input / n, input + n);
+    } else {
+      add(session / input, input);
+    }
+  }
+  return out;
+}
+
+// The inputs that differ from those a stage recorded when it ran ("" when none or not recorded).
+std::string changed_inputs(const nlohmann::ordered_json& entry, const nlohmann::ordered_json& now) {
+  if (!entry.contains("inputs") || !entry["inputs"].is_object()) return {};
+  std::string changed;
+  auto note = [&](const std::string& name) {
+    if (changed.find(name) == std::string::npos) changed += (changed.empty() ? "" : ", ") + name;
+  };
+  for (const auto& [name, was] : entry["inputs"].items()) {
+    if (!now.contains(name) || now[name] != was) note(name);
+  }
+  for (const auto& [name, is] : now.items()) {
+    if (!entry["inputs"].contains(name)) note(name);
+  }
+  return changed;
+}
+
 struct ProcessArgs {
   std::string session;
   std::string only;  // comma-separated stage names
@@ -154,7 +209,13 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
   int failed = 0, missing = 0;
   for (const Stage* s : chosen) {
     auto& entry = state["stages"][s->name];
-    if (!a.force && entry.is_object() && entry.value("state", "") == "done") {
+    const nlohmann::ordered_json inputs = fingerprint(session->folder(), s->name);
+    const std::string stale =
+        entry.is_object() && entry.value("state", "") == "done" ? changed_inputs(entry, inputs) : "";
+    if (!stale.empty() && !a.force) {
+      std::fprintf(stderr, "  %-12s done before, but %s changed since: it runs again\n", s->name, stale.c_str());
+    }
+    if (!a.force && stale.empty() && entry.is_object() && entry.value("state", "") == "done") {
       std::fprintf(stderr, "  %-12s done before (--force runs it again)\n", s->name);
       if (std::string(s->name) == "track" && !track_extra.empty() &&
           entry.value("shape", "") != track_extra[1]) {
@@ -172,7 +233,7 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
       continue;
     }
     std::fprintf(stderr, "  %-12s %s\n", s->name, s->what);
-    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}};
+    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}, {"inputs", inputs}};
     const bool track = std::string(s->name) == "track";
     if (track && !track_extra.empty()) entry["shape"] = track_extra[1];
     save();

@@ -96,6 +96,10 @@ int run_render(const RenderArgs& a) {
     }
   }
   fs::path package = a.session;
+  if (std::error_code dir_ec; !fs::is_directory(package, dir_ec)) {
+    return report_error(make_error(ErrorCode::kNotFound, "fvv render: {}: no such session or package folder",
+                                   a.session));
+  }
   if (!fs::exists(package / "package.json")) package = package / "texture";
   auto r = viewer::FreeViewpointRenderer::open(package);
   if (!r.ok()) return report_error(r.error().with_context("fvv render"));
@@ -132,7 +136,7 @@ int run_render(const RenderArgs& a) {
     keys = viewer::freeze_rotate_path(frames, renderer.package().fps, center, 4, radius);
   } else {
     auto k = viewer::read_path_file(a.path);
-    if (!k.ok()) return report_error(k.error());
+    if (!k.ok()) return report_error(k.error().with_context("--path (orbit, freeze or a camera path file)"));
     keys = *k;
   }
   if (const double last = std::max_element(keys.begin(), keys.end(), [](const auto& x, const auto& y) {

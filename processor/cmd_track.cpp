@@ -108,7 +108,8 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "Frame with the initialization pose (default: truth/actor.json)")
       ->check(kNonNegative);
   cmd->add_option("--frames", a->max_frames,
-                  "Track at most this many frames after the initialization frame (0: all)")
+                  "Track at most this many frames after the initialization frame (0: all); the "
+                  "frames before it are tracked too")
       ->check(kNonNegative);
   cmd->add_option("--passes", a->passes,
                   "Tracking passes, alternately backward and forward over the take, each frame "

@@ -107,6 +107,17 @@ def test_process(fvv, session):
             check(json.load(f)["stages"]["silhouettes"]["state"] == "done", "process.json says done")
     r = run(fvv, "process", session, "--stages", "silhouettes")
     check(r.returncode == 0 and "done before" in r.stderr, f"a finished stage is not run again: {r.stderr}")
+    # Catches: a stage whose input changed since it ran (calibration.json, re-calibrated by
+    # hand) taken as done: its output is of the old input.
+    cal = os.path.join(session, "calibration.json")
+    st = os.stat(cal)
+    os.utime(cal, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    r = run(fvv, "process", session, "--stages", "silhouettes")
+    check(r.returncode == 0 and "calibration.json changed since" in r.stderr and "done in" in r.stderr,
+          f"a stage whose input changed runs again: {r.stderr[-300:]}")
+    r = run(fvv, "process", session, "--stages", "silhouettes")
+    check(r.returncode == 0 and "done before" in r.stderr and "changed" not in r.stderr,
+          f"and then is done: {r.stderr[-300:]}")
     r = run(fvv, "process", session, "--stages", "silhouette")
     check(r.returncode == 2 and "unknown stage" in r.stderr, f"a misspelt stage: {r.stderr.strip()}")
     # Catches: an empty --stages (an unset variable in a script) taken as every stage.

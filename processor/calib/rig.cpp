@@ -217,8 +217,9 @@ void refine_corners(const cv::Mat& rgb, const ChessboardPattern& pat, std::vecto
 
 Status RigCalibrationOptions::check() const {
   if (!(floor_thickness_m >= 0 && floor_thickness_m < 0.1)) {
-    return make_error(ErrorCode::kInvalidArgument, "floor board thickness {} m: must be 0..0.1 m",
-                      floor_thickness_m);
+    return make_error(ErrorCode::kInvalidArgument,
+                      "the floor board's thickness (--floor-thickness-mm) {:g} mm: must be 0..100 mm",
+                      1e3 * floor_thickness_m);
   }
   if (hold_out_every < 0 || hold_out_every == 1) {
     return make_error(ErrorCode::kInvalidArgument, "hold-out {}: must be 0 (none) or >= 2", hold_out_every);

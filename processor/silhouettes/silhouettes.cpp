@@ -84,20 +84,20 @@ Status Options::check() const {
                       min_sigma_dn);
   }
   if (!(shadow_angle_deg > 0 && shadow_angle_deg < 90)) {
-    return make_error(ErrorCode::kInvalidArgument, "shadow_angle_deg must be in (0, 90) (got {})",
+    return make_error(ErrorCode::kInvalidArgument, "--shadow-angle must be in (0, 90) degrees (got {})",
                       shadow_angle_deg);
   }
   if (!(shadow_min_ratio > 0 && shadow_min_ratio < 1)) {
-    return make_error(ErrorCode::kInvalidArgument, "shadow_min_ratio must be in (0, 1) (got {})",
+    return make_error(ErrorCode::kInvalidArgument, "--shadow-min-ratio must be in (0, 1) (got {})",
                       shadow_min_ratio);
   }
   if (open_radius < 0 || close_radius < 0 || open_radius > 20 || close_radius > 20) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "morphology radii must be in 0..20 (got open {}, close {})", open_radius,
+                      "--open-radius and --close-radius must be in 0..20 (got {}, {})", open_radius,
                       close_radius);
   }
   if (!(matting_threshold > 0 && matting_threshold < 1)) {
-    return make_error(ErrorCode::kInvalidArgument, "matting_threshold must be in (0, 1) (got {})",
+    return make_error(ErrorCode::kInvalidArgument, "--matting-threshold must be in (0, 1) (got {})",
                       matting_threshold);
   }
   if (!(min_blob_fraction >= 0 && min_blob_fraction < 1) ||

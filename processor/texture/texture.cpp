@@ -99,11 +99,14 @@ Status Options::check() const {
   if (!(alpha > 0 && alpha <= 1000)) {
     return make_error(ErrorCode::kInvalidArgument, "alpha must be in (0, 1000] (got {})", alpha);
   }
-  if (erode_px < 0 || erode_px > 10 || grow_px < 0 || grow_px > 50) {
-    return make_error(ErrorCode::kInvalidArgument, "erode must be in 0..10 and grow in 0..50 pixels");
+  if (erode_px < 0 || erode_px > 10) {
+    return make_error(ErrorCode::kInvalidArgument, "the boundary erosion must be in 0..10 pixels (got {})", erode_px);
+  }
+  if (grow_px < 0 || grow_px > 50) {
+    return make_error(ErrorCode::kInvalidArgument, "--grow must be in 0..50 pixels (got {})", grow_px);
   }
   if (!(displacement_px >= 0 && displacement_px <= 10)) {
-    return make_error(ErrorCode::kInvalidArgument, "displacement must be in 0..10 pixels");
+    return make_error(ErrorCode::kInvalidArgument, "--displacement must be in 0..10 pixels");
   }
   if (!(depth_tolerance_m > 0 && depth_tolerance_m < 1)) {
     return make_error(ErrorCode::kInvalidArgument, "depth tolerance must be in (0, 1) m");
@@ -248,6 +251,9 @@ Result<Summary> texture_session(const Session& session, const Options& o) {
     }
   }
   if (!fs::exists(poses_path)) {
+    if (!o.poses.empty()) {
+      return make_error(ErrorCode::kNotFound, "--poses {}: no such file", poses_path.string());
+    }
     return make_error(ErrorCode::kNotFound, "{}: no poses (run `fvv track {}` first)",
                       poses_path.string(), session.folder().string());
   }

@@ -63,6 +63,9 @@ Status write_plot(const TrackEvaluation& e, const fs::path& path) {
 
 Result<TrackEvaluation> evaluate_track(const fs::path& session, const fs::path& plot) {
   const fs::path tracked = session / "poses.jsonl", truth = session / "truth" / "poses.jsonl";
+  if (std::error_code ec; !fs::is_directory(session, ec)) {
+    return make_error(ErrorCode::kNotFound, "{}: no such session folder", session.string());
+  }
   if (!fs::exists(tracked)) {
     return make_error(ErrorCode::kNotFound, "{} is missing: run `fvv track {}` first",
                       tracked.string(), session.string());

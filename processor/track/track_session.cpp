@@ -208,7 +208,10 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   }
   if (init < 0 || init >= total) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "initialization frame {} outside the session's {} frames", take_init, total);
+                      "initialization frame {} is not among the {} frames every camera's {} holds "
+                      "(a camera's log ends early or lacks it: `fvv inspect` shows which): pass "
+                      "--init-frame with a frame every camera recorded",
+                      take_init, total, source.folder_name());
   }
   const int last = options.max_frames > 0 ? std::min(total - 1, init + options.max_frames) : total - 1;
   double fps = 15;
