@@ -199,6 +199,11 @@ int run_export(const ExportArgs& args) {
   auto log = session->open_log(args.camera, *kind);
   if (!log.ok()) return report_error(log.error());
   const FrameLogReader& r = **log;
+  if (const std::size_t bad = r.report().bad_records.size(); bad > 0) {
+    fmt::print(stderr, "fvv export: warning: {} damaged record{} in {}: skipped (those frames are missing "
+               "from the export; `fvv inspect {}` names them)\n",
+               bad, bad == 1 ? "" : "s", r.path().string(), args.session);
+  }
 
   // Frames with frame number >= --first, at most --count of them.
   std::vector<std::size_t> selected;

@@ -93,6 +93,23 @@ int run_export(const ModelOptions& o) {
   if (!o.gltf.empty()) {  // before the work: a misnamed output is refused now, not after it
     if (auto b = body::gltf_is_binary(o.gltf); !b.ok()) return report_error(b.error().with_context("--gltf"));
   }
+  {  // one file named for two outputs: the second would silently replace the first
+    const std::vector<std::pair<const char*, std::string>> outs = {{"--obj", o.obj}, {"--gltf", o.gltf}, {"--preview", o.preview}};
+    for (std::size_t i = 0; i < outs.size(); ++i) {
+      for (std::size_t k = i + 1; k < outs.size(); ++k) {
+        if (!outs[i].second.empty() && !outs[k].second.empty() &&
+            std::filesystem::absolute(outs[i].second).lexically_normal() ==
+                std::filesystem::absolute(outs[k].second).lexically_normal()) {
+          return report_error(make_error(ErrorCode::kInvalidArgument, "{} and {} name the same file {}: give each its own",
+                                         outs[i].first, outs[k].first, outs[i].second));
+        }
+      }
+    }
+  }
+  if (!o.animate.empty() && o.gltf.empty()) {
+    return report_error(make_error(ErrorCode::kInvalidArgument,
+                                   "--animate makes an animated glTF: give --gltf (OBJ and the preview are one pose)"));
+  }
   BodyModel model = BodyModel::generic({o.resolution});
   std::optional<FvPackage> package;
   std::vector<std::array<float, 3>> colors;

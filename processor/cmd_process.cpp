@@ -206,6 +206,11 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     }
   };
   std::fprintf(stderr, "fvv process: %s\n", a.session.c_str());
+  if (session->info().state == SessionState::kRecording) {
+    std::fprintf(stderr, "fvv process: warning: session.json says the take is still recording: if it "
+                 "has ended (the recorder died), `fvv recover %s` first makes its logs whole\n",
+                 a.session.c_str());
+  }
   int failed = 0, missing = 0;
   for (const Stage* s : chosen) {
     auto& entry = state["stages"][s->name];

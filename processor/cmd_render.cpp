@@ -87,7 +87,7 @@ int run_render(const RenderArgs& a) {
   if (!size.ok()) return report_error(size.error());
   const std::string ext = lowercase_extension(fs::path(a.out));
   // An --out that names another video kind would otherwise become a folder of PNG frames.
-  for (const char* video : {".mkv", ".avi", ".mov", ".webm", ".m4v", ".gif"}) {
+  for (const char* video : {".mkv", ".avi", ".mov", ".webm", ".m4v", ".gif", ".png", ".jpg", ".jpeg", ".ppm"}) {
     if (ext == video) {
       return report_error(make_error(ErrorCode::kInvalidArgument,
                                      "--out {}: fvv render writes .mp4 videos (H.264) or a folder "

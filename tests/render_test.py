@@ -189,6 +189,19 @@ def test_bad_input(fvv, session, tmp):
           f"a path file whose times do not increase names the line: {r.stderr.strip()}")
     r = run(fvv, "render", session, "--out", os.path.join(tmp, "q"), "--size", "321x240")
     check(r.returncode == 2 and "even" in r.stderr, f"an odd size: {r.stderr.strip()}")
+    # Catches: outputs named wrong done silently: a folder made named x.png, a render of a
+    # folder that does not exist told to run fvv texture, two model outputs into one file (the
+    # second replaced the first), --animate with no glTF to animate (ignored).
+    r = run(fvv, "render", session, "--out", os.path.join(tmp, "x.png"))
+    check(r.returncode == 2 and ".png is neither" in r.stderr and not os.path.exists(os.path.join(tmp, "x.png")),
+          f"--out x.png is refused: {r.stderr.strip()}")
+    r = run(fvv, "render", os.path.join(tmp, "no_such_take"), "--out", os.path.join(tmp, "n.mp4"))
+    check(r.returncode == 1 and "no such session" in r.stderr, f"a folder that does not exist: {r.stderr.strip()}")
+    one = os.path.join(tmp, "one.glb")
+    r = run(fvv, "model", "export", "--obj", one, "--gltf", one)
+    check(r.returncode == 2 and "same file" in r.stderr and not os.path.exists(one), f"two outputs, one file: {r.stderr.strip()}")
+    r = run(fvv, "model", "export", "--animate", "builtin", "--obj", os.path.join(tmp, "a.obj"))
+    check(r.returncode == 2 and "--gltf" in r.stderr, f"--animate without --gltf: {r.stderr.strip()}")
 
     # Catches: a texture run that fails on a damaged take log and leaves the package of the run
     # before it broken (weights.frames was rewritten before any camera log was opened, so
