@@ -115,7 +115,7 @@ int finish_single(const CalibArgs& a, const Result<calib::CalibrationReport>& r)
 
 int run_intrinsics(const CalibArgs& a) {
   auto pattern = calib::parse_target(a.pattern);
-  if (!pattern.ok()) return report_error(pattern.error());
+  if (!pattern.ok()) return report_error(pattern.error().with_context("--pattern"));
   auto method = calib::parse_method(a.method);
   if (!method.ok()) return report_error(method.error().with_context("--method"));
   glob_t g{};

@@ -83,7 +83,7 @@ void refine_corners(const cv::Mat& grey, const std::vector<std::vector<cv::Point
 Result<CharucoPattern> parse_charuco_pattern(std::string_view spec) {
   auto bad = [&](std::string_view why) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "--pattern '{}': {} (expected charuco:SQUARESxSQUARES:SQUARE_MM:MARKER_MM[:DICT] "
+                      "'{}': {} (expected charuco:SQUARESxSQUARES:SQUARE_MM:MARKER_MM[:DICT] "
                       "counting squares, e.g. charuco:9x7:30:22 or charuco:9x7:30:22:DICT_4X4_50)",
                       spec, why);
   };

@@ -13,7 +13,7 @@ namespace fvv::calib {
 Result<ChessboardPattern> parse_pattern(std::string_view spec) {
   auto bad = [&](std::string_view why) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "--pattern '{}': {} (expected chessboard:COLSxROWS:SQUARE_MM with inner-corner "
+                      "'{}': {} (expected chessboard:COLSxROWS:SQUARE_MM with inner-corner "
                       "counts, e.g. chessboard:9x6:25)",
                       spec, why);
   };

@@ -20,7 +20,7 @@ Result<TargetPattern> parse_target(std::string_view spec) {
   }
   if (kind != "chessboard") {
     return make_error(ErrorCode::kInvalidArgument,
-                      "--pattern '{}': unknown target type '{}' (expected chessboard:COLSxROWS:SQUARE_MM "
+                      "'{}': unknown target type '{}' (expected chessboard:COLSxROWS:SQUARE_MM "
                       "or charuco:SQUARESxSQUARES:SQUARE_MM:MARKER_MM[:DICT])",
                       spec, kind);
   }
