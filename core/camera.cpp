@@ -187,15 +187,6 @@ Result<Distortion> Distortion::opencv(const std::array<double, 5>& coeffs) {
                         "opencv distortion coefficient {} is not finite ({})", kNames[i],
                         coeffs[i]);
     }
-    // Of normalized coordinates: a real lens's are below 1 (k1), a few (k2, k3) or 0.01 (p1,
-    // p2); beyond the bound the model folds the image over itself and a camera silently saw
-    // nothing.
-    if (std::abs(coeffs[i]) > kMaxDistortionCoefficient) {
-      return make_error(ErrorCode::kInvalidArgument,
-                        "opencv distortion coefficient {} = {:g} is beyond +-{:g} (of normalized "
-                        "coordinates; a real lens's are far below): not a calibration of a lens",
-                        kNames[i], coeffs[i], kMaxDistortionCoefficient);
-    }
   }
   Distortion d;
   d.model_ = DistortionModel::kOpenCv;
@@ -319,6 +310,29 @@ Result<Camera> Camera::create(std::string id, int width, int height, const Intri
   }
   if (auto s = check_pose(cam_from_world_rotation, cam_from_world_translation); !s.ok()) {
     return s.error().with_context(context);
+  }
+  // How much the opencv model moves a point at the image's farthest corner: a real lens moves
+  // it by a fraction of its radius (k1 of 1e6 folded a camera's image over itself and it silently
+  // saw nothing). Bounded at the corner's radius, not per coefficient: a narrow lens's k2, k3 may
+  // be large and poorly determined (k3 of 2000 at r = 0.06 moves a point by 1e-4).
+  if (distortion.model() == DistortionModel::kOpenCv) {
+    double r2 = 0;
+    for (double u : {-0.5, width - 0.5}) {
+      for (double v : {-0.5, height - 0.5}) {
+        const double x = (u - intrinsics.cx) / intrinsics.fx, y = (v - intrinsics.cy) / intrinsics.fy;
+        r2 = std::max(r2, x * x + y * y);
+      }
+    }
+    const auto& k = distortion.opencv_coeffs();
+    const double radial = std::abs(k[0]) * r2 + std::abs(k[1]) * r2 * r2 + std::abs(k[4]) * r2 * r2 * r2;
+    const double tangential = 3 * (std::abs(k[2]) + std::abs(k[3])) * std::sqrt(r2);
+    if (!(radial <= kMaxDistortionAtCorner && tangential <= kMaxDistortionAtCorner)) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        "{}: the opencv distortion (k1 {:g}, k2 {:g}, p1 {:g}, p2 {:g}, k3 {:g}) "
+                        "moves the image's corner by {:g} times its radius (a real lens: a "
+                        "fraction): not a calibration of a lens",
+                        context, k[0], k[1], k[2], k[3], k[4], std::max(radial, tangential));
+    }
   }
   Camera camera;
   camera.id_ = std::move(id);

@@ -49,9 +49,10 @@
 
 namespace fvv {
 
-// Bounds of a camera that can exist: opencv distortion coefficients (normalized coordinates) and
-// the length of t (metres; a studio is tens of metres across, a unit error is a factor of 1000).
-inline constexpr double kMaxDistortionCoefficient = 1e3;
+// Bounds of a camera that can exist: how far the opencv distortion moves the image's farthest
+// corner, in units of its distance from the principal point, and the length of t (metres; a
+// studio is tens of metres across, a unit error is a factor of 1000).
+inline constexpr double kMaxDistortionAtCorner = 10;
 inline constexpr double kMaxCameraDistanceM = 1e5;
 
 // Pinhole intrinsics in pixels; skew is always 0.

@@ -401,8 +401,13 @@ TEST(Camera, CreateRejectsInvalidParameters) {
   EXPECT_FALSE(Distortion::opencv({0, NAN, 0, 0, 0}).ok());
   // Catches: values no camera has accepted (the camera then silently saw nothing): a k1 of 1e6,
   // t of 1e300 m, the principal point 5000 px off a 640 px image.
-  EXPECT_TRUE(Distortion::opencv({-0.9, 5, 0.01, -0.01, 40}).ok());
-  EXPECT_NE(Distortion::opencv({1e6, 0, 0, 0, 0}).error().message.find("k1 = 1e+06"), std::string::npos);
+  EXPECT_TRUE(Camera::create("cam0", 640, 480, ok, Distortion::opencv({-0.4, 0.2, 0.001, -0.001, -0.05}).value(), r, t).ok());
+  c = Camera::create("cam0", 640, 480, ok, Distortion::opencv({1e6, 0, 0, 0, 0}).value(), r, t);
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.error().message.find("moves the image's corner by"), std::string::npos) << c.error().message;
+  // A narrow lens's large, poorly determined k3 is a lens all the same (f 5000 px: r = 0.08).
+  EXPECT_TRUE(Camera::create("cam0", 640, 480, Intrinsics{5000, 5000, 320, 240},
+                             Distortion::opencv({0.5, -40, 0, 0, 2000}).value(), r, t).ok());
   c = Camera::create("cam0", 640, 480, ok, Distortion::none(), r, Eigen::Vector3d(0, 0, 1e300));
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.error().message.find("beyond 100000 m"), std::string::npos) << c.error().message;

@@ -34,6 +34,24 @@ std::string format_pose_record(const PoseRecord& r) {
 }
 
 Status write_poses_jsonl(std::span<const PoseRecord> records, const std::filesystem::path& path) {
+  // What the reader refuses is not written (a file no later stage could read).
+  for (std::size_t k = 0; k < records.size(); ++k) {
+    const PoseRecord& r = records[k];
+    auto bad = [&](const std::string& what) {
+      return make_error(ErrorCode::kInvalidArgument, "{}: record {} (frame {}): {}", path.string(), k, r.frame, what);
+    };
+    if (r.frame < 0 || r.frame > kMaxPoseFrame) return bad(fmt::format("frame outside 0..{}", kMaxPoseFrame));
+    if (k > 0 && r.frame <= records[k - 1].frame) {
+      return bad(fmt::format("after frame {}: the frames must increase, each once", records[k - 1].frame));
+    }
+    for (int p = 0; p < body::kNumPoseParams; ++p) {
+      const double bound = p <= body::param::kRootTz ? kMaxPoseMetres : kMaxPoseAngle;
+      if (!(std::abs(r.params[p]) <= bound)) return bad(fmt::format("params[{}] = {} beyond +-{}", p, r.params[p], bound));
+    }
+    for (const auto& j : r.joints) {
+      if (!(j.cwiseAbs().maxCoeff() <= kMaxPoseMetres)) return bad(fmt::format("a joint beyond +-{} m", kMaxPoseMetres));
+    }
+  }
   std::string text;
   for (const auto& r : records) text += format_pose_record(r) + "\n";
   return write_file_atomically(path, text);

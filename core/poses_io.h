@@ -40,7 +40,8 @@ inline constexpr double kMaxPoseAngle = 1000.0;
 
 // One JSON line (no newline).
 std::string format_pose_record(const PoseRecord& record);
-// Writes all records atomically (temporary file + rename).
+// Writes all records atomically (temporary file + rename); kInvalidArgument, writing nothing, for
+// records the reader would refuse (frames not increasing, values beyond the bounds above).
 Status write_poses_jsonl(std::span<const PoseRecord> records, const std::filesystem::path& path);
 // Reads every line; kParse naming the file, the line and the key on malformed input, on a value
 // beyond the bounds above, and on frames that do not increase (each frame once, in time order).

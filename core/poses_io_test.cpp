@@ -83,6 +83,16 @@ TEST(PosesJsonl, RefusesFilesThatAreNotATakeInOrder) {
   std::string huge = line(0);
   huge.replace(huge.find("\"frame\":0"), 9, "\"frame\":1000000000000");
   EXPECT_NE(error_of(huge).find("key 'frame'"), std::string::npos) << error_of(huge);
+  // Nor is such a file written (a file no later stage could read).
+  std::vector<PoseRecord> backwards(2, r);
+  backwards[0].frame = 3;
+  backwards[1].frame = 2;
+  std::ofstream(p) << "kept\n";
+  const Status written = write_poses_jsonl(backwards, p);
+  EXPECT_NE(written.error().message.find("record 1 (frame 2): after frame 3"), std::string::npos) << written.error().message;
+  std::string kept;
+  std::getline(std::ifstream(p), kept);
+  EXPECT_EQ(kept, "kept");  // the old file is as it was
   std::string negative = line(0);
   negative.replace(negative.find("\"frame\":0"), 9, "\"frame\":-4");
   EXPECT_NE(error_of(negative).find("key 'frame'"), std::string::npos);

@@ -284,10 +284,12 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
         biggest_id = cameras_[i]->config().id;
       }
     }
-    const double biggest = kLogFixedBytes + per_second * seconds;
+    // (And a second more: the take's own guard ends it a second of frames before the limit.)
+    const double biggest = kLogFixedBytes + per_second * (seconds + 1);
     nlohmann::ordered_json detail = {{"largest_log_bytes", biggest}, {"camera", biggest_id}};
     if (!std::isinf(largest.bytes)) detail["largest_file_bytes"] = largest.bytes;
-    const double longest_s = std::floor(std::max(largest.bytes - kLogFixedBytes, 0.0) / std::max(per_second, 1.0));
+    const double longest_s =
+        std::max(std::floor((largest.bytes - kLogFixedBytes) / std::max(per_second, 1.0)) - 1, 0.0);
     verdict("file_size", biggest <= largest.bytes, std::move(detail),
             make_error(ErrorCode::kOutOfRange,
                        "preflight: camera '{}' would write a log of {:.0f} MiB in {} s, but {} is {:.0f} "
@@ -541,20 +543,20 @@ Status CaptureHost::poll_locked() {
 Status CaptureHost::check_largest_file_locked() const {
   const Take& t = *take_;
   if (std::isinf(t.largest.bytes)) return {};
-  const RecorderStats rs = t.recorder->stats();
-  for (std::size_t i = 0; i < rs.cameras.size() && i < t.frame_bytes.size(); ++i) {
-    const RecorderCameraStats& c = rs.cameras[i];
+  const std::vector<RecorderLogProgress> logs = t.recorder->progress();
+  for (std::size_t i = 0; i < logs.size() && i < t.frame_bytes.size(); ++i) {
+    const RecorderLogProgress& c = logs[i];
     // The log if the take ended now: what it holds (its write buffer too), the index of its
-    // frames, the footer and the last flush's padding, every frame waiting in the pool (at most all of them this
-    // camera's), and a second more of frames (the next check, the cameras' stop).
+    // frames, the footer and the last flush's padding, its frames still waiting in the pool,
+    // and a second more of frames (the next check, the cameras' stop).
     const double at_end = static_cast<double>(c.log_bytes) +
                           static_cast<double>(c.frames) * kLogIndexEntryBytes + (64u << 10) +
-                          static_cast<double>(rs.queued) * t.frame_bytes[i] + t.log_bytes_per_s[i];
+                          static_cast<double>(c.behind) * t.frame_bytes[i] + t.log_bytes_per_s[i];
     if (at_end >= t.largest.bytes) {
       return make_error(ErrorCode::kOutOfRange,
                         "camera '{}': its log is at {:.0f} MiB and {} is {:.0f} MiB: the take was ended "
                         "before it, every log closed whole; {}",
-                        c.id, static_cast<double>(c.log_bytes) / (1u << 20),
+                        cameras_[i]->config().id, static_cast<double>(c.log_bytes) / (1u << 20),
                         largest_file_what(t.largest, config_.recording_root), t.largest.bytes / (1u << 20),
                         largest_file_remedy(t.largest));
     }

@@ -286,4 +286,20 @@ RecorderStats Recorder::stats() const {
   return impl_->stats;
 }
 
+std::vector<RecorderLogProgress> Recorder::progress() const {
+  std::lock_guard lock(impl_->mutex);
+  std::vector<RecorderLogProgress> out;
+  out.reserve(impl_->stats.cameras.size());
+  for (const RecorderCameraStats& c : impl_->stats.cameras) {
+    RecorderLogProgress p;
+    p.log_bytes = c.log_bytes;
+    p.frames = c.frames;
+    if (c.last_submitted && !c.trigger_indices.empty() && *c.last_submitted > c.trigger_indices.back()) {
+      p.behind = *c.last_submitted - c.trigger_indices.back();
+    }
+    out.push_back(p);
+  }
+  return out;
+}
+
 }  // namespace fvv::daemon

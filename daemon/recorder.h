@@ -56,6 +56,15 @@ struct RecorderCameraStats {
   std::optional<std::uint64_t> last_submitted;
 };
 
+// A log's progress, without stats()' lists of every frame (cheap enough to ask every 100 ms).
+struct RecorderLogProgress {
+  std::uint64_t log_bytes = 0;  // as RecorderCameraStats
+  std::uint64_t frames = 0;
+  // Pulses the camera has handed in past the log's last frame: at most that many frames still
+  // to be written (queued; fewer where pulses were missed or frames dropped).
+  std::uint64_t behind = 0;
+};
+
 struct RecorderStats {
   std::vector<RecorderCameraStats> cameras;
   std::size_t queued = 0;       // frames waiting for the writer now
@@ -82,6 +91,7 @@ class Recorder {
   // first error. Idempotent.
   Status finish();
   RecorderStats stats() const;
+  std::vector<RecorderLogProgress> progress() const;
 
  private:
   Recorder();

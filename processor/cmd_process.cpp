@@ -55,7 +55,8 @@ std::vector<std::string> inputs_of(const std::string& stage) {
   return {};
 }
 
-// Size and modification time of each input file as it is now, by path in the session.
+// Size, modification time and (up to 16 MiB) CRC-32C of each input file as it is now, by path
+// in the session. The CRC tells a copy that did not keep the times (cp -r) from a change.
 nlohmann::ordered_json fingerprint(const std::filesystem::path& session, const std::string& stage) {
   namespace fs = std::filesystem;
   nlohmann::ordered_json out = nlohmann::ordered_json::object();
@@ -65,7 +66,11 @@ nlohmann::ordered_json fingerprint(const std::filesystem::path& session, const s
     if (ec) return;
     const auto t = fs::last_write_time(p, ec);
     if (ec) return;
-    out[name] = fmt::format("{} bytes, mtime {}", size, t.time_since_epoch().count());
+    nlohmann::ordered_json f = {{"bytes", size}, {"mtime", t.time_since_epoch().count()}};
+    if (size <= (16u << 20)) {
+      if (auto crc = file_crc32c(p); crc.ok()) f["crc32c"] = *crc;
+    }
+    out[name] = std::move(f);
   };
   for (const std::string& input : inputs_of(stage)) {
     if (input.ends_with('/')) {
@@ -91,7 +96,14 @@ std::string changed_inputs(const nlohmann::ordered_json& entry, const nlohmann::
     if (changed.find(name) == std::string::npos) changed += (changed.empty() ? "" : ", ") + name;
   };
   for (const auto& [name, was] : entry["inputs"].items()) {
-    if (!now.contains(name) || now[name] != was) note(name);
+    if (!now.contains(name) || !was.is_object()) {
+      note(name);
+      continue;
+    }
+    const auto& is = now[name];
+    auto same_key = [&](const char* key) { return is.contains(key) && was.contains(key) && is[key] == was[key]; };
+    const bool same = same_key("bytes") && (same_key("mtime") || same_key("crc32c"));
+    if (!same) note(name);
   }
   for (const auto& [name, is] : now.items()) {
     if (!entry["inputs"].contains(name)) note(name);
@@ -120,14 +132,17 @@ bool available(CLI::App* root, const Stage& stage) {
   return true;
 }
 
-// Runs `fvv WORDS... SESSION EXTRA...`, its output going where ours goes.
+// Runs `fvv WORDS... SESSION EXTRA...`, its output going where ours goes. *start_errno: 0, or
+// why it could not be started (then -1 is returned).
 int run_child(const std::vector<std::string>& words, const std::string& session,
-              const std::vector<std::string>& extra) {
+              const std::vector<std::string>& extra, int* start_errno) {
   std::vector<std::string> args = {self_executable().string()};
   args.insert(args.end(), words.begin(), words.end());
   args.push_back(session);
   args.insert(args.end(), extra.begin(), extra.end());
-  return run(args);
+  const pid_t pid = spawn(args);
+  *start_errno = pid < 0 ? errno : 0;
+  return pid < 0 ? -1 : wait_child(pid);
 }
 
 // process.json as a previous run wrote it. A file of another shape (edited by hand, cut off)
@@ -243,17 +258,17 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     if (track && !track_extra.empty()) entry["shape"] = track_extra[1];
     save();
     const auto t0 = std::chrono::steady_clock::now();
-    const int rc = run_child(s->words, a.session, track ? track_extra : std::vector<std::string>{});
-    const int start_errno = errno;  // rc -1: why it could not start
+    int start_errno = 0;
+    const int rc = run_child(s->words, a.session, track ? track_extra : std::vector<std::string>{}, &start_errno);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     entry["seconds"] = seconds;
     entry["exit_code"] = rc;
     entry["state"] = rc == 0 ? "done" : "failed";
     save();
     if (rc != 0) {
-      const std::string why = rc >= 0 ? fmt::format("exit {}", rc)
-                                       : fmt::format("could not start {}: {}", self_executable().string(),
-                                                     std::strerror(start_errno));
+      const std::string why = start_errno != 0 ? fmt::format("could not start {}: {}", self_executable().string(),
+                                                             std::strerror(start_errno))
+                                                 : fmt::format("exit {}", rc);
       std::fprintf(stderr, "fvv process: stage %s failed (%s after %.1f s); the stages after "
                    "it need its output. Fix the cause above and run `fvv process %s%s%s` again: "
                    "it resumes here.\n", s->name, why.c_str(), seconds, a.session.c_str(),

@@ -1,6 +1,9 @@
 // fvv render SESSION --path orbit|freeze|FILE --out OUT.mp4|DIR: a fly-through of the
 // free-viewpoint package (viewer/fv_renderer.h) rendered headless, written as an H.264 MP4
 // through ffmpeg or as numbered PNGs.
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -176,8 +179,21 @@ int run_render(const RenderArgs& a) {
   }
   // The output is written beside its name under a hidden one and put in its place when it is
   // complete (a video once ffmpeg has finished, a folder of frames once the last is written): a
-  // render that fails leaves the earlier output as it was (not a mix of old and new frames).
-  const fs::path staged = out.parent_path() / ("." + out.filename().string() + (mp4 ? ".partial.mp4" : ".partial"));
+  // render that fails leaves the earlier output as it was (not a mix of old and new frames). A
+  // folder that cannot be renamed whole — a mount point, one whose parent is not writable, the
+  // working directory — gets its frames staged inside it and moved in one by one at the end.
+  bool inside = false;
+  if (!mp4 && fs::is_directory(out, ec)) {
+    struct stat st_out {}, st_parent {};
+    const bool same_fs = ::stat(out.c_str(), &st_out) == 0 && ::stat(out.parent_path().c_str(), &st_parent) == 0 &&
+                         st_out.st_dev == st_parent.st_dev;
+    const bool parent_writable = ::access(out.parent_path().c_str(), W_OK | X_OK) == 0;
+    std::error_code cwd_ec;
+    const bool cwd = fs::equivalent(out, fs::current_path(cwd_ec), cwd_ec);
+    inside = !same_fs || !parent_writable || cwd;
+  }
+  const fs::path staged = inside ? out / ".partial"
+                                 : out.parent_path() / ("." + out.filename().string() + (mp4 ? ".partial.mp4" : ".partial"));
   const auto is_frame = [](const fs::path& p) {
     const std::string name = p.filename().string();
     return name.size() == 10 && name.ends_with(".png") &&
@@ -196,7 +212,7 @@ int run_render(const RenderArgs& a) {
     // The folder is replaced whole: so only a folder of frames fvv render wrote (a user's other
     // files are not touched).
     for (const auto& e : fs::directory_iterator(out, ec)) {
-      if (!is_frame(e.path())) {
+      if (!is_frame(e.path()) && e.path() != staged) {
         return report_error(make_error(ErrorCode::kInvalidArgument,
                                        "--out {} holds {}, which is not a rendered frame: name a new "
                                        "folder, or one of fvv render's frames only",
@@ -262,7 +278,21 @@ int run_render(const RenderArgs& a) {
     }
     staging.keep();
   } else {
-    if (auto st = replace_folder(staged, out); !st.ok()) return report_error(st.error());
+    if (!inside) {
+      if (auto st = replace_folder(staged, out); !st.ok()) return report_error(st.error());
+    } else {
+      for (const auto& e : fs::directory_iterator(out, ec)) {  // the earlier render's
+        if (is_frame(e.path())) fs::remove(e.path(), ec);
+      }
+      for (const auto& e : fs::directory_iterator(staged, ec)) {
+        fs::rename(e.path(), out / e.path().filename(), ec);
+        if (ec) {
+          return report_error(make_error(ErrorCode::kIo, "cannot move {} into {}: {}", e.path().string(),
+                                         out.string(), ec.message()));
+        }
+      }
+      fs::remove(staged, ec);
+    }
     staging.keep();
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

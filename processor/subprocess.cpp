@@ -17,7 +17,11 @@ namespace fvv::cli {
 std::filesystem::path self_executable() {
   std::error_code ec;
   auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::filesystem::path("fvv") : p;
+  if (ec) return std::filesystem::path("fvv");  // no /proc: found on PATH
+  // Replaced since it started (an upgrade, a rebuild): the link reads "PATH (deleted)".
+  std::string s = p.string();
+  if (constexpr std::string_view kDeleted = " (deleted)"; s.ends_with(kDeleted)) s.resize(s.size() - kDeleted.size());
+  return s;
 }
 
 pid_t spawn(std::vector<std::string> args, const SpawnOptions& options) {
@@ -44,7 +48,8 @@ pid_t spawn(std::vector<std::string> args, const SpawnOptions& options) {
   if (options.new_session) posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSID);
   // This very program runs through /proc/self/exe: the path may name another binary by now (an
   // upgrade, a rebuild replaced it: the link reads "... (deleted)" and the stage could not start).
-  const bool self = args.front() == self_executable().string();
+  const std::string me = self_executable().string();
+  const bool self = me != "fvv" && args.front() == me;
   pid_t pid = 0;
   const int rc = posix_spawnp(&pid, self ? "/proc/self/exe" : argv[0], &actions, &attr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);

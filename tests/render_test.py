@@ -309,6 +309,15 @@ def test_bad_input(fvv, session, tmp):
     check(r.returncode != 0 and after == before and not [n for n in os.listdir(tmp) if "partial" in n],
           f"a render failing half way leaves the folder's frames as they were: {r.stderr.strip()[-200:]}")
     shutil.rmtree(damaged)
+    # Catches: a folder that cannot be renamed whole (here the working directory: a shell left
+    # in a deleted folder) replaced anyway: its frames are staged inside it and moved in.
+    inode = os.stat(frames_dir).st_ino
+    r = subprocess.run([fvv, "render", os.path.abspath(session), "--out", ".", "--size", "32x24", "--fps", "2",
+                        "--samples", "1"], cwd=frames_dir, capture_output=True, text=True, timeout=300)
+    names = sorted(os.listdir(frames_dir))
+    check(r.returncode == 0 and os.stat(frames_dir).st_ino == inode and names and
+          all(n.endswith(".png") for n in names) and names[-1] == "%06d.png" % (len(names) - 1),
+          f"--out . renders into the working directory itself: {names[:3]}.. {r.stderr.strip()[-200:]}")
     with open(os.path.join(frames_dir, "notes.txt"), "w") as f:
         f.write("mine\n")
     r = run(fvv, "render", session, "--out", frames_dir, "--size", "64x48", "--fps", "1", "--samples", "1")

@@ -109,9 +109,17 @@ def test_process(fvv, session):
     check(r.returncode == 0 and "done before" in r.stderr, f"a finished stage is not run again: {r.stderr}")
     # Catches: a stage whose input changed since it ran (calibration.json, re-calibrated by
     # hand) taken as done: its output is of the old input.
+    # A file touched but not changed (a copy that did not keep the times) is not a change.
     cal = os.path.join(session, "calibration.json")
     st = os.stat(cal)
     os.utime(cal, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    r = run(fvv, "process", session, "--stages", "silhouettes")
+    check(r.returncode == 0 and "done before" in r.stderr and "changed" not in r.stderr,
+          f"an input touched, not changed, runs nothing again: {r.stderr[-300:]}")
+    doc = json.load(open(cal))
+    doc["cameras"][0]["rms_px"] += 0.001
+    with open(cal, "w") as f:
+        json.dump(doc, f)
     r = run(fvv, "process", session, "--stages", "silhouettes")
     check(r.returncode == 0 and "calibration.json changed since" in r.stderr and "done in" in r.stderr,
           f"a stage whose input changed runs again: {r.stderr[-300:]}")
@@ -122,7 +130,7 @@ def test_process(fvv, session):
     check(r.returncode == 2 and "unknown stage" in r.stderr, f"a misspelt stage: {r.stderr.strip()}")
     # Catches: an empty --stages (an unset variable in a script) taken as every stage.
     r = run(fvv, "process", session, "--stages", "", "--force")
-    check(r.returncode != 0 and "--stages" in r.stderr and "empty" in r.stderr and "calibrate" not in r.stdout,
+    check(r.returncode != 0 and "--stages" in r.stderr and "empty" in r.stderr and "  calibrate " not in r.stderr,
           f"an empty --stages is refused: {r.stderr.strip()[-300:]}")
 
     # Catches: a hand-edited process.json of another shape ending in a JSON library's type

@@ -146,8 +146,14 @@ Result<Fit> fit(const std::vector<PointView>& views, const CalibrateOptions& o, 
                   {"kappa1", r.kappa1, r.sd_kappa1}};
     out.stages = std::move(r.stages);
   }
-  FVV_ASSIGN_OR_RETURN(out.camera,
-                       Camera::create(o.camera_id, o.width, o.height, K, dist, out.R[0], out.t[0]));
+  auto camera = Camera::create(o.camera_id, o.width, o.height, K, dist, out.R[0], out.t[0]);
+  if (!camera.ok()) {  // a fit no lens gives (e.g. points of mixed-up views)
+    return make_error(ErrorCode::kOutOfRange,
+                      "the fit is no camera that can exist ({}): the points do not fit one camera (a "
+                      "wrong pattern size, mixed-up or mirrored coordinates)",
+                      camera.error().message);
+  }
+  out.camera = std::move(*camera);
   return out;
 }
 

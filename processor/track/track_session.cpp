@@ -328,12 +328,27 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
   std::vector<PoseRecord> records;
   std::vector<body::Pose> poses;
   double energy_sum = 0;
+  int left_out = 0;
   for (int f = 0; f < frames; ++f) {
     const FrameFit& fit = fits[static_cast<std::size_t>(f)];
     PoseRecord r;
     r.trigger = source.trigger(static_cast<std::size_t>(f));
     const auto take_frame = take_frame_of.find(r.trigger);
-    r.frame = take_frame != take_frame_of.end() ? take_frame->second : f;
+    if (take_frame != take_frame_of.end()) {
+      r.frame = take_frame->second;
+    } else {
+      // A pulse the first camera's take log lacks (the masks have it: the simulator's true
+      // ones): the frame after the last one written, when that number is still free; else it
+      // has no take frame number to carry, and is left out (frames must increase, each once).
+      const int next = records.empty() ? 0 : records.back().frame + 1;
+      const auto later = take_frame_of.upper_bound(r.trigger);
+      if (later != take_frame_of.end() && later->second <= next) {
+        ++left_out;
+        summary.evaluations += fit.evaluations;
+        continue;
+      }
+      r.frame = next;
+    }
     r.time_s = r.frame / fps;
     r.params = fit.pose;
     r.compute_joints(tracker->model());
@@ -343,6 +358,11 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
     summary.evaluations += fit.evaluations;
     summary.lost_frames += fit.lost ? 1 : 0;
     energy_sum += static_cast<double>(fit.energy);
+  }
+  if (left_out > 0) {
+    spdlog::warn("{} tracked pulses are not in {}'s take log and have no frame number of it: left "
+                 "out of poses.jsonl",
+                 left_out, rig.cameras.front().id());
   }
   summary.frames = frames;
   summary.mean_energy = energy_sum / frames;
