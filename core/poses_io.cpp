@@ -33,6 +33,32 @@ std::string format_pose_record(const PoseRecord& r) {
   return j.dump();
 }
 
+namespace {
+
+// The first parameter or joint of `r` beyond the bounds (core/poses_io.h), as the reader names
+// it ("key 'params[5]': ..."), or "" when there is none: one check for reader and writer.
+std::string value_problem(const PoseRecord& r) {
+  for (int p = 0; p < body::kNumPoseParams; ++p) {
+    // Metres for the root's position (a studio is a few metres across), radians or metres
+    // for the rest (a heading unwound over many turns stays far below the bound).
+    const bool root = p <= body::param::kRootTz;
+    const double bound = root ? kMaxPoseMetres : kMaxPoseAngle;
+    if (!(std::abs(r.params[p]) <= bound)) {
+      return fmt::format("key 'params[{}]': {} is beyond +-{} ({})", p, r.params[p], bound,
+                         root ? "metres: the root's position" : "radians or metres");
+    }
+  }
+  const auto& eval = body::evaluation_joints();
+  for (int i = 0; i < body::kNumEvaluationJoints; ++i) {
+    if (!(r.joints[i].cwiseAbs().maxCoeff() <= kMaxPoseMetres)) {
+      return fmt::format("key 'joints.{}': beyond +-{} m", body::joint_name(eval[i]), kMaxPoseMetres);
+    }
+  }
+  return {};
+}
+
+}  // namespace
+
 Status write_poses_jsonl(std::span<const PoseRecord> records, const std::filesystem::path& path) {
   // What the reader refuses is not written (a file no later stage could read).
   for (std::size_t k = 0; k < records.size(); ++k) {
@@ -44,13 +70,7 @@ Status write_poses_jsonl(std::span<const PoseRecord> records, const std::filesys
     if (k > 0 && r.frame <= records[k - 1].frame) {
       return bad(fmt::format("after frame {}: the frames must increase, each once", records[k - 1].frame));
     }
-    for (int p = 0; p < body::kNumPoseParams; ++p) {
-      const double bound = p <= body::param::kRootTz ? kMaxPoseMetres : kMaxPoseAngle;
-      if (!(std::abs(r.params[p]) <= bound)) return bad(fmt::format("params[{}] = {} beyond +-{}", p, r.params[p], bound));
-    }
-    for (const auto& j : r.joints) {
-      if (!(j.cwiseAbs().maxCoeff() <= kMaxPoseMetres)) return bad(fmt::format("a joint beyond +-{} m", kMaxPoseMetres));
-    }
+    if (const std::string problem = value_problem(r); !problem.empty()) return bad(problem);
   }
   std::string text;
   for (const auto& r : records) text += format_pose_record(r) + "\n";
@@ -99,13 +119,6 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
       for (int p = 0; p < body::kNumPoseParams; ++p) {
         if (!j["params"][p].is_number()) return bad(fmt::format("key 'params[{}]': not a number", p));
         r.params[p] = j["params"][p].get<double>();
-        // Metres for the root's position (a studio is a few metres across), radians or metres
-        // for the rest (a heading unwound over many turns stays far below the bound).
-        const double bound = p <= body::param::kRootTz ? kMaxPoseMetres : kMaxPoseAngle;
-        if (!(std::abs(r.params[p]) <= bound)) {
-          return bad(fmt::format("key 'params[{}]': {} is beyond +-{} ({})", p, r.params[p], bound,
-                                 p <= body::param::kRootTz ? "metres: the root's position" : "radians or metres"));
-        }
       }
       if (!j.contains("joints") || !j["joints"].is_object()) return bad("key 'joints': expected an object");
       for (int i = 0; i < body::kNumEvaluationJoints; ++i) {
@@ -116,9 +129,6 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
           return bad("key 'joints." + name + "': expected [x, y, z]");
         }
         r.joints[i] = {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
-        if (!(r.joints[i].cwiseAbs().maxCoeff() <= kMaxPoseMetres)) {
-          return bad(fmt::format("key 'joints.{}': beyond +-{} m", name, kMaxPoseMetres));
-        }
       }
       if (j.contains("energy") && !j["energy"].is_null()) {
         if (!j["energy"].is_number()) return bad("key 'energy': expected a number or null");
@@ -127,6 +137,7 @@ Result<std::vector<PoseRecord>> read_poses_jsonl(const std::filesystem::path& pa
     } catch (const nlohmann::json::exception& e) {
       return bad(e.what());
     }
+    if (const std::string problem = value_problem(r); !problem.empty()) return bad(problem);
     // In time order, each frame once: a file played backwards, or frames repeated, is not a take.
     if (!out.empty() && r.frame <= out.back().frame) {
       return bad(fmt::format("frame {} after frame {} (line {}): the frames must increase, each once",

@@ -61,6 +61,10 @@ const char* largest_file_remedy(const LargestFile& l) {
 // A camera log's bytes besides its records: the header and slack (1 MiB); per frame its index
 // entry (24 bytes); per second, with O_DIRECT, the padding of every flush and sync (64 KiB).
 constexpr double kLogFixedBytes = 1u << 20, kLogIndexEntryBytes = 24, kLogPaddingPerSecond = 64u << 10;
+// A camera's log bytes per second of take: its records, their index entries and the padding.
+double log_bytes_per_second(double frame_bytes, double fps) {
+  return (frame_bytes + kFrameRecordMinBytes + kLogIndexEntryBytes) * fps + kLogPaddingPerSecond;
+}
 
 // Free bytes on the file system that holds `path` (or would: the nearest folder that exists).
 std::uint64_t free_bytes(std::filesystem::path path) {
@@ -277,8 +281,7 @@ Status CaptureHost::preflight(double seconds, nlohmann::ordered_json* report) {
     std::string biggest_id;
     double per_second = 0;
     for (std::size_t i = 0; i < cameras_.size(); ++i) {
-      const auto [bytes, fps] = frame_rates[i];
-      const double s = (bytes + kFrameRecordMinBytes + kLogIndexEntryBytes) * fps + kLogPaddingPerSecond;
+      const double s = log_bytes_per_second(frame_rates[i].first, frame_rates[i].second);
       if (s > per_second) {
         per_second = s;
         biggest_id = cameras_[i]->config().id;
@@ -427,8 +430,7 @@ Status CaptureHost::start_take(const std::string& session_id, std::int64_t trigg
     headers.push_back({c.id, to_frame_format(c.pixel_format), c.width, c.height});
     const double fb = static_cast<double>(headers.back().frame_bytes());
     t->frame_bytes.push_back(fb);
-    t->log_bytes_per_s.push_back((fb + kFrameRecordMinBytes + kLogIndexEntryBytes) * std::max(c.fps, config_.trigger.rate_hz) +
-                                  kLogPaddingPerSecond);
+    t->log_bytes_per_s.push_back(log_bytes_per_second(fb, std::max(c.fps, config_.trigger.rate_hz)));
   }
   t->largest = largest_file(config_.recording_root);
   info.hosts.push_back(host);

@@ -2,6 +2,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <iostream>
 
@@ -17,6 +19,14 @@ int report_error(const Error& error) {
 }
 
 void print_json(const nlohmann::json& doc) { std::cout << doc.dump(2) << std::endl; }
+
+bool is_numbered_picture(std::string_view name, std::initializer_list<std::string_view> extensions) {
+  if (name.size() < 7 || !std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); })) {
+    return false;
+  }
+  const std::string_view rest = name.substr(6);
+  return std::find(extensions.begin(), extensions.end(), rest) != extensions.end();
+}
 
 Result<std::pair<int, int>> parse_size(const std::string& s) {
   int w = 0, h = 0;

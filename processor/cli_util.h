@@ -4,7 +4,9 @@
 
 #include <chrono>
 #include <cstddef>
+#include <initializer_list>
 #include <string>
+#include <string_view>
 #include <utility>
 
 #include <nlohmann/json.hpp>
@@ -25,6 +27,10 @@ void print_json(const nlohmann::json& doc);
 Result<std::pair<int, int>> parse_size(const std::string& s);
 // A fly-through's --size (fvv render, fvv demo): parse_size, then even and 16..7680 x 16..4320.
 Result<std::pair<int, int>> parse_render_size(const std::string& s);
+
+// Whether `name` is a picture named by a 6-digit frame number with one of `extensions`
+// ("000042.png"): what fvv render and fvv export write.
+bool is_numbered_picture(std::string_view name, std::initializer_list<std::string_view> extensions);
 
 // A progress bar on stderr for long work: "  LABEL 12/80 [#####     ] 34.1 UNIT/s, 2 s left".
 // On a terminal it redraws one line; elsewhere (a log, a pipe) it prints only the final line.

@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -166,8 +165,7 @@ Status check_picture_folder(const fs::path& dir, bool overwrite) {
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
-    if (name.size() == 10 && std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); }) &&
-        (name.ends_with(".png") || name.ends_with(".ppm") || name.ends_with(".pgm"))) {
+    if (is_numbered_picture(name, {".png", ".ppm", ".pgm"})) {
       if (overwrite) return {};
       return make_error(ErrorCode::kInvalidArgument,
                         "--out {}: holds pictures already ({}, ...): they would be mixed with or "

@@ -229,15 +229,16 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
   int failed = 0, missing = 0;
   for (const Stage* s : chosen) {
     auto& entry = state["stages"][s->name];
+    const bool track = std::string(s->name) == "track";
     const nlohmann::ordered_json inputs = fingerprint(session->folder(), s->name);
-    const std::string stale =
-        entry.is_object() && entry.value("state", "") == "done" ? changed_inputs(entry, inputs) : "";
+    const bool done = entry.is_object() && entry.value("state", "") == "done";
+    const std::string stale = done ? changed_inputs(entry, inputs) : "";
     if (!stale.empty() && !a.force) {
       std::fprintf(stderr, "  %-12s done before, but %s changed since: it runs again\n", s->name, stale.c_str());
     }
-    if (!a.force && stale.empty() && entry.is_object() && entry.value("state", "") == "done") {
+    if (!a.force && stale.empty() && done) {
       std::fprintf(stderr, "  %-12s done before (--force runs it again)\n", s->name);
-      if (std::string(s->name) == "track" && !track_extra.empty() &&
+      if (track && !track_extra.empty() &&
           entry.value("shape", "") != track_extra[1]) {
         std::fprintf(stderr, "fvv process: warning: the track stage finished before without the "
                      "shape %s: `fvv process %s --force --stages track,texture --shape %s` tracks "
@@ -254,7 +255,6 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     }
     std::fprintf(stderr, "  %-12s %s\n", s->name, s->what);
     entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}, {"inputs", inputs}};
-    const bool track = std::string(s->name) == "track";
     if (track && !track_extra.empty()) entry["shape"] = track_extra[1];
     save();
     const auto t0 = std::chrono::steady_clock::now();

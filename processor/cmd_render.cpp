@@ -194,11 +194,7 @@ int run_render(const RenderArgs& a) {
   }
   const fs::path staged = inside ? out / ".partial"
                                  : out.parent_path() / ("." + out.filename().string() + (mp4 ? ".partial.mp4" : ".partial"));
-  const auto is_frame = [](const fs::path& p) {
-    const std::string name = p.filename().string();
-    return name.size() == 10 && name.ends_with(".png") &&
-           std::all_of(name.begin(), name.begin() + 6, [](unsigned char c) { return std::isdigit(c); });
-  };
+  const auto is_frame = [](const fs::path& p) { return is_numbered_picture(p.filename().string(), {".png"}); };
   if (mp4) {
     if (fs::is_directory(out, ec)) {
       return report_error(make_error(ErrorCode::kInvalidArgument, "--out {} is a folder, not a video", a.out));
