@@ -23,6 +23,7 @@
 #include "processor/calib/target.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/process_state.h"
 
 namespace fvv::cli {
 namespace {
@@ -243,6 +244,7 @@ int run_rig(const RigArgs& a) {
   o.k3 = a.k3;
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv calibrate rig"));
+  const HandRunRecord record(session->folder(), "calibrate", "fvv calibrate rig");
   const bool tty = isatty(STDERR_FILENO);
   auto r = calib::calibrate_rig(*session, o, [&](int done, int total) {
     if (tty) std::fprintf(stderr, "\r  detecting the board %d/%d frames", done, total);
@@ -311,6 +313,7 @@ int run_rig(const RigArgs& a) {
   }
   std::fprintf(stderr, "  wrote %s\n", out.c_str());
   if (a.json) print_json(rig_report_json(*r, out.string()));
+  if (std::error_code same_ec; fs::equivalent(out, session->calibration_json_path(), same_ec)) record.done();
   return 0;
 }
 

@@ -11,7 +11,6 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -23,6 +22,7 @@
 #include "core/session.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/process_state.h"
 #include "processor/subprocess.h"
 
 namespace fvv::cli {
@@ -42,73 +42,6 @@ const std::vector<Stage>& stages() {
       {"texture", {"texture"}, "per-vertex camera weights and textures -> texture/"},
   };
   return s;
-}
-
-// The files a stage reads that earlier stages (or a person running one by hand) write: when
-// one of them has changed since the stage ran, its result is stale and it runs again (a
-// `fvv track` by hand left the texture package of the poses before it, and process said every
-// stage was done). A name ending in '/' is every file in that folder.
-std::vector<std::string> inputs_of(const std::string& stage) {
-  if (stage == "silhouettes") return {"calibration.json"};
-  if (stage == "track") return {"calibration.json", "silhouettes/"};
-  if (stage == "texture") return {"calibration.json", "silhouettes/", "poses.jsonl", "shape.json"};
-  return {};
-}
-
-// Size, modification time and (up to 16 MiB) CRC-32C of each input file as it is now, by path
-// in the session. The CRC tells a copy that did not keep the times (cp -r) from a change.
-nlohmann::ordered_json fingerprint(const std::filesystem::path& session, const std::string& stage) {
-  namespace fs = std::filesystem;
-  nlohmann::ordered_json out = nlohmann::ordered_json::object();
-  auto add = [&](const fs::path& p, const std::string& name) {
-    std::error_code ec;
-    const auto size = fs::file_size(p, ec);
-    if (ec) return;
-    const auto t = fs::last_write_time(p, ec);
-    if (ec) return;
-    nlohmann::ordered_json f = {{"bytes", size}, {"mtime", t.time_since_epoch().count()}};
-    if (size <= (16u << 20)) {
-      if (auto crc = file_crc32c(p); crc.ok()) f["crc32c"] = *crc;
-    }
-    out[name] = std::move(f);
-  };
-  for (const std::string& input : inputs_of(stage)) {
-    if (input.ends_with('/')) {
-      std::vector<std::string> names;
-      std::error_code ec;
-      for (const auto& e : fs::directory_iterator(session / input, ec)) {
-        if (e.is_regular_file(ec)) names.push_back(e.path().filename().string());
-      }
-      std::sort(names.begin(), names.end());
-      for (const auto& n : names) add(session / input / n, input + n);
-    } else {
-      add(session / input, input);
-    }
-  }
-  return out;
-}
-
-// The inputs that differ from those a stage recorded when it ran ("" when none or not recorded).
-std::string changed_inputs(const nlohmann::ordered_json& entry, const nlohmann::ordered_json& now) {
-  if (!entry.contains("inputs") || !entry["inputs"].is_object()) return {};
-  std::string changed;
-  auto note = [&](const std::string& name) {
-    if (changed.find(name) == std::string::npos) changed += (changed.empty() ? "" : ", ") + name;
-  };
-  for (const auto& [name, was] : entry["inputs"].items()) {
-    if (!now.contains(name) || !was.is_object()) {
-      note(name);
-      continue;
-    }
-    const auto& is = now[name];
-    auto same_key = [&](const char* key) { return is.contains(key) && was.contains(key) && is[key] == was[key]; };
-    const bool same = same_key("bytes") && (same_key("mtime") || same_key("crc32c"));
-    if (!same) note(name);
-  }
-  for (const auto& [name, is] : now.items()) {
-    if (!entry["inputs"].contains(name)) note(name);
-  }
-  return changed;
 }
 
 struct ProcessArgs {
@@ -143,36 +76,6 @@ int run_child(const std::vector<std::string>& words, const std::string& session,
   const pid_t pid = spawn(args);
   *start_errno = pid < 0 ? errno : 0;
   return pid < 0 ? -1 : wait_child(pid);
-}
-
-// process.json as a previous run wrote it. A file of another shape (edited by hand, cut off)
-// is not trusted: what cannot be read is dropped with a warning naming the file, so those
-// stages run again; nothing of it aborts the run.
-nlohmann::ordered_json read_state(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return nlohmann::ordered_json::object();
-  auto j = nlohmann::ordered_json::parse(in, nullptr, false);
-  auto warn = [&](const std::string& what) {
-    std::fprintf(stderr, "fvv process: warning: %s: %s; those stages run again\n", path.c_str(), what.c_str());
-  };
-  if (!j.is_object()) {
-    warn("not a JSON object");
-    return nlohmann::ordered_json::object();
-  }
-  if (j.contains("stages") && !j["stages"].is_object()) {
-    warn("\"stages\" is not an object");
-    j.erase("stages");
-  } else if (j.contains("stages")) {
-    std::vector<std::string> bad;
-    for (const auto& [name, entry] : j["stages"].items()) {
-      if (!entry.is_object() || !entry.contains("state") || !entry["state"].is_string()) bad.push_back(name);
-    }
-    for (const auto& name : bad) {
-      warn(fmt::format("stage \"{}\" has no state", name));
-      j["stages"].erase(name);
-    }
-  }
-  return j;
 }
 
 int run_process(CLI::App* root, const ProcessArgs& a) {
@@ -213,7 +116,7 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
                                    "--shape is for the track stage, which --stages leaves out"));
   }
   const fs::path state_path = session->folder() / "process.json";
-  nlohmann::ordered_json state = read_state(state_path);
+  nlohmann::ordered_json state = read_process_state(state_path, "fvv process");
   state["session"] = session->info().id;
   auto save = [&] {
     if (auto st = write_file_atomically(state_path, state.dump(2) + "\n"); !st.ok()) {
@@ -230,9 +133,9 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
   for (const Stage* s : chosen) {
     auto& entry = state["stages"][s->name];
     const bool track = std::string(s->name) == "track";
-    const nlohmann::ordered_json inputs = fingerprint(session->folder(), s->name);
+    const nlohmann::ordered_json inputs = stage_fingerprint(session->folder(), s->name);
     const bool done = entry.is_object() && entry.value("state", "") == "done";
-    const std::string stale = done ? changed_inputs(entry, inputs) : "";
+    const std::string stale = done ? changed_stage_inputs(s->name, entry, inputs) : "";
     if (!stale.empty() && !a.force) {
       std::fprintf(stderr, "  %-12s done before, but %s changed since: it runs again\n", s->name, stale.c_str());
     }

@@ -12,6 +12,7 @@
 
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/process_state.h"
 #include "processor/silhouettes/silhouettes.h"
 
 namespace fvv::cli {
@@ -37,6 +38,7 @@ nlohmann::ordered_json to_json(const silhouettes::TruthComparison& c) {
 int run_silhouettes(SilhouetteArgs a) {
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv silhouettes"));
+  const HandRunRecord record(session->folder(), "silhouettes", "fvv silhouettes");
   silhouettes::SessionOptions so;
   so.options = a.options;
   so.options.shadows = !a.no_shadows;
@@ -100,6 +102,7 @@ int run_silhouettes(SilhouetteArgs a) {
                                         iou_sum / with_truth).c_str() : "",
                session->log_folder(LogKind::kSilhouettes).c_str());
   if (a.json) print_json(doc);
+  record.done();
   return 0;
 }
 

@@ -6,6 +6,7 @@
 
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/process_state.h"
 #include "processor/texture/texture.h"
 
 namespace fvv::cli {
@@ -28,6 +29,7 @@ int run_texture(TextureArgs a) {
   a.options.poses = a.poses;
   a.options.shape = a.shape;
   a.options.out = a.out;
+  const HandRunRecord record(session->folder(), "texture", "fvv texture");
   ProgressBar bar("texture", "frames");
   a.options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
   std::fprintf(stderr, "fvv texture: %s (%s weighting%s)\n", a.session.c_str(), a.weighting.c_str(),
@@ -51,6 +53,11 @@ int run_texture(TextureArgs a) {
                 {"bytes_per_frame", {{"weights", s->weight_bytes_per_frame},
                                      {"textures", s->texture_bytes_per_frame},
                                      {"raw_cameras", s->raw_bytes_per_frame}}}});
+  }
+  // What `fvv process` would have run: the session's own poses, shape, masks and package.
+  if (a.poses.empty() && a.shape.empty() && a.out.empty() && a.options.masks == "silhouettes" &&
+      a.options.leave_out.empty()) {
+    record.done();
   }
   return 0;
 }

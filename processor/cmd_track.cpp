@@ -8,6 +8,7 @@
 #include "core/fv_package.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/process_state.h"
 #include "processor/track/track_session.h"
 
 namespace fvv::cli {
@@ -59,6 +60,7 @@ int run_track(const TrackArgs& a) {
     std::fflush(stderr);
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
+  const HandRunRecord record(a.session, "track", "fvv track");
   auto s = track::track_session(a.session, o, progress);
   if (!s.ok()) return report_error(s.error());
   if (a.json) {
@@ -93,6 +95,12 @@ int run_track(const TrackArgs& a) {
                s->seconds_per_frame, s->frames_per_second, s->first_pass_seconds_per_frame,
                static_cast<long long>(s->evaluations), s->evaluations_per_second, s->lost_frames,
                s->mean_energy, s->poses.c_str(), s->bvh.c_str());
+  // What `fvv process` would have run: the silhouette stage's masks, every frame.
+  if (s->masks == "silhouettes" && a.max_frames == 0) {
+    nlohmann::ordered_json extra = nlohmann::ordered_json::object();
+    if (!a.shape.empty()) extra["shape"] = std::filesystem::weakly_canonical(std::filesystem::absolute(a.shape)).string();
+    record.done(extra);
+  }
   return 0;
 }
 

@@ -48,7 +48,7 @@ void add_view_command(CLI::App& app, int* exit_code) {
   auto* cmd = app.add_subcommand(
       "view",
       "Watch the free-viewpoint video in a window. Left drag orbit, right drag or shift+left drag "
-      "pan, wheel zoom; space play/pause, left/right step, up/down speed, home first frame, 1-8 a "
+      "pan, wheel zoom; space play/pause, left/right step, up/down speed, home first frame, 1-9 a "
       "camera's own view, 0 free view, f freeze-and-rotate, w weight overlay, o silhouette (XOR) "
       "overlay, k skeleton, g floor, s screenshot, q or escape quit");
   cmd->add_option("SESSION", a->session, "Session folder (or its texture/ package)")->required();

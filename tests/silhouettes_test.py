@@ -10,7 +10,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from testlib import arg_parser, check, finish  # noqa: E402
+from testlib import arg_parser, check, finish, write_true_shape  # noqa: E402
 
 
 def run(*args):
@@ -145,6 +145,64 @@ def test_process(fvv, session):
               f"process.json {bad} is warned about and the stage runs: {r.stderr[-300:]}")
 
 
+# Catches: a stage run by hand that `fvv process` runs once more (texture after a hand-run
+# texture), a stage whose inputs changed taken as done because the change is invisible to the
+# check (two silhouette runs' logs of one take have the same size and the same CRC-32C: a frame
+# log is a chain of blocks ending in their own CRC, whose CRC depends on the lengths alone), and
+# a calibration take shot again that leaves the old calibration.json (calibrate had no inputs).
+def test_process_hand_runs(fvv, session, tmp):
+    s = os.path.join(tmp, "hand")
+    shutil.copytree(session, s, ignore=shutil.ignore_patterns("process.json"))
+    shutil.copy(os.path.join(s, "truth", "poses.jsonl"), os.path.join(s, "poses.jsonl"))
+    write_true_shape(s)
+    stages = ("--stages", "calibrate,silhouettes,texture")
+    r = run(fvv, "process", s, *stages)
+    if not check(r.returncode == 0 and "every stage done" in r.stderr, f"process: {r.stderr[-500:]}"):
+        return
+
+    def said(r, stage):
+        return next((l.strip() for l in r.stderr.splitlines() if l.startswith(f"  {stage} ")), "")
+
+    cal = os.path.join(s, "calibration.json")
+    doc = json.load(open(cal))
+    doc["cameras"][0]["rms_px"] += 0.001
+    with open(cal, "w") as f:
+        json.dump(doc, f)
+    r = run(fvv, "silhouettes", s, "--shadow-angle", "3", "--no-contact-sheet")
+    check(r.returncode == 0, f"silhouettes by hand: {r.stderr[-300:]}")
+    r = run(fvv, "process", s, *stages)
+    check(r.returncode == 0 and said(r, "silhouettes").startswith("silhouettes  done before (") and
+          "silhouettes/ (8 files) changed since" in said(r, "texture") and "texture      done in" in r.stderr,
+          f"a hand-run silhouettes is done; the texture of the masks before it runs again: {r.stderr[-600:]}")
+    # The poses changed (a track by hand, here the true poses 1 mm aside), then texture by hand.
+    poses = os.path.join(s, "poses.jsonl")
+    with open(poses) as f:
+        records = [json.loads(l) for l in f if l.strip()]
+    with open(poses, "w") as f:
+        for j in records:
+            j["params"][0] += 0.001
+            f.write(json.dumps(j) + "\n")
+    r = run(fvv, "texture", s)
+    check(r.returncode == 0, f"texture by hand: {r.stderr[-300:]}")
+    r = run(fvv, "process", s, *stages)
+    check(r.returncode == 0 and said(r, "texture").startswith("texture      done before ("),
+          f"a hand-run texture is done: {r.stderr[-400:]}")
+    # A package written elsewhere is not the session's: its entry stays.
+    def texture_entry():
+        with open(os.path.join(s, "process.json")) as f:
+            return json.load(f)["stages"]["texture"]
+    before = texture_entry()
+    r = run(fvv, "texture", s, "--out", os.path.join(tmp, "elsewhere"))
+    check(r.returncode == 0 and texture_entry() == before,
+          f"a texture by hand into another folder is not recorded: {r.stderr[-300:]}")
+    with open(os.path.join(s, "calibration", "cam0.frames"), "ab") as f:
+        f.write(b"\0")
+    r = run(fvv, "process", s, *stages)
+    check(r.returncode == 0 and "calibration/cam0.frames changed since" in said(r, "calibrate") and
+          "calibrate    done in" in r.stderr,
+          f"a calibration take changed since calibrate ran: it runs again: {r.stderr[-600:]}")
+
+
 def main():
     ap = arg_parser()
     a = ap.parse_args()
@@ -157,6 +215,7 @@ def main():
         test_outputs(a.fvv, session)
         test_bad_input(a.fvv, session, tmp)
         test_process(a.fvv, session)
+        test_process_hand_runs(a.fvv, session, tmp)
     return finish("silhouettes")
 
 

@@ -28,7 +28,7 @@ namespace fvv::trigger {
 namespace {
 
 constexpr std::uint16_t kFtdiVendor = 0x0403;
-constexpr std::array<std::uint16_t, 4> kFtdiProducts = {0x6001, 0x6014, 0x6010, 0x6015};
+constexpr std::array<std::uint16_t, 5> kFtdiProducts = {0x6001, 0x6014, 0x6010, 0x6011, 0x6015};
 constexpr std::uint8_t kVendorOut = 0x40;  // host-to-device, vendor, to the device
 constexpr std::uint8_t kSioReset = 0x00, kSioSetBaudRate = 0x03, kSioSetBitMode = 0x0B;
 constexpr std::uint8_t kBitModeAsyncBitbang = 0x01;

@@ -6,7 +6,7 @@
 // Controls (also printed by --help and at start):
 //   left drag: orbit   right drag (or shift + left): pan   wheel: zoom
 //   space: play/pause   left/right: step one frame   up/down: speed x2 / /2   home: first frame
-//   1..8: look through camera 1..8   0: back to the free camera   f: freeze-and-rotate
+//   1..9: look through the first nine cameras   0: back to the free camera   f: freeze-and-rotate
 //   w: weight overlay (cycles cameras)   k: skeleton   g: floor   s: screenshot   q, esc: quit
 //   o: silhouettes — in a camera's view, the model against that camera's silhouette (SESSION/
 //      silhouettes/): model-only pixels red, silhouette-only blue, the XOR count in the readout

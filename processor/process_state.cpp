@@ -1,0 +1,168 @@
+#include "processor/process_state.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <optional>
+#include <utility>
+
+#include <fmt/format.h>
+
+#include "core/atomic_file.h"
+#include "core/clock.h"
+
+namespace fvv::cli {
+
+namespace fs = std::filesystem;
+
+std::vector<std::string> stage_inputs(const std::string& stage) {
+  // A `fvv track` by hand left the texture package of the poses before it, and process said
+  // every stage was done; a calibration take shot again left the old calibration.json.
+  if (stage == "calibrate") return {"calibration/"};
+  if (stage == "silhouettes") return {"calibration.json"};
+  if (stage == "track") return {"calibration.json", "silhouettes/"};
+  if (stage == "texture") return {"calibration.json", "silhouettes/", "poses.jsonl", "shape.json"};
+  return {};
+}
+
+// FNV-1a (64 bits) of a file's bytes, as 16 hex digits. Not its CRC-32C: a frame log is a chain
+// of blocks that each end with their own CRC-32C, and the CRC of such a chain depends only on the
+// blocks' lengths (each block brings the register to the same residue), so two silhouette
+// stages' logs of one take have the same CRC whatever their masks. FNV-1a is not linear.
+std::optional<std::string> file_fnv1a64(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  std::vector<char> buf(1 << 20);
+  std::uint64_t h = 14695981039346656037ull;
+  while (in) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    for (std::streamsize i = 0; i < in.gcount(); ++i) {
+      h = (h ^ static_cast<unsigned char>(buf[static_cast<std::size_t>(i)])) * 1099511628211ull;
+    }
+  }
+  if (in.bad()) return std::nullopt;
+  return fmt::format("{:016x}", h);
+}
+
+nlohmann::ordered_json stage_fingerprint(const fs::path& session, const std::string& stage) {
+  nlohmann::ordered_json out = nlohmann::ordered_json::object();
+  auto add = [&](const fs::path& p, const std::string& name) {
+    std::error_code ec;
+    const auto size = fs::file_size(p, ec);
+    if (ec) return;
+    const auto t = fs::last_write_time(p, ec);
+    if (ec) return;
+    nlohmann::ordered_json f = {{"bytes", size}, {"mtime", t.time_since_epoch().count()}};
+    if (size <= (16u << 20)) {
+      if (auto hash = file_fnv1a64(p)) f["fnv1a64"] = *hash;
+    }
+    out[name] = std::move(f);
+  };
+  for (const std::string& input : stage_inputs(stage)) {
+    if (input.ends_with('/')) {
+      std::vector<std::string> names;
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(session / input, ec)) {
+        if (e.is_regular_file(ec)) names.push_back(e.path().filename().string());
+      }
+      std::sort(names.begin(), names.end());
+      for (const auto& n : names) add(session / input / n, input + n);
+    } else {
+      add(session / input, input);
+    }
+  }
+  return out;
+}
+
+std::string changed_stage_inputs(const std::string& stage, const nlohmann::ordered_json& entry,
+                                 const nlohmann::ordered_json& now) {
+  if (!entry.contains("inputs") || !entry["inputs"].is_object()) return {};
+  // fvv before 2026-12-25 recorded no inputs for calibrate; a calibrate that finished read a
+  // calibration take, so an empty record is of that version, not of a take without one (the
+  // sessions it processed would otherwise all run every stage again after an upgrade).
+  if (stage == "calibrate" && entry["inputs"].empty()) return {};
+  std::vector<std::string> changed;
+  auto note = [&](const std::string& name) {
+    if (std::find(changed.begin(), changed.end(), name) == changed.end()) changed.push_back(name);
+  };
+  for (const auto& [name, was] : entry["inputs"].items()) {
+    if (!now.contains(name) || !was.is_object()) {
+      note(name);
+      continue;
+    }
+    const auto& is = now[name];
+    auto same_key = [&](const char* key) { return is.contains(key) && was.contains(key) && is[key] == was[key]; };
+    // A touched but unchanged file (a copy that did not keep the times) is the same; an entry
+    // of fvv before 2026-12-25 has a "crc32c" instead, which is not compared (see above).
+    const bool same = same_key("bytes") && (same_key("mtime") || same_key("fnv1a64"));
+    if (!same) note(name);
+  }
+  for (const auto& [name, is] : now.items()) {
+    if (!entry["inputs"].contains(name)) note(name);
+  }
+  // "silhouettes/ (8 files)" rather than every camera's log by name.
+  std::string out;
+  for (size_t i = 0; i < changed.size(); ++i) {
+    const size_t slash = changed[i].find('/');
+    const std::string folder = slash == std::string::npos ? "" : changed[i].substr(0, slash + 1);
+    size_t n = 1;
+    while (!folder.empty() && i + n < changed.size() && changed[i + n].starts_with(folder)) ++n;
+    out += (out.empty() ? "" : ", ") + (n > 2 ? fmt::format("{} ({} files)", folder, n) : changed[i]);
+    if (n > 2) i += n - 1;
+  }
+  return out;
+}
+
+nlohmann::ordered_json read_process_state(const fs::path& path, const char* who) {
+  std::ifstream in(path);
+  if (!in) return nlohmann::ordered_json::object();
+  auto j = nlohmann::ordered_json::parse(in, nullptr, false);
+  auto warn = [&](const std::string& what) {
+    std::fprintf(stderr, "%s: warning: %s: %s; those stages run again\n", who, path.c_str(), what.c_str());
+  };
+  if (!j.is_object()) {
+    warn("not a JSON object");
+    return nlohmann::ordered_json::object();
+  }
+  if (j.contains("stages") && !j["stages"].is_object()) {
+    warn("\"stages\" is not an object");
+    j.erase("stages");
+  } else if (j.contains("stages")) {
+    std::vector<std::string> bad;
+    for (const auto& [name, entry] : j["stages"].items()) {
+      if (!entry.is_object() || !entry.contains("state") || !entry["state"].is_string()) bad.push_back(name);
+    }
+    for (const auto& name : bad) {
+      warn(fmt::format("stage \"{}\" has no state", name));
+      j["stages"].erase(name);
+    }
+  }
+  return j;
+}
+
+HandRunRecord::HandRunRecord(fs::path session, std::string stage, std::string who)
+    : session_(std::move(session)),
+      stage_(std::move(stage)),
+      who_(std::move(who)),
+      inputs_(stage_fingerprint(session_, stage_)),
+      started_realtime_ns_(realtime_ns()),
+      t0_(std::chrono::steady_clock::now()) {}
+
+void HandRunRecord::done(const nlohmann::ordered_json& extra) const {
+  const fs::path path = session_ / "process.json";
+  nlohmann::ordered_json state = read_process_state(path, who_.c_str());
+  state["stages"][stage_] = {
+      {"state", "done"},
+      {"started_realtime_ns", started_realtime_ns_},
+      {"inputs", inputs_},
+      {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count()},
+      {"exit_code", 0},
+      {"by_hand", who_}};
+  for (const auto& [key, value] : extra.items()) state["stages"][stage_][key] = value;
+  if (auto st = write_file_atomically(path, state.dump(2) + "\n"); !st.ok()) {
+    std::fprintf(stderr, "%s: warning: %s (fvv process will run this stage again)\n", who_.c_str(),
+                 st.error().message.c_str());
+  }
+}
+
+}  // namespace fvv::cli
