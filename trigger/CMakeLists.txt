@@ -2,7 +2,7 @@
 # The hardware backends are built when their libraries are found (scripts/deps.sh installs
 # them); a build without one has no such backend and says so when a config names it.
 file(GLOB FVV_TRIGGER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-list(FILTER FVV_TRIGGER_SOURCES EXCLUDE REGEX "(_test|_gpiod|_usb)\\.cpp$")
+list(FILTER FVV_TRIGGER_SOURCES EXCLUDE REGEX "(_test|_gpiod|_usb|_main)\\.cpp$")
 pkg_check_modules(GPIOD IMPORTED_TARGET libgpiod)
 pkg_check_modules(LIBUSB IMPORTED_TARGET libusb-1.0)
 if(GPIOD_FOUND)
@@ -21,12 +21,18 @@ if(LIBUSB_FOUND)
   target_link_libraries(fvv_trigger PRIVATE PkgConfig::LIBUSB)
   target_compile_definitions(fvv_trigger PUBLIC FVV_HAVE_LIBUSB=1)
 endif()
+target_link_libraries(fvv_trigger PRIVATE CLI11::CLI11)
+
+# fvv-trigger: drive or watch a line by hand (tool.h), installed beside fvv-captured (docs/install.md).
+add_executable(fvv-trigger fvv_trigger_main.cpp)
+target_link_libraries(fvv-trigger PRIVATE fvv_trigger fvv_warnings)
 
 file(GLOB FVV_TRIGGER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 list(FILTER FVV_TRIGGER_TESTS EXCLUDE REGEX "_umockdev_test\\.cpp$")
 if(FVV_BUILD_TESTS AND FVV_TRIGGER_TESTS)
   add_executable(trigger_tests ${FVV_TRIGGER_TESTS})
   target_link_libraries(trigger_tests PRIVATE fvv_trigger fvv_warnings GTest::gtest_main)
+  target_compile_definitions(trigger_tests PRIVATE FVV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(trigger_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit TIMEOUT 120)
 endif()
 

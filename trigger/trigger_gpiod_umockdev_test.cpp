@@ -13,12 +13,16 @@
 #include <cstring>
 #include <deque>
 #include <filesystem>
+#include <functional>
 #include <mutex>
 #include <set>
 #include <thread>
 
+#include <nlohmann/json.hpp>
+
 #include "core/clock.h"
 #include "tests/fake_gpio.h"
+#include "trigger/tool_test_util.h"
 #include "trigger/trigger.h"
 
 namespace fvv::trigger {
@@ -243,6 +247,66 @@ TEST_F(GpiodTrigger, WrongChipOrLineIsAClearError) {
   ASSERT_FALSE(beyond.ok());
   EXPECT_EQ(beyond.error().code, ErrorCode::kOutOfRange);
   EXPECT_NE(beyond.error().message.find("0..7"), std::string::npos) << beyond.error().message;
+}
+
+// fvv-trigger watch (tool.h) on the emulated line: what a technician reads off the wire.
+// Runs `fvv-trigger watch` on line 5 at 100 Hz for `seconds` while `wire` writes the edges.
+testing::ToolRun watch_line(fvv::hwtest::FakeGpioChip& chip, const std::string& seconds,
+                   const std::function<void(std::uint32_t flags)>& wire) {
+  const std::atomic<bool> stop{false};
+  testing::ToolRun r;
+  std::thread tool([&] {
+    r = testing::run_tool({"watch", "--backend", "gpiod", "--chip", "/dev/gpiochip0", "--line", "5", "--rate",
+                           "100", "--seconds", seconds, "--json"},
+                          stop);
+  });
+  std::uint32_t flags = 0;
+  for (int i = 0; i < 200 && flags == 0; ++i) {
+    {
+      std::lock_guard lock(chip.mutex);
+      if (!chip.event_requests.empty()) flags = chip.event_requests[0].eventflags;
+    }
+    if (flags == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  if (flags != 0) wire(flags);
+  tool.join();
+  EXPECT_NE(flags, 0u) << "the tool requested no edge events: " << r.err;
+  return r;
+}
+
+// Catches: a watch that counts the pulses but does not say which are missing (a loose contact
+// on one PC's input looks like a good line), exits 0 with pulses missing, or miscounts the
+// rate between the first and the last pulse.
+TEST_F(GpiodTrigger, ToolWatchNamesTheMissingPulses) {
+  const std::set<std::uint64_t> lost = {5, 17, 18};
+  const testing::ToolRun r = watch_line(chip_, "1.0", [&](std::uint32_t flags) {
+    ASSERT_TRUE(flags & GPIOEVENT_REQUEST_RISING_EDGE);
+    const std::int64_t t0 = monotonic_ns();
+    for (std::uint64_t k = 0; k < 40; ++k) {
+      if (lost.count(k)) continue;
+      gpioevent_data ev{};
+      ev.timestamp = static_cast<std::uint64_t>(t0 + static_cast<std::int64_t>(k) * 10'000'000);
+      ev.id = GPIOEVENT_EVENT_RISING_EDGE;
+      ASSERT_EQ(::write(chip_.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
+    }
+  });
+  EXPECT_EQ(r.code, 1) << r.err;
+  const auto j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << r.out;
+  EXPECT_EQ(j["pulses"].get<int>(), 37);
+  EXPECT_EQ(j["missing"].get<std::vector<std::uint64_t>>(), (std::vector<std::uint64_t>{5, 17, 18}));
+  EXPECT_NEAR(j["measured_rate_hz"].get<double>(), 100.0, 0.01);
+  EXPECT_NE(r.err.find("3 of 40 pulses missing"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("5, 17, 18"), std::string::npos) << r.err;
+}
+
+// Catches: a watch of a dead line (nothing wired, the generator not running) that ends with
+// exit 0 and "0 missing".
+TEST_F(GpiodTrigger, ToolWatchOfADeadLineFails) {
+  const testing::ToolRun r = watch_line(chip_, "0.3", [](std::uint32_t) {});
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("no pulse in"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("wiring"), std::string::npos) << r.err;
 }
 
 }  // namespace

@@ -1,0 +1,96 @@
+// fvv-trigger (tool.h) on the sim line: what it counts against what the schedule sent, and its
+// errors. The gpiod watch against an emulated chip is in trigger_gpiod_umockdev_test.cpp.
+#include "trigger/tool.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "trigger/tool_test_util.h"
+
+namespace fvv::trigger {
+namespace {
+
+using testing::ToolRun;
+
+ToolRun run_tool(std::vector<std::string> args) {
+  const std::atomic<bool> stop{false};
+  return testing::run_tool(std::move(args), stop);
+}
+
+// Catches: a drive that ignores --rate or --seconds, a count that is not the pulses delivered
+// (the summary's pulses against first..last index), and a measured rate off the schedule.
+TEST(TriggerTool, DriveCountsThePulsesOfTheSchedule) {
+  const ToolRun r = run_tool({"drive", "--backend", "sim", "--rate", "200", "--seconds", "1.2", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["mode"], "drive");
+  const auto pulses = j["pulses"].get<std::uint64_t>();
+  // The first pulse waits for the next whole 100 ms: 1.1 to 1.2 s of pulses at 200 Hz.
+  EXPECT_GE(pulses, 200u);
+  EXPECT_LE(pulses, 242u);
+  EXPECT_EQ(j["last_index"].get<std::uint64_t>() - j["first_index"].get<std::uint64_t>() + 1, pulses);
+  EXPECT_NEAR(j["measured_rate_hz"].get<double>(), 200.0, 2.0);
+  EXPECT_TRUE(j["missing"].empty());
+  EXPECT_NE(r.err.find("pulses in"), std::string::npos) << r.err;
+}
+
+// Catches: --config not read (its [trigger] names the sim line at 25 Hz), or read but
+// overriding the flags given with it.
+TEST(TriggerTool, TheLineComesFromTheDaemonsConfig) {
+  const auto path = std::filesystem::temp_directory_path() / "fvv_trigger_tool_test.toml";
+  {
+    std::ifstream in(std::string(FVV_SOURCE_DIR) + "/examples/daemon-sim.toml");
+    ASSERT_TRUE(in) << "examples/daemon-sim.toml";
+    std::ofstream(path) << in.rdbuf();
+  }
+  ToolRun r = run_tool({"drive", "--config", path.string(), "--seconds", "0.6", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["backend"], "sim");
+  EXPECT_EQ(j["rate_hz"].get<double>(), 25.0);
+  r = run_tool({"drive", "--config", path.string(), "--rate", "50", "--seconds", "0.2", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["rate_hz"].get<double>(), 50.0);
+  std::filesystem::remove(path);
+}
+
+// Catches: a run without a line, a gpiod line without its chip, a usb line without its device,
+// or a watch of a line that cannot be watched that starts anyway (or crashes) instead of
+// saying what to give; bad arguments with exit 2 like every fvv command.
+TEST(TriggerTool, MissingOrWrongLinesAreClearErrors) {
+  ToolRun r = run_tool({"drive", "--rate", "15"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--backend"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--config"), std::string::npos) << r.err;
+  r = run_tool({"watch", "--backend", "gpiod", "--rate", "15"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--chip"), std::string::npos) << r.err;
+  r = run_tool({"drive", "--backend", "usb", "--rate", "15"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--device"), std::string::npos) << r.err;
+  r = run_tool({"drive", "--backend", "sim"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--rate"), std::string::npos) << r.err;
+  r = run_tool({"watch", "--backend", "sim", "--rate", "15", "--seconds", "0.1"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("generator"), std::string::npos) << r.err;
+  r = run_tool({"drive", "--backend", "gpio", "--rate", "15"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("gpiod"), std::string::npos) << r.err;
+  r = run_tool({"blink"});
+  EXPECT_EQ(r.code, 2);
+  r = run_tool({"drive", "--config", "/nonexistent/captured.toml"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("captured.toml"), std::string::npos) << r.err;
+  r = run_tool({"list"});
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("sim\n"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace fvv::trigger
