@@ -51,7 +51,12 @@ int run_sim_render(const SimArgs& a) {
   to.seed = a.seed;
   to.board_views = a.board_views;
   to.close_views = a.close_views;
-  if (auto st = to.check(); !st.ok()) return report_error(st.error());
+  if (auto st = to.check(); !st.ok()) {
+    // Every one of them is a flag's value: exit 2 like a value CLI11 refuses (--size abc).
+    Error e = st.error();
+    e.code = ErrorCode::kInvalidArgument;
+    return report_error(e);
+  }
 
   std::optional<sim::SkinnedActor> mh;
   if (a.actor == "makehuman") {

@@ -75,6 +75,13 @@ def test_refusals(fvv, tmp):
                        capture_output=True, text=True, timeout=60)
     check(r.returncode != 0 and "--size" in r.stderr and not os.path.exists(os.path.join(tmp, "new", "studio")),
           f"--size 0x0 is refused before any work: {r.stderr[-300:]}")
+    # Catches: a flag's value out of range answered with exit 1 (an error of the work) where a
+    # malformed one gets 2 (bad arguments): scripts tell the two apart by the status.
+    for flags in (["--size", "abc"], ["--size", "0x10"], ["--cameras", "0"], ["--fps", "500"]):
+        r = subprocess.run([fvv, "sim", "render", "--motion", "builtin", "--out", os.path.join(tmp, "s"), *flags],
+                           capture_output=True, text=True, timeout=60)
+        check(r.returncode == 2 and flags[0] in r.stderr and not os.path.exists(os.path.join(tmp, "s")),
+              f"sim render {' '.join(flags)}: exit 2 naming the flag: {r.returncode} {r.stderr.strip()[-200:]}")
 
 
 def main():
