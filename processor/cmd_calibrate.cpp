@@ -16,10 +16,12 @@
 #include <unistd.h>
 
 #include "core/calibration_io.h"
+#include "core/image.h"
 #include "core/session.h"
 #include "processor/calib/calibrate.h"
 #include "processor/calib/chessboard.h"
 #include "processor/calib/rig.h"
+#include "processor/calib/rig_picture.h"
 #include "processor/calib/target.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
@@ -179,7 +181,7 @@ struct RigArgs {
   std::string session, out, board = "chessboard:7x5:130", floor_board = "chessboard:7x5:250";
   double floor_thickness_mm = 1.0;
   int floor_frame = -1, white_frame = -1, hold_out = 5;
-  bool k3 = false, json = false;
+  bool k3 = false, json = false, no_picture = false;
 };
 
 ordered_json rig_report_json(const calib::RigCalibrationReport& r, const std::string& out) {
@@ -312,7 +314,24 @@ int run_rig(const RigArgs& a) {
     }
   }
   std::fprintf(stderr, "  wrote %s\n", out.c_str());
-  if (a.json) print_json(rig_report_json(*r, out.string()));
+  // The check picture beside it: calibration.json -> calibration_check.png, rig.json ->
+  // rig_check.png. A failure to draw it does not undo the calibration.
+  const fs::path picture = out.parent_path() / (out.stem().string() + "_check.png");
+  if (!a.no_picture) {
+    auto sheet = calib::rig_calibration_picture(*session, *r);
+    const Status st = sheet.ok() ? write_picture(picture, *sheet) : Status(sheet.error());
+    if (st.ok()) {
+      std::fprintf(stderr, "  wrote %s (look at it: the red crosses on the green rings, the grid on the floor)\n",
+                   picture.c_str());
+    } else {
+      std::fprintf(stderr, "fvv calibrate rig: warning: no check picture: %s\n", st.error().message.c_str());
+    }
+  }
+  if (a.json) {
+    auto doc = rig_report_json(*r, out.string());
+    if (!a.no_picture) doc["picture"] = picture.string();
+    print_json(doc);
+  }
   if (std::error_code same_ec; fs::equivalent(out, session->calibration_json_path(), same_ec)) record.done();
   return 0;
 }
@@ -336,6 +355,8 @@ void add_calibrate_rig_command(CLI::App* cal, int* exit_code) {
       ->capture_default_str();
   rig->add_flag("--k3", a->k3, "Estimate k3 too (default: fixed at 0)");
   rig->add_flag("--json", a->json, "Print the report as JSON on stdout");
+  rig->add_flag("--no-picture", a->no_picture,
+                "Do not write the check picture (OUT without .json + _check.png: SESSION/calibration_check.png)");
   rig->callback([a, exit_code] { *exit_code = run_rig(*a); });
 }
 

@@ -391,7 +391,8 @@ int run_demo(const DemoOptions& o) {
   doc["seconds"] = steps.seconds;
   doc["total_seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   doc["files"] = {{"fly_through", mp4.string()}, {"contact_sheet", sheet.string()}, {"gltf", glb.string()},
-                  {"session", take.string()}, {"logs", logs.string()}};
+                  {"session", take.string()}, {"logs", logs.string()},
+                  {"calibration_check", (take / "calibration_check.png").string()}};
   if (auto st = write_text(out / "summary.json", doc.dump(2) + "\n"); !st.ok()) return report_error(st.error());
 
   std::fprintf(stderr, "\nfvv demo: done in %.0f s\n", doc["total_seconds"].get<double>());
@@ -399,9 +400,11 @@ int run_demo(const DemoOptions& o) {
                "  animated glTF:  %s\n  session:        %s\n  summary:        %s\n", mp4.c_str(),
                sheet.c_str(), glb.c_str(), take.c_str(), (out / "summary.json").c_str());
   if (doc.contains("calibration")) {
-    std::fprintf(stderr, "  calibration:    camera centres within %.1f mm, rotations within %.3f deg of the truth\n",
+    std::fprintf(stderr, "  calibration:    camera centres within %.1f mm, rotations within %.3f deg of the truth "
+                 "(the check picture: %s)\n",
                  doc["calibration"]["max_camera_centre_error_mm"].get<double>(),
-                 doc["calibration"]["max_rotation_error_deg"].get<double>());
+                 doc["calibration"]["max_rotation_error_deg"].get<double>(),
+                 (take / "calibration_check.png").c_str());
   }
   std::fprintf(stderr, "  silhouettes:    mean IoU %.3f against the true masks\n", doc["silhouettes_mean_iou"].get<double>());
   std::fprintf(stderr, "  tracking:       joint error mean %.1f mm, 95th percentile %.1f mm\n",

@@ -30,6 +30,7 @@ import math
 import os
 import shutil
 import subprocess
+import struct
 import sys
 import tempfile
 
@@ -193,6 +194,14 @@ def simulated_rig(fvv, tmp, s):
     prev = os.path.join(s, "calibration.json.prev")
     check(os.path.exists(prev) and json.load(open(prev)) == truth, "the calibration it replaced is kept as .prev")
     check(abs(r["board_scale_ratio"] - 1) < 0.005, f"the two boards agree on the scale: {r['board_scale_ratio']}")
+    # Catches: no check picture, or one of another layout than a tile per camera (at twice the
+    # 320x240 size) and the plan, four to a row: 8 cameras + the plan = 3 rows of 640x480.
+    pic = os.path.join(s, "calibration_check.png")
+    if check(r.get("picture") == pic and os.path.exists(pic), f"the check picture: {r.get('picture')}"):
+        with open(pic, "rb") as f:
+            head = f.read(24)
+        check(head[:8] == b"\x89PNG\r\n\x1a\n" and struct.unpack(">II", head[16:24]) == (4 * 640, 3 * 480),
+              f"calibration_check.png is 2560x1440: {struct.unpack('>II', head[16:24])}")
     tc = {c["id"]: c for c in truth["cameras"]}
     ratios = []
     for c in est["cameras"]:

@@ -48,6 +48,7 @@ def test_demo(fvv, tmp):
     with open(doc["files"]["contact_sheet"], "rb") as f:
         head = f.read(24)
     check(struct.unpack(">II", head[16:24]) == (1920, 720), "contact sheet: 4 input over 4 novel views")
+    check(os.path.exists(doc["files"].get("calibration_check", "")), "the calibration's check picture is named and there")
     with open(doc["files"]["gltf"], "rb") as f:
         glb = f.read()
     check(glb[:4] == b"glTF", "an animated glTF of the tracked model")

@@ -924,6 +924,18 @@ Result<RigCalibrationReport> calibrate_rig(const Session& session, const RigCali
       report.white_frame = -1;  // gains stay at 1; the report says there was no usable column
     }
   }
+  // What the check picture draws: the floor board where the calibration puts it, and where each
+  // camera found it.
+  report.floor_trigger = pulses[static_cast<std::size_t>(report.floor_frame)];
+  for (int j = 0; j < o.floor_board.rows; ++j) {
+    for (int i = 0; i < o.floor_board.cols; ++i) {
+      const Eigen::Vector3d p(i * o.floor_board.square_m, j * o.floor_board.square_m, 0);
+      report.floor_corners_world.push_back(world_from_floor.R * p + world_from_floor.t);
+    }
+  }
+  for (const auto& ob : obs) {
+    if (ob.floor && ob.used) report.cameras[static_cast<std::size_t>(ob.camera)].floor_corners = ob.corners;
+  }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
 }

@@ -26,6 +26,7 @@
 //     gains that map it onto the rig's mean grey (R = G = B = mean green of all cameras).
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -98,6 +99,10 @@ struct RigCameraReport {
   Eigen::Vector3d white_linear_rgb = Eigen::Vector3d::Zero();  // mean of the white column
   int white_samples = 0;  // 0: too few patches of the white column seen; gains left at 1
   std::vector<RigObservationIssue> rejected;
+  // The floor board's corners as detected in this camera's view of it, in the order of
+  // RigCalibrationReport::floor_corners_world (empty: the camera did not see it, or the view was
+  // rejected); for the check picture (rig_picture.h).
+  std::vector<Eigen::Vector2d> floor_corners;
 };
 
 struct HeldOutCorner {
@@ -113,6 +118,8 @@ struct RigCalibrationReport {
   CameraRig rig;
   std::vector<RigCameraReport> cameras;  // session order
   int floor_frame = 0;
+  std::uint64_t floor_trigger = 0;  // the floor frame's trigger index in the calibration logs
+  std::vector<Eigen::Vector3d> floor_corners_world;  // the floor board's corners, world metres
   int white_frame = -1;  // -1: none (colour gains left at 1)
   int boards_used = 0;   // held-board frames in the adjustment
   // Baselines between cameras through their floor-board views over those through the held
