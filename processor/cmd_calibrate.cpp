@@ -246,14 +246,16 @@ int run_rig(const RigArgs& a) {
   o.k3 = a.k3;
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv calibrate rig"));
-  const HandRunRecord record(session->folder(), "calibrate", "fvv calibrate rig");
+  const fs::path out = a.out.empty() ? session->calibration_json_path() : fs::path(a.out);
+  std::error_code same_ec;
+  const HandRunRecord record(session->folder(), "calibrate", "fvv calibrate rig",
+                             a.out.empty() || fs::equivalent(out, session->calibration_json_path(), same_ec));
   const bool tty = isatty(STDERR_FILENO);
   auto r = calib::calibrate_rig(*session, o, [&](int done, int total) {
     if (tty) std::fprintf(stderr, "\r  detecting the board %d/%d frames", done, total);
   });
   if (tty) std::fprintf(stderr, "\n");
   if (!r.ok()) return report_error(r.error().with_context("fvv calibrate rig"));
-  const fs::path out = a.out.empty() ? session->calibration_json_path() : fs::path(a.out);
   // A simulated session's calibration.json is the ground truth: keep a copy in truth/ before
   // it is replaced (the simulator writes truth/calibration.json itself since this command exists).
   const fs::path truth_copy = session->truth_folder() / "calibration.json";
@@ -317,22 +319,28 @@ int run_rig(const RigArgs& a) {
   // The check picture beside it: calibration.json -> calibration_check.png, rig.json ->
   // rig_check.png. A failure to draw it does not undo the calibration.
   const fs::path picture = out.parent_path() / (out.stem().string() + "_check.png");
+  bool pictured = false;
   if (!a.no_picture) {
     auto sheet = calib::rig_calibration_picture(*session, *r);
     const Status st = sheet.ok() ? write_picture(picture, *sheet) : Status(sheet.error());
     if (st.ok()) {
+      pictured = true;
       std::fprintf(stderr, "  wrote %s (look at it: the red crosses on the green rings, the grid on the floor)\n",
                    picture.c_str());
     } else {
       std::fprintf(stderr, "fvv calibrate rig: warning: no check picture: %s\n", st.error().message.c_str());
     }
   }
+  if (!pictured) {
+    std::error_code rm_ec;
+    fs::remove(picture, rm_ec);  // the one there would show the calibration before this one
+  }
   if (a.json) {
     auto doc = rig_report_json(*r, out.string());
-    if (!a.no_picture) doc["picture"] = picture.string();
+    if (pictured) doc["picture"] = picture.string();
     print_json(doc);
   }
-  if (std::error_code same_ec; fs::equivalent(out, session->calibration_json_path(), same_ec)) record.done();
+  record.done();
   return 0;
 }
 

@@ -7,6 +7,7 @@
 // `fvv rig collect` (rig.toml `process`) start this command.
 #include <algorithm>
 #include <cerrno>
+#include <cstdlib>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -115,6 +116,15 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     return report_error(make_error(ErrorCode::kInvalidArgument,
                                    "--shape is for the track stage, which --stages leaves out"));
   }
+  // One `fvv process` per session at a time (the unit, `rig collect --process exec` and a person
+  // could start two): both would rewrite process.json and the stages' outputs under each other.
+  const ProcessLock lock(session->folder());
+  if (lock.busy()) {
+    return report_error(make_error(ErrorCode::kBusy, "another `fvv process` is running on {}: wait for it "
+                                   "to end (its process.json says which stage it is at)", a.session));
+  }
+  // The stages it starts do not record themselves in process.json: it does.
+  ::setenv(kProcessStageEnv, "1", 1);
   const fs::path state_path = session->folder() / "process.json";
   nlohmann::ordered_json state = read_process_state(state_path, "fvv process");
   state["session"] = session->info().id;
@@ -135,12 +145,20 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     const bool track = std::string(s->name) == "track";
     const nlohmann::ordered_json inputs = stage_fingerprint(session->folder(), s->name);
     const bool done = entry.is_object() && entry.value("state", "") == "done";
-    const std::string stale = done ? changed_stage_inputs(s->name, entry, inputs) : "";
+    const std::string stale = done ? changed_stage_inputs(entry, inputs) : "";
     if (!stale.empty() && !a.force) {
       std::fprintf(stderr, "  %-12s done before, but %s changed since: it runs again\n", s->name, stale.c_str());
     }
     if (!a.force && stale.empty() && done) {
-      std::fprintf(stderr, "  %-12s done before (--force runs it again)\n", s->name);
+      // A person's own run of the stage is the result: say so, with what it was run with (a
+      // quick preview with other settings is then visible, not shipped unnoticed).
+      std::string how;
+      if (entry.contains("by_hand") && entry.contains("args") && entry["args"].is_array()) {
+        how = "fvv";
+        for (const auto& w : entry["args"]) how += " " + (w.is_string() ? w.get<std::string>() : w.dump());
+        how = ", by hand: " + how;
+      }
+      std::fprintf(stderr, "  %-12s done before%s (--force runs it again)\n", s->name, how.c_str());
       if (track && !track_extra.empty() &&
           entry.value("shape", "") != track_extra[1]) {
         std::fprintf(stderr, "fvv process: warning: the track stage finished before without the "
@@ -157,7 +175,8 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
       continue;
     }
     std::fprintf(stderr, "  %-12s %s\n", s->name, s->what);
-    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}, {"inputs", inputs}};
+    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}, {"inputs", inputs},
+             {"inputs_version", kInputsVersion}};
     if (track && !track_extra.empty()) entry["shape"] = track_extra[1];
     save();
     const auto t0 = std::chrono::steady_clock::now();

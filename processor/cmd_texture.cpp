@@ -29,7 +29,10 @@ int run_texture(TextureArgs a) {
   a.options.poses = a.poses;
   a.options.shape = a.shape;
   a.options.out = a.out;
-  const HandRunRecord record(session->folder(), "texture", "fvv texture");
+  // What `fvv process` would have run: the session's own poses, shape, masks and package.
+  const HandRunRecord record(session->folder(), "texture", "fvv texture",
+                             a.poses.empty() && a.shape.empty() && a.out.empty() &&
+                                 a.options.masks == "silhouettes" && a.options.leave_out.empty());
   ProgressBar bar("texture", "frames");
   a.options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
   std::fprintf(stderr, "fvv texture: %s (%s weighting%s)\n", a.session.c_str(), a.weighting.c_str(),
@@ -54,11 +57,7 @@ int run_texture(TextureArgs a) {
                                      {"textures", s->texture_bytes_per_frame},
                                      {"raw_cameras", s->raw_bytes_per_frame}}}});
   }
-  // What `fvv process` would have run: the session's own poses, shape, masks and package.
-  if (a.poses.empty() && a.shape.empty() && a.out.empty() && a.options.masks == "silhouettes" &&
-      a.options.leave_out.empty()) {
-    record.done();
-  }
+  record.done();
   return 0;
 }
 

@@ -60,7 +60,11 @@ int run_track(const TrackArgs& a) {
     std::fflush(stderr);
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
-  const HandRunRecord record(a.session, "track", "fvv track");
+  // What `fvv process` would have run: the silhouette stage's masks, every frame.
+  std::error_code ec;
+  const bool own_masks = a.masks == "silhouettes" ||
+                         (a.masks == "auto" && std::filesystem::is_directory(std::filesystem::path(a.session) / "silhouettes", ec));
+  const HandRunRecord record(a.session, "track", "fvv track", own_masks && a.max_frames == 0);
   auto s = track::track_session(a.session, o, progress);
   if (!s.ok()) return report_error(s.error());
   if (a.json) {
@@ -95,12 +99,9 @@ int run_track(const TrackArgs& a) {
                s->seconds_per_frame, s->frames_per_second, s->first_pass_seconds_per_frame,
                static_cast<long long>(s->evaluations), s->evaluations_per_second, s->lost_frames,
                s->mean_energy, s->poses.c_str(), s->bvh.c_str());
-  // What `fvv process` would have run: the silhouette stage's masks, every frame.
-  if (s->masks == "silhouettes" && a.max_frames == 0) {
-    nlohmann::ordered_json extra = nlohmann::ordered_json::object();
-    if (!a.shape.empty()) extra["shape"] = std::filesystem::weakly_canonical(std::filesystem::absolute(a.shape)).string();
-    record.done(extra);
-  }
+  nlohmann::ordered_json extra = nlohmann::ordered_json::object();
+  if (!a.shape.empty()) extra["shape"] = std::filesystem::weakly_canonical(std::filesystem::absolute(a.shape)).string();
+  record.done(extra);
   return 0;
 }
 

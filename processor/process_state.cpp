@@ -1,6 +1,11 @@
 #include "processor/process_state.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <optional>
@@ -17,11 +22,12 @@ namespace fs = std::filesystem;
 
 std::vector<std::string> stage_inputs(const std::string& stage) {
   // A `fvv track` by hand left the texture package of the poses before it, and process said
-  // every stage was done; a calibration take shot again left the old calibration.json.
+  // every stage was done; a calibration take shot again left the old calibration.json; a take
+  // processed while still marked recording, then recovered, kept the results of its cut logs.
   if (stage == "calibrate") return {"calibration/"};
-  if (stage == "silhouettes") return {"calibration.json"};
+  if (stage == "silhouettes") return {"calibration.json", "background/", "*.frames"};
   if (stage == "track") return {"calibration.json", "silhouettes/"};
-  if (stage == "texture") return {"calibration.json", "silhouettes/", "poses.jsonl", "shape.json"};
+  if (stage == "texture") return {"calibration.json", "silhouettes/", "poses.jsonl", "shape.json", "*.frames"};
   return {};
 }
 
@@ -59,7 +65,16 @@ nlohmann::ordered_json stage_fingerprint(const fs::path& session, const std::str
     out[name] = std::move(f);
   };
   for (const std::string& input : stage_inputs(stage)) {
-    if (input.ends_with('/')) {
+    if (input == "*.frames") {  // the take: the camera logs in the session's own folder
+      std::vector<std::string> names;
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(session, ec)) {
+        const std::string n = e.path().filename().string();
+        if (e.is_regular_file(ec) && n.ends_with(".frames") && !n.starts_with(".")) names.push_back(n);
+      }
+      std::sort(names.begin(), names.end());
+      for (const auto& n : names) add(session / n, n);
+    } else if (input.ends_with('/')) {
       std::vector<std::string> names;
       std::error_code ec;
       for (const auto& e : fs::directory_iterator(session / input, ec)) {
@@ -74,13 +89,12 @@ nlohmann::ordered_json stage_fingerprint(const fs::path& session, const std::str
   return out;
 }
 
-std::string changed_stage_inputs(const std::string& stage, const nlohmann::ordered_json& entry,
-                                 const nlohmann::ordered_json& now) {
+std::string changed_stage_inputs(const nlohmann::ordered_json& entry, const nlohmann::ordered_json& now) {
   if (!entry.contains("inputs") || !entry["inputs"].is_object()) return {};
-  // fvv before 2026-12-25 recorded no inputs for calibrate; a calibrate that finished read a
-  // calibration take, so an empty record is of that version, not of a take without one (the
-  // sessions it processed would otherwise all run every stage again after an upgrade).
-  if (stage == "calibrate" && entry["inputs"].empty()) return {};
+  // An entry of fvv before 2026-12-25 (no "inputs_version") recorded fewer inputs (none for
+  // calibrate, not the take for silhouettes and texture): only those it recorded are compared,
+  // or every session it processed would run every stage again after an upgrade.
+  const bool old = !entry.contains("inputs_version");
   std::vector<std::string> changed;
   auto note = [&](const std::string& name) {
     if (std::find(changed.begin(), changed.end(), name) == changed.end()) changed.push_back(name);
@@ -98,7 +112,7 @@ std::string changed_stage_inputs(const std::string& stage, const nlohmann::order
     if (!same) note(name);
   }
   for (const auto& [name, is] : now.items()) {
-    if (!entry["inputs"].contains(name)) note(name);
+    if (!old && !entry["inputs"].contains(name)) note(name);
   }
   // "silhouettes/ (8 files)" rather than every camera's log by name.
   std::string out;
@@ -140,25 +154,71 @@ nlohmann::ordered_json read_process_state(const fs::path& path, const char* who)
   return j;
 }
 
-HandRunRecord::HandRunRecord(fs::path session, std::string stage, std::string who)
-    : session_(std::move(session)),
-      stage_(std::move(stage)),
-      who_(std::move(who)),
-      inputs_(stage_fingerprint(session_, stage_)),
-      started_realtime_ns_(realtime_ns()),
-      t0_(std::chrono::steady_clock::now()) {}
+ProcessLock::ProcessLock(const fs::path& session, bool create) {
+  fd_ = ::open((session / kProcessLockName).c_str(), O_RDWR | O_CLOEXEC | (create ? O_CREAT : 0), 0644);
+  if (fd_ >= 0 && ::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd_);
+    fd_ = -1;
+    busy_ = true;
+  }
+}
+
+ProcessLock::~ProcessLock() {
+  if (fd_ >= 0) ::close(fd_);  // releases the lock
+}
+
+namespace {
+
+// The command line this process was started with, without the program: ["track", "S", ...].
+std::vector<std::string> own_arguments() {
+  std::ifstream in("/proc/self/cmdline", std::ios::binary);
+  std::vector<std::string> args;
+  for (std::string a; std::getline(in, a, '\0');) args.push_back(a);
+  if (!args.empty()) args.erase(args.begin());
+  return args;
+}
+
+}  // namespace
+
+HandRunRecord::HandRunRecord(fs::path session, std::string stage, std::string who, bool applies)
+    : session_(std::move(session)), stage_(std::move(stage)), who_(std::move(who)) {
+  // A stage that `fvv process` runs: process records it (and holds the lock).
+  if (!applies || std::getenv(kProcessStageEnv) != nullptr) return;
+  inputs_ = stage_fingerprint(session_, stage_);
+  started_realtime_ns_ = realtime_ns();
+  t0_ = std::chrono::steady_clock::now();
+  args_ = own_arguments();
+  active_ = true;
+  // Until it is done the stage is not: a run that dies half way (Ctrl-C, a camera that fails)
+  // leaves outputs half rewritten, and the next `fvv process` must run the stage again.
+  write({{"state", "running"}, {"started_realtime_ns", started_realtime_ns_}, {"by_hand", who_}, {"args", args_}});
+}
 
 void HandRunRecord::done(const nlohmann::ordered_json& extra) const {
-  const fs::path path = session_ / "process.json";
-  nlohmann::ordered_json state = read_process_state(path, who_.c_str());
-  state["stages"][stage_] = {
+  if (!active_) return;
+  nlohmann::ordered_json entry = {
       {"state", "done"},
       {"started_realtime_ns", started_realtime_ns_},
       {"inputs", inputs_},
+      {"inputs_version", kInputsVersion},
       {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count()},
       {"exit_code", 0},
-      {"by_hand", who_}};
-  for (const auto& [key, value] : extra.items()) state["stages"][stage_][key] = value;
+      {"by_hand", who_},
+      {"args", args_}};
+  for (const auto& [key, value] : extra.items()) entry[key] = value;
+  write(entry);
+}
+
+void HandRunRecord::write(const nlohmann::ordered_json& entry) const {
+  const ProcessLock lock(session_, /*create=*/false);
+  if (lock.busy()) {
+    std::fprintf(stderr, "%s: warning: `fvv process` is running on %s: this run is not recorded in its "
+                 "process.json\n", who_.c_str(), session_.c_str());
+    return;
+  }
+  const fs::path path = session_ / "process.json";
+  nlohmann::ordered_json state = read_process_state(path, who_.c_str());
+  state["stages"][stage_] = entry;
   if (auto st = write_file_atomically(path, state.dump(2) + "\n"); !st.ok()) {
     std::fprintf(stderr, "%s: warning: %s (fvv process will run this stage again)\n", who_.c_str(),
                  st.error().message.c_str());

@@ -14,8 +14,9 @@
 
 namespace fvv::cli {
 
-// The files a stage reads that earlier stages (or a person running one by hand) write; a name
-// ending in '/' is every file in that folder of the session.
+// The files a stage reads that earlier stages (or a person running one by hand, or `fvv
+// recover`) write; a name ending in '/' is every file in that folder of the session, "*.frames"
+// the take's camera logs.
 std::vector<std::string> stage_inputs(const std::string& stage);
 
 // Size, modification time and (up to 16 MiB) an FNV-1a hash of each of a stage's input files as
@@ -24,29 +25,59 @@ std::vector<std::string> stage_inputs(const std::string& stage);
 nlohmann::ordered_json stage_fingerprint(const std::filesystem::path& session, const std::string& stage);
 
 // The inputs that differ from those a stage's entry recorded when it ran, comma-separated
-// ("" when none, or when the entry recorded none).
-std::string changed_stage_inputs(const std::string& stage, const nlohmann::ordered_json& entry,
-                                 const nlohmann::ordered_json& now);
+// ("" when none, or when the entry recorded none). A name ending in '/' is every file in that
+// folder, "*.frames" the take's camera logs in the session folder.
+std::string changed_stage_inputs(const nlohmann::ordered_json& entry, const nlohmann::ordered_json& now);
 
 // process.json as it is on disk. A file of another shape (edited by hand, cut off) is not
 // trusted: what cannot be read is dropped with a warning from `who` naming the file, so those
 // stages run again; nothing of it is an error.
 nlohmann::ordered_json read_process_state(const std::filesystem::path& path, const char* who);
 
-// A stage run by hand: the inputs are taken when it starts, and done() records the stage as
-// done in process.json with them. A failure to write process.json is a warning (the stage's
-// own output is whole; `fvv process` then runs it once more).
+// Set in the environment of the stages `fvv process` runs: they do not record themselves.
+inline constexpr const char* kProcessStageEnv = "FVV_PROCESS_STAGE";
+// SESSION/.process.lock: held by `fvv process` for its whole run (a second one on the same
+// session is refused) and by a hand-run stage while it updates process.json.
+inline constexpr const char* kProcessLockName = ".process.lock";
+// "inputs_version" of the entries this fvv writes (see changed_stage_inputs).
+inline constexpr int kInputsVersion = 2;
+
+// flock(LOCK_EX | LOCK_NB) of SESSION/.process.lock, released when destroyed. busy(): another
+// process holds it. `create`: make the file if there is none (`fvv process`); without, a session
+// without the file has no `fvv process` running (a hand run leaves no file behind). A session
+// that cannot hold the file (read-only) is not busy.
+class ProcessLock {
+ public:
+  explicit ProcessLock(const std::filesystem::path& session, bool create = true);
+  ~ProcessLock();
+  ProcessLock(const ProcessLock&) = delete;
+  ProcessLock& operator=(const ProcessLock&) = delete;
+  bool busy() const { return busy_; }
+
+ private:
+  int fd_ = -1;
+  bool busy_ = false;
+};
+
+// A stage run by hand. When `applies` (the run reads the session's own inputs and writes its own
+// outputs, what `fvv process` would run) and it is not a stage of `fvv process`, it records the
+// stage as `running` at once (a run that dies half way is not done), with the inputs as they are
+// at its start and its command line (`args`), and done() records it done. A failure to write
+// process.json is a warning (the stage's own output is whole; `fvv process` then runs it again).
 class HandRunRecord {
  public:
-  HandRunRecord(std::filesystem::path session, std::string stage, std::string who);
+  HandRunRecord(std::filesystem::path session, std::string stage, std::string who, bool applies = true);
   void done(const nlohmann::ordered_json& extra = nlohmann::ordered_json::object()) const;
 
  private:
+  void write(const nlohmann::ordered_json& entry) const;
   std::filesystem::path session_;
   std::string stage_;
   std::string who_;
+  bool active_ = false;
   nlohmann::ordered_json inputs_;
-  std::int64_t started_realtime_ns_;
+  std::vector<std::string> args_;
+  std::int64_t started_realtime_ns_ = 0;
   std::chrono::steady_clock::time_point t0_;
 };
 

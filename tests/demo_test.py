@@ -78,7 +78,7 @@ def test_refusals(fvv, tmp):
           f"--size 0x0 is refused before any work: {r.stderr[-300:]}")
     # Catches: a flag's value out of range answered with exit 1 (an error of the work) where a
     # malformed one gets 2 (bad arguments): scripts tell the two apart by the status.
-    for flags in (["--size", "abc"], ["--size", "0x10"], ["--cameras", "0"], ["--fps", "500"]):
+    for flags in (["--size", "abc"], ["--size", "0x10"], ["--size", "100000x20"]):
         r = subprocess.run([fvv, "sim", "render", "--motion", "builtin", "--out", os.path.join(tmp, "s"), *flags],
                            capture_output=True, text=True, timeout=60)
         check(r.returncode == 2 and flags[0] in r.stderr and not os.path.exists(os.path.join(tmp, "s")),

@@ -171,9 +171,11 @@ def test_process_hand_runs(fvv, session, tmp):
     r = run(fvv, "silhouettes", s, "--shadow-angle", "3", "--no-contact-sheet")
     check(r.returncode == 0, f"silhouettes by hand: {r.stderr[-300:]}")
     r = run(fvv, "process", s, *stages)
-    check(r.returncode == 0 and said(r, "silhouettes").startswith("silhouettes  done before (") and
+    check(r.returncode == 0 and said(r, "silhouettes").startswith("silhouettes  done before, by hand: fvv silhouettes") and
+          "--shadow-angle 3" in said(r, "silhouettes") and
           "silhouettes/ (8 files) changed since" in said(r, "texture") and "texture      done in" in r.stderr,
-          f"a hand-run silhouettes is done; the texture of the masks before it runs again: {r.stderr[-600:]}")
+          f"a hand-run silhouettes is done (and said, with its flags); the texture of the masks before it "
+          f"runs again: {r.stderr[-600:]}")
     # The poses changed (a track by hand, here the true poses 1 mm aside), then texture by hand.
     poses = os.path.join(s, "poses.jsonl")
     with open(poses) as f:
@@ -185,7 +187,7 @@ def test_process_hand_runs(fvv, session, tmp):
     r = run(fvv, "texture", s)
     check(r.returncode == 0, f"texture by hand: {r.stderr[-300:]}")
     r = run(fvv, "process", s, *stages)
-    check(r.returncode == 0 and said(r, "texture").startswith("texture      done before ("),
+    check(r.returncode == 0 and said(r, "texture").startswith("texture      done before, by hand: fvv texture"),
           f"a hand-run texture is done: {r.stderr[-400:]}")
     # A package written elsewhere is not the session's: its entry stays.
     def texture_entry():
@@ -195,6 +197,33 @@ def test_process_hand_runs(fvv, session, tmp):
     r = run(fvv, "texture", s, "--out", os.path.join(tmp, "elsewhere"))
     check(r.returncode == 0 and texture_entry() == before,
           f"a texture by hand into another folder is not recorded: {r.stderr[-300:]}")
+    # Catches: a hand run that failed half way left "done" (some cameras' masks rewritten).
+    bg = os.path.join(s, "background", "cam3.frames")
+    os.rename(bg, bg + ".away")
+    r = run(fvv, "silhouettes", s, "--no-contact-sheet")
+    check(r.returncode == 1, f"silhouettes by hand without cam3's background fails: {r.stderr[-200:]}")
+    os.rename(bg + ".away", bg)
+    r = run(fvv, "process", s, "--stages", "silhouettes")
+    check(r.returncode == 0 and "silhouettes  done in" in r.stderr,
+          f"after a failed hand run the stage runs again: {r.stderr[-400:]}")
+    # Catches: two `fvv process` on one session at once; a hand run recorded under a running one.
+    import fcntl
+    with open(os.path.join(s, ".process.lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        r = run(fvv, "process", s, *stages)
+        check(r.returncode == 1 and "another `fvv process` is running" in r.stderr,
+              f"a second fvv process is refused: {r.stderr[-300:]}")
+        before = json.load(open(os.path.join(s, "process.json")))
+        r = run(fvv, "silhouettes", s, "--no-contact-sheet")
+        check(r.returncode == 0 and "not recorded" in r.stderr and
+              json.load(open(os.path.join(s, "process.json"))) == before,
+              f"a hand run while fvv process runs is not recorded: {r.stderr[-300:]}")
+    # Catches: a take recovered (its logs rewritten) after it was processed, taken as done.
+    with open(os.path.join(s, "cam0.frames"), "ab") as f:
+        f.write(b"\0")
+    r = run(fvv, "process", s, "--stages", "silhouettes")
+    check(r.returncode == 0 and "cam0.frames changed since" in said(r, "silhouettes"),
+          f"a take whose logs changed is processed again: {r.stderr[-400:]}")
     with open(os.path.join(s, "calibration", "cam0.frames"), "ab") as f:
         f.write(b"\0")
     r = run(fvv, "process", s, *stages)

@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   sigemptyset(&sa.sa_mask);
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGHUP, &sa, nullptr);  // the ssh session dropped: end cleanly, the line left low
   std::vector<std::string> args(argv, argv + argc);
   return fvv::trigger::run_trigger_tool(args, g_stop, stdout, stderr);
 }

@@ -29,12 +29,30 @@ struct ToolArgs {
 
 // The line to use: --config's [trigger] first, then every flag given on top of it.
 Result<std::pair<std::string, TriggerOptions>> line_of(const ToolArgs& a, TriggerRole role) {
+  bool line_given = a.line >= 0;
   TriggerOptions o;
+  o.consumer = "fvv-trigger";  // what `gpioinfo` shows while it holds the line
   std::string backend;
   if (!a.config.empty()) {
     auto c = load_daemon_config(a.config);
     if (!c.ok()) return c.error().with_context("--config");
+    // The host's part on the wire: a listener's input must never be driven (two outputs on one
+    // wire fight, and can burn a GPIO or the line driver), and a generator's line is its output.
+    if (c->trigger.role != role) {
+      if (role == TriggerRole::kGenerator) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--config {}: this host listens to the trigger (role = \"listener\"): driving its "
+                          "line would fight the trigger host's output on the wire; run `fvv-trigger drive` on "
+                          "the trigger host, and `fvv-trigger watch` here",
+                          a.config);
+      }
+      return make_error(ErrorCode::kInvalidArgument,
+                        "--config {}: this host drives the trigger (role = \"generator\"): its line is an "
+                        "output; run `fvv-trigger drive` here and `fvv-trigger watch` on the listening hosts",
+                        a.config);
+    }
     backend = std::string(to_string(c->trigger.backend));
+    line_given = true;
     o.rate_hz = c->trigger.rate_hz;
     o.chip = c->trigger.chip;
     o.line = c->trigger.line;
@@ -51,8 +69,9 @@ Result<std::pair<std::string, TriggerOptions>> line_of(const ToolArgs& a, Trigge
                       "no line named: --backend gpiod|usb|sim with its --chip/--line or --device, "
                       "or --config the capture daemon's config (its [trigger])");
   }
-  if (backend == "gpiod" && o.chip.empty()) {
-    return make_error(ErrorCode::kInvalidArgument, "--backend gpiod needs --chip (`gpiodetect` lists the chips) and --line");
+  if (backend == "gpiod" && (o.chip.empty() || !line_given)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "--backend gpiod needs --chip (`gpiodetect` lists the chips) and --line (`gpioinfo CHIP`)");
   }
   if (backend == "usb" && o.device.empty()) {
     return make_error(ErrorCode::kInvalidArgument,
@@ -84,18 +103,18 @@ int run(const ToolArgs& a, TriggerRole role, const std::atomic<bool>& stop, std:
   if (!line.ok()) return fail(line.error());
   const auto& [backend, options] = *line;
   auto trig = create_trigger(backend, options);
-  if (!trig.ok()) return fail(trig.error());
+  if (!trig.ok()) {
+    Error e = trig.error();
+    if (e.code == ErrorCode::kBusy) e.message += "; if it is fvv-captured, stop it first (`systemctl stop fvv-captured`)";
+    return fail(e);
+  }
   std::atomic<std::uint64_t> pulses{0};
   std::atomic<std::int64_t> first_ns{0}, last_ns{0};
   (*trig)->subscribe([&](const Pulse& p) {
     if (pulses.fetch_add(1) == 0) first_ns = p.monotonic_ns;
     last_ns = p.monotonic_ns;
   });
-  if (auto st = (*trig)->start(); !st.ok()) {
-    Error e = st.error();
-    if (e.code == ErrorCode::kBusy) e.message += "; if it is fvv-captured, stop it first (`systemctl stop fvv-captured`)";
-    return fail(e);
-  }
+  if (auto st = (*trig)->start(); !st.ok()) return fail(st.error());
   const std::string device = (*trig)->device().empty() ? "the simulated line" : (*trig)->device();
   std::fprintf(err, "fvv-trigger: %s %s (%s) at %g Hz%s; Ctrl-C ends it\n", mode, device.c_str(),
                backend.c_str(), options.rate_hz,
@@ -107,9 +126,10 @@ int run(const ToolArgs& a, TriggerRole role, const std::atomic<bool>& stop, std:
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     if (elapsed() >= next_line) {
       const TriggerStats s = (*trig)->stats();
-      std::fprintf(err, "  %6.1f s  %8llu pulses  %zu missing  jitter mean %.0f us, max %.0f us%s\n", elapsed(),
+      std::fprintf(err, "  %6.1f s  %8llu pulses  %zu missing  jitter mean %.0f us, max %.0f us%s%s\n", elapsed(),
                    static_cast<unsigned long long>(s.pulses), s.missing.size(), s.jitter_mean_us, s.jitter_max_us,
-                   s.disconnects ? fmt::format("  {} reconnections", s.disconnects).c_str() : "");
+                   s.disconnects ? fmt::format("  {} reconnections", s.disconnects).c_str() : "",
+                   s.glitches ? fmt::format("  {} glitches", s.glitches).c_str() : "");
       next_line += 1.0;
     }
   }
@@ -144,6 +164,7 @@ int run(const ToolArgs& a, TriggerRole role, const std::atomic<bool>& stop, std:
                                 {"jitter_mean_us", s.jitter_mean_us},
                                 {"jitter_max_us", s.jitter_max_us},
                                 {"disconnects", s.disconnects},
+                                {"glitches", s.glitches},
                                 {"realtime", s.realtime}};
     if (!s.warning.empty()) j["warning"] = s.warning;
     std::fprintf(out, "%s\n", j.dump(2).c_str());
@@ -154,13 +175,25 @@ int run(const ToolArgs& a, TriggerRole role, const std::atomic<bool>& stop, std:
                  seconds, device.c_str());
     return 1;
   }
+  int code = 0;
   if (watch && !s.missing.empty()) {
     std::fprintf(err, "fvv-trigger: error: %zu of %llu pulses missing on %s: a loose contact, a slow edge, "
                  "or a generator at another rate than %g Hz\n", s.missing.size(),
                  static_cast<unsigned long long>(n + s.missing.size()), device.c_str(), options.rate_hz);
-    return 1;
+    code = 1;
   }
-  return 0;
+  if (watch && s.glitches > 0) {
+    std::fprintf(err, "fvv-trigger: error: %llu edges came within half a period of the one before on %s: contact "
+                 "bounce, crosstalk, or a generator faster than %g Hz (a camera may take a frame on each)\n",
+                 static_cast<unsigned long long>(s.glitches), device.c_str(), options.rate_hz);
+    code = 1;
+  }
+  if (watch && n >= 10 && std::abs(measured - options.rate_hz) > 0.01 * options.rate_hz) {
+    std::fprintf(err, "fvv-trigger: error: the line pulses at %.3f Hz, not the %g Hz expected (the generator's "
+                 "rate_hz and this host's differ)\n", measured, options.rate_hz);
+    code = 1;
+  }
+  return code;
 }
 
 void add_line_options(CLI::App* c, ToolArgs* a) {

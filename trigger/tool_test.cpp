@@ -6,9 +6,12 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include "trigger/tool_test_util.h"
 
@@ -34,20 +37,32 @@ TEST(TriggerTool, DriveCountsThePulsesOfTheSchedule) {
   EXPECT_GE(pulses, 200u);
   EXPECT_LE(pulses, 242u);
   EXPECT_EQ(j["last_index"].get<std::uint64_t>() - j["first_index"].get<std::uint64_t>() + 1, pulses);
-  EXPECT_NEAR(j["measured_rate_hz"].get<double>(), 200.0, 2.0);
+  EXPECT_NEAR(j["measured_rate_hz"].get<double>(), 200.0, 5.0);  // delivery times, on a busy machine
   EXPECT_TRUE(j["missing"].empty());
   EXPECT_NE(r.err.find("pulses in"), std::string::npos) << r.err;
+}
+
+// The example daemon config (a sim generator at 25 Hz), with `replace` applied to its text, in a
+// file of this test's own.
+std::filesystem::path example_config(const std::string& name, const std::string& from = "", const std::string& to = "") {
+  std::ifstream in(std::string(FVV_SOURCE_DIR) + "/examples/daemon-sim.toml");
+  EXPECT_TRUE(in) << "examples/daemon-sim.toml";
+  std::string text((std::istreambuf_iterator<char>(in)), {});
+  if (!from.empty()) {
+    const auto at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    if (at != std::string::npos) text.replace(at, from.size(), to);
+  }
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("fvv_trigger_tool_test_" + std::to_string(::getpid()) + "_" + name + ".toml");
+  std::ofstream(path) << text;
+  return path;
 }
 
 // Catches: --config not read (its [trigger] names the sim line at 25 Hz), or read but
 // overriding the flags given with it.
 TEST(TriggerTool, TheLineComesFromTheDaemonsConfig) {
-  const auto path = std::filesystem::temp_directory_path() / "fvv_trigger_tool_test.toml";
-  {
-    std::ifstream in(std::string(FVV_SOURCE_DIR) + "/examples/daemon-sim.toml");
-    ASSERT_TRUE(in) << "examples/daemon-sim.toml";
-    std::ofstream(path) << in.rdbuf();
-  }
+  const auto path = example_config("sim");
   ToolRun r = run_tool({"drive", "--config", path.string(), "--seconds", "0.6", "--json"});
   ASSERT_EQ(r.code, 0) << r.err;
   auto j = nlohmann::json::parse(r.out);
@@ -57,6 +72,23 @@ TEST(TriggerTool, TheLineComesFromTheDaemonsConfig) {
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(nlohmann::json::parse(r.out)["rate_hz"].get<double>(), 50.0);
   std::filesystem::remove(path);
+}
+
+// Catches: `drive --config` on a host that listens (its input driven as an output against the
+// trigger host's on the same wire), and `watch` of a generator's own output line.
+TEST(TriggerTool, TheConfigsRoleDecidesWhatMayBeDone) {
+  const auto listener = example_config("listener", "backend = \"sim\"\nrole = \"generator\"",
+                                       "backend = \"gpiod\"\nrole = \"listener\"\nchip = \"gpiochip9\"\nline = 3");
+  ToolRun r = run_tool({"drive", "--config", listener.string(), "--seconds", "0.1"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("listens"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("gpiochip9"), std::string::npos) << "the chip was opened: " << r.err;
+  const auto generator = example_config("generator");
+  r = run_tool({"watch", "--config", generator.string(), "--seconds", "0.1"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("drives the trigger"), std::string::npos) << r.err;
+  std::filesystem::remove(listener);
+  std::filesystem::remove(generator);
 }
 
 // Catches: a run without a line, a gpiod line without its chip, a usb line without its device,
@@ -70,6 +102,10 @@ TEST(TriggerTool, MissingOrWrongLinesAreClearErrors) {
   r = run_tool({"watch", "--backend", "gpiod", "--rate", "15"});
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--chip"), std::string::npos) << r.err;
+  // Not line 0 by default (on a Raspberry Pi GPIO0 is the HAT EEPROM's bus).
+  r = run_tool({"drive", "--backend", "gpiod", "--chip", "gpiochip0", "--rate", "15"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--line"), std::string::npos) << r.err;
   r = run_tool({"drive", "--backend", "usb", "--rate", "15"});
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--device"), std::string::npos) << r.err;

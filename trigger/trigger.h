@@ -43,6 +43,8 @@ struct TriggerOptions {
   std::int64_t start_realtime_ns = 0;
   // sim: pulses the line does not carry (for tests of missing-pulse reporting).
   std::vector<std::uint64_t> missing;
+  // gpiod: who holds the line, as `gpioinfo` shows it.
+  std::string consumer = "fvv-captured";
 };
 
 struct TriggerStats {
@@ -55,6 +57,9 @@ struct TriggerStats {
   double jitter_mean_us = 0;
   double jitter_max_us = 0;
   std::uint64_t disconnects = 0;  // times the device disappeared mid-take (usb hot-plug)
+  // Listeners: rising edges within half a period of the one before, not counted as pulses
+  // (contact bounce, crosstalk, or a line pulsing faster than rate_hz).
+  std::uint64_t glitches = 0;
   bool realtime = false;          // hardware generators: the pulse thread got SCHED_FIFO
   std::string warning;            // why not (or another condition a technician should know)
 };
@@ -92,7 +97,7 @@ Result<std::unique_ptr<Trigger>> make_sim_trigger(const TriggerOptions& options)
 Result<std::unique_ptr<Trigger>> make_gpiod_trigger(const TriggerOptions& options);
 #endif
 #ifdef FVV_HAVE_LIBUSB
-// trigger_usb.cpp: an FTDI FT232R/FT232H pin in bit-bang mode through libusb.
+// trigger_usb.cpp: an FTDI FT232R/FT232H/FT2232H/FT4232H/FT230X pin in bit-bang mode through libusb.
 Result<std::unique_ptr<Trigger>> make_usb_trigger(const TriggerOptions& options);
 #endif
 }  // namespace detail

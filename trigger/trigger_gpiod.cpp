@@ -27,8 +27,6 @@
 namespace fvv::trigger {
 namespace {
 
-constexpr const char* kConsumer = "fvv-captured";
-
 struct ChipCloser {
   void operator()(gpiod_chip* c) const { gpiod_chip_close(c); }
 };
@@ -81,8 +79,8 @@ Result<RequestedLine> request_line(const TriggerOptions& o) {
   if (!line) {
     return make_error(ErrorCode::kIo, "gpiod trigger: {}: {}", describe(o), std::strerror(errno));
   }
-  const int r = o.role == TriggerRole::kGenerator ? gpiod_line_request_output(line, kConsumer, 0)
-                                                  : gpiod_line_request_rising_edge_events(line, kConsumer);
+  const int r = o.role == TriggerRole::kGenerator ? gpiod_line_request_output(line, o.consumer.c_str(), 0)
+                                                  : gpiod_line_request_rising_edge_events(line, o.consumer.c_str());
   if (r != 0) {
     const int err = errno;
     return make_error(err == EBUSY ? ErrorCode::kBusy : ErrorCode::kIo,
@@ -177,7 +175,10 @@ class GpiodListener final : public detail::TriggerThread {
       }
       if (!first) {
         const double periods = static_cast<double>(t - last_ns) / period_ns;
-        if (periods < 0.5) continue;  // a glitch, not a pulse
+        if (periods < 0.5) {  // a glitch, not a pulse
+          update([](TriggerStats& s) { ++s.glitches; });
+          continue;
+        }
         const auto n = static_cast<std::uint64_t>(std::max(1.0, std::round(periods)));
         for (std::uint64_t i = 1; periods > 1.5 && i < n; ++i) record_missing(index + i);
         index += n;

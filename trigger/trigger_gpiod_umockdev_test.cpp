@@ -268,27 +268,41 @@ testing::ToolRun watch_line(fvv::hwtest::FakeGpioChip& chip, const std::string& 
     }
     if (flags == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
+  // The tool drains the edges queued before its start() (not of this run), right after it
+  // requests the line: the wire's edges come after that.
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
   if (flags != 0) wire(flags);
   tool.join();
   EXPECT_NE(flags, 0u) << "the tool requested no edge events: " << r.err;
   return r;
 }
 
+// Writes rising edges at `period_ns` for pulses 0..n-1 except `lost`, and a bounce 0.9 ms after
+// pulse `bounce` (none when -1).
+void write_edges(fvv::hwtest::FakeGpioChip& chip, std::uint32_t flags, int n, std::int64_t period_ns,
+                 const std::set<std::uint64_t>& lost, int bounce) {
+  ASSERT_TRUE(flags & GPIOEVENT_REQUEST_RISING_EDGE);
+  const std::int64_t t0 = monotonic_ns();
+  auto edge = [&](std::int64_t t) {
+    gpioevent_data ev{};
+    ev.timestamp = static_cast<std::uint64_t>(t);
+    ev.id = GPIOEVENT_EVENT_RISING_EDGE;
+    ASSERT_EQ(::write(chip.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
+  };
+  for (int k = 0; k < n; ++k) {
+    if (lost.count(static_cast<std::uint64_t>(k))) continue;
+    edge(t0 + k * period_ns);
+    if (k == bounce) edge(t0 + k * period_ns + 900'000);
+  }
+}
+
 // Catches: a watch that counts the pulses but does not say which are missing (a loose contact
-// on one PC's input looks like a good line), exits 0 with pulses missing, or miscounts the
-// rate between the first and the last pulse.
+// on one PC's input looks like a good line), exits 0 with pulses missing, miscounts the rate
+// between the first and the last pulse, or drops a bounce silently (a camera may take a frame
+// on it).
 TEST_F(GpiodTrigger, ToolWatchNamesTheMissingPulses) {
-  const std::set<std::uint64_t> lost = {5, 17, 18};
   const testing::ToolRun r = watch_line(chip_, "1.0", [&](std::uint32_t flags) {
-    ASSERT_TRUE(flags & GPIOEVENT_REQUEST_RISING_EDGE);
-    const std::int64_t t0 = monotonic_ns();
-    for (std::uint64_t k = 0; k < 40; ++k) {
-      if (lost.count(k)) continue;
-      gpioevent_data ev{};
-      ev.timestamp = static_cast<std::uint64_t>(t0 + static_cast<std::int64_t>(k) * 10'000'000);
-      ev.id = GPIOEVENT_EVENT_RISING_EDGE;
-      ASSERT_EQ(::write(chip_.event_write_fd, &ev, sizeof(ev)), static_cast<ssize_t>(sizeof(ev)));
-    }
+    write_edges(chip_, flags, 40, 10'000'000, {5, 17, 18}, 30);
   });
   EXPECT_EQ(r.code, 1) << r.err;
   const auto j = nlohmann::json::parse(r.out, nullptr, false);
@@ -298,6 +312,22 @@ TEST_F(GpiodTrigger, ToolWatchNamesTheMissingPulses) {
   EXPECT_NEAR(j["measured_rate_hz"].get<double>(), 100.0, 0.01);
   EXPECT_NE(r.err.find("3 of 40 pulses missing"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("5, 17, 18"), std::string::npos) << r.err;
+  EXPECT_EQ(j["glitches"].get<int>(), 1);
+  EXPECT_NE(r.err.find("1 edges came within half a period"), std::string::npos) << r.err;
+}
+
+// Catches: a watch that passes a line pulsing at another rate than the rig's (95 Hz watched as
+// 100 Hz: every interval rounds to one period, nothing is missing) with exit 0.
+TEST_F(GpiodTrigger, ToolWatchOfALineAtAnotherRateFails) {
+  const testing::ToolRun r = watch_line(chip_, "1.0", [&](std::uint32_t flags) {
+    write_edges(chip_, flags, 60, 1'000'000'000 / 95, {}, -1);
+  });
+  EXPECT_EQ(r.code, 1) << r.err;
+  const auto j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << r.out;
+  EXPECT_TRUE(j["missing"].empty());
+  EXPECT_NEAR(j["measured_rate_hz"].get<double>(), 95.0, 0.1);
+  EXPECT_NE(r.err.find("not the 100 Hz expected"), std::string::npos) << r.err;
 }
 
 // Catches: a watch of a dead line (nothing wired, the generator not running) that ends with

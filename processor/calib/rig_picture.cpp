@@ -33,8 +33,10 @@ class Projector {
                                      Eigen::Vector2d(w, h / 2), Eigen::Vector2d(w, h), Eigen::Vector2d(w / 2, h),
                                      Eigen::Vector2d(0, h), Eigen::Vector2d(0, h / 2)}) {
       Eigen::Vector2d n;
-      if (!camera.normalized_from_pixel(q, &n)) n = (q - Eigen::Vector2d(camera.intrinsics().cx, camera.intrinsics().cy)) /
-                                                    camera.intrinsics().fx;
+      if (!camera.normalized_from_pixel(q, &n)) {
+        const Intrinsics& k = camera.intrinsics();
+        n = {(q.x() - k.cx) / k.fx, (q.y() - k.cy) / k.fy};
+      }
       lo_ = lo_.cwiseMin(n);
       hi_ = hi_.cwiseMax(n);
     }
@@ -81,7 +83,7 @@ void draw_calibration_overlay(cv::Mat& bgr, double scale, const Camera& camera,
     draw_world_segment(bgr, scale, project, {-4.0, k * 1.0, 0}, {4.0, k * 1.0, 0}, kGrid, 1, 64);
   }
   // Where the camera found the floor board's corners, then where the calibration puts them.
-  const int r = std::max(2, static_cast<int>(std::lround(1.5 * scale)));
+  const int r = std::max(3, static_cast<int>(std::lround(1.5 * scale)));
   for (const Eigen::Vector2d& p : detected) cv::circle(bgr, to_cv(p, scale), r + 1, kGreen, 1, cv::LINE_AA);
   for (const Eigen::Vector3d& x : world) {
     if (auto p = project(x)) {
@@ -145,52 +147,75 @@ cv::Mat draw_rig_plan(const CameraRig& rig, const std::vector<Eigen::Vector3d>& 
   return plan;
 }
 
-Result<cv::Mat> rig_calibration_picture(const Session& session, const RigCalibrationReport& report) {
-  std::vector<cv::Mat> tiles;
-  int tile_w = 0, tile_h = 0;
-  for (std::size_t c = 0; c < report.cameras.size() && c < report.rig.cameras.size(); ++c) {
-    const Camera& camera = report.rig.cameras[c];
-    const RigCameraReport& cr = report.cameras[c];
-    const double scale = camera.width() <= 480 ? 2.0 : 1.0;
-    cv::Mat bgr(static_cast<int>(camera.height() * scale), static_cast<int>(camera.width() * scale), CV_8UC3,
-                cv::Scalar(0, 0, 0));
-    std::string note;
-    auto log = session.open_log(camera.id(), LogKind::kCalibration);
-    if (!log.ok()) return log.error();
-    if (auto record = (*log)->find_by_trigger(report.floor_trigger)) {
-      FVV_ASSIGN_OR_RETURN(const Image img, (*log)->read(*record));
-      FVV_ASSIGN_OR_RETURN(Image rgb, convert(img, PixelFormat::kRgb8));
-      cv::Mat view;
-      cv::cvtColor(as_mat(rgb), view, cv::COLOR_RGB2BGR);
-      cv::resize(view, bgr, bgr.size(), 0, 0, cv::INTER_NEAREST);
-    } else {
-      note = "  (no record of the floor frame)";
-    }
-    draw_calibration_overlay(bgr, scale, camera, cr.floor_corners, report.floor_corners_world);
-    cv::putText(bgr, fmt::format("{}  RMS {:.2f} px, {} views{}{}", camera.id(), cr.rms_px, cr.views_used,
-                                 cr.floor_corners.empty() ? ", floor board not found" : "", note),
-                {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.45, kWhite, 1, cv::LINE_AA);
-    tile_w = std::max(tile_w, bgr.cols);
-    tile_h = std::max(tile_h, bgr.rows);
-    tiles.push_back(bgr);
+cv::Mat compose_calibration_sheet(const std::vector<cv::Mat>& camera_tiles, const CameraRig& rig,
+                                  const std::vector<Eigen::Vector3d>& floor_world) {
+  int tile_w = 320, tile_h = 240;
+  for (const cv::Mat& t : camera_tiles) {
+    tile_w = std::max(tile_w, t.cols);
+    tile_h = std::max(tile_h, t.rows);
   }
-  if (tiles.empty()) return make_error(ErrorCode::kInvalidArgument, "calibration picture: no cameras");
-  cv::Mat plan = draw_rig_plan(report.rig, report.floor_corners_world, tile_h);
+  // The plan: a square as large as the slot allows, in the middle of it.
+  cv::Mat plan_slot(tile_h, tile_w, CV_8UC3, cv::Scalar(40, 40, 40));
+  const int side = std::min(tile_w, tile_h);
+  draw_rig_plan(rig, floor_world, side).copyTo(plan_slot(cv::Rect((tile_w - side) / 2, (tile_h - side) / 2, side, side)));
   const char* legend[] = {"floor board: green rings where each camera found its corners,",
                           "red crosses where the calibration puts them;",
                           "axes at the origin X red, Y green, Z blue (0.5 m); floor grid 1 m"};
   for (int i = 0; i < 3; ++i) {
-    cv::putText(plan, legend[i], {6, 16 + 16 * i}, cv::FONT_HERSHEY_SIMPLEX, 0.4, kWhite, 1, cv::LINE_AA);
+    cv::putText(plan_slot, legend[i], {6, 16 + 16 * i}, cv::FONT_HERSHEY_SIMPLEX, 0.4, kWhite, 1, cv::LINE_AA);
   }
-  tiles.push_back(plan);
+  std::vector<const cv::Mat*> tiles;
+  for (const cv::Mat& t : camera_tiles) tiles.push_back(&t);
+  tiles.push_back(&plan_slot);
   const int columns = std::min<int>(4, static_cast<int>(tiles.size()));
   const int rows = (static_cast<int>(tiles.size()) + columns - 1) / columns;
   cv::Mat sheet(rows * tile_h, columns * tile_w, CV_8UC3, cv::Scalar(0, 0, 0));
   for (std::size_t i = 0; i < tiles.size(); ++i) {
     const int x = static_cast<int>(i % columns) * tile_w, y = static_cast<int>(i / columns) * tile_h;
-    tiles[i].copyTo(sheet(cv::Rect(x, y, tiles[i].cols, tiles[i].rows)));
+    tiles[i]->copyTo(sheet(cv::Rect(x, y, tiles[i]->cols, tiles[i]->rows)));
   }
   return sheet;
+}
+
+Result<cv::Mat> rig_calibration_picture(const Session& session, const RigCalibrationReport& report) {
+  try {
+    std::vector<cv::Mat> tiles;
+    for (std::size_t c = 0; c < report.cameras.size() && c < report.rig.cameras.size(); ++c) {
+      const Camera& camera = report.rig.cameras[c];
+      const RigCameraReport& cr = report.cameras[c];
+      // About 640 pixels wide whatever the camera's size: 320x240 at twice its size, 2448x2048 at a
+      // quarter (marks and text stay readable on the whole sheet).
+      const double scale = std::clamp(std::round(640.0 / camera.width() * 4) / 4, 0.1, 4.0);
+      cv::Mat bgr(std::max(1, static_cast<int>(camera.height() * scale)), std::max(1, static_cast<int>(camera.width() * scale)),
+                  CV_8UC3, cv::Scalar(0, 0, 0));
+      // A camera whose view cannot be shown is a note on its tile, not a failure of the picture.
+      std::string note;
+      auto view = [&]() -> Status {
+        FVV_ASSIGN_OR_RETURN(auto log, session.open_log(camera.id(), LogKind::kCalibration));
+        const auto record = log->find_by_trigger(report.floor_trigger);
+        if (!record) return make_error(ErrorCode::kNotFound, "no record of the floor frame");
+        FVV_ASSIGN_OR_RETURN(const Image img, log->read(*record));
+        FVV_ASSIGN_OR_RETURN(Image rgb, convert(img, PixelFormat::kRgb8));
+        cv::Mat v;
+        cv::cvtColor(as_mat(rgb), v, cv::COLOR_RGB2BGR);
+        cv::resize(v, bgr, bgr.size(), 0, 0, scale >= 1 ? cv::INTER_NEAREST : cv::INTER_AREA);
+        return {};
+      }();
+      if (!view.ok()) note = "  (" + view.error().message + ")";
+      draw_calibration_overlay(bgr, scale, camera, cr.floor_corners, report.floor_corners_world);
+      cv::putText(bgr, fmt::format("{}  RMS {:.2f} px, {} views{}", camera.id(), cr.rms_px, cr.views_used,
+                                   cr.floor_corners.empty() ? ", floor board not found" : ""),
+                  {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.45, kWhite, 1, cv::LINE_AA);
+      if (!note.empty()) {
+        cv::putText(bgr, note.substr(0, 90), {6, 34}, cv::FONT_HERSHEY_SIMPLEX, 0.4, kYellow, 1, cv::LINE_AA);
+      }
+      tiles.push_back(bgr);
+    }
+    if (tiles.empty()) return make_error(ErrorCode::kInvalidArgument, "calibration picture: no cameras");
+    return compose_calibration_sheet(tiles, report.rig, report.floor_corners_world);
+  } catch (const cv::Exception& e) {
+    return make_error(ErrorCode::kInternal, "calibration picture: {}", e.what());
+  }
 }
 
 }  // namespace fvv::calib

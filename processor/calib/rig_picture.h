@@ -26,10 +26,15 @@ void draw_calibration_overlay(cv::Mat& bgr, double scale, const Camera& camera,
 // camera as a dot with its optical axis and id. `size` pixels square.
 cv::Mat draw_rig_plan(const CameraRig& rig, const std::vector<Eigen::Vector3d>& floor_world, int size);
 
+// The camera tiles (of any sizes) four to a row in slots of the largest, the plan last (a
+// square in its slot, with the legend).
+cv::Mat compose_calibration_sheet(const std::vector<cv::Mat>& camera_tiles, const CameraRig& rig,
+                                  const std::vector<Eigen::Vector3d>& floor_world);
+
 // The whole picture (BGR 8-bit): one tile per camera of the report (its calibration log's floor
-// frame, by trigger index, at twice its size when it is 480 pixels wide or less), four to a row,
-// the plan last. kNotFound when a camera's calibration log lacks the floor frame is not an
-// error: that tile says so.
+// frame, by trigger index, scaled to about 640 pixels wide), then the plan. A camera whose view
+// cannot be read (no log, no record of the floor frame, a damaged record) gets its tile with
+// the reason written on it; kInternal only if OpenCV fails.
 Result<cv::Mat> rig_calibration_picture(const Session& session, const RigCalibrationReport& report);
 
 }  // namespace fvv::calib
