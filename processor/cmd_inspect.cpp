@@ -10,6 +10,7 @@
 #include "core/session_inspect.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
+#include "processor/process_state.h"
 
 namespace fvv::cli {
 namespace {
@@ -194,10 +195,21 @@ int run_inspect(const InspectArgs& args) {
   options.verify_payloads = !args.quick;
   auto inspection = inspect_session(*session, options);
   if (!inspection.ok()) return report_error(inspection.error());
+  // The offline stages: what ran, and what `fvv process` would run again.
+  const nlohmann::ordered_json processing = processing_status(session->folder());
   if (args.json) {
-    print_json(inspection_json(*inspection));
+    auto doc = inspection_json(*inspection);
+    doc["processing"] = nlohmann::json::parse(processing.dump());
+    print_json(doc);
   } else {
     print_table(*inspection);
+    std::fprintf(stderr, "\nprocessing (process.json; `fvv process %s` runs what is not done):\n", args.session.c_str());
+    for (const auto& s : processing) {
+      std::string line = s["state"].get<std::string>();
+      if (const std::string cmd = hand_run_command(s); !cmd.empty()) line += ", by hand: " + cmd;
+      if (s.contains("changed")) line += "; but " + s["changed"].get<std::string>() + " changed since: it runs again";
+      std::fprintf(stderr, "  %-12s %s\n", s["stage"].get<std::string>().c_str(), line.c_str());
+    }
   }
   if (!inspection->all_take_logs_readable()) {
     std::fprintf(stderr,
@@ -216,7 +228,8 @@ void add_inspect_command(CLI::App& app, int* exit_code) {
       "What a session's frame logs hold: per camera (take, background/, calibration/, "
       "silhouettes/) frames, first/last trigger index, missing trigger indices as ranges, "
       "frame-interval jitter (host and device clocks, ms), bad records, whether the index was "
-      "rebuilt; across cameras, the skew of arrival times per trigger. A table on stderr, or one "
+      "rebuilt; across cameras, the skew of arrival times per trigger; which offline stages ran "
+      "(process.json) and which are stale. A table on stderr, or one "
       "JSON document on stdout with --json. Exits 1 when a camera's take log is missing or "
       "unreadable");
   inspect->add_option("session", args->session, "The session folder")->required();

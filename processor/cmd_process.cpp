@@ -152,12 +152,8 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     if (!a.force && stale.empty() && done) {
       // A person's own run of the stage is the result: say so, with what it was run with (a
       // quick preview with other settings is then visible, not shipped unnoticed).
-      std::string how;
-      if (entry.contains("by_hand") && entry.contains("args") && entry["args"].is_array()) {
-        how = "fvv";
-        for (const auto& w : entry["args"]) how += " " + (w.is_string() ? w.get<std::string>() : w.dump());
-        how = ", by hand: " + how;
-      }
+      std::string how = hand_run_command(entry);
+      if (!how.empty()) how = ", by hand: " + how;
       std::fprintf(stderr, "  %-12s done before%s (--force runs it again)\n", s->name, how.c_str());
       if (track && !track_extra.empty() &&
           entry.value("shape", "") != track_extra[1]) {

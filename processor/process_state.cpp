@@ -154,6 +154,34 @@ nlohmann::ordered_json read_process_state(const fs::path& path, const char* who)
   return j;
 }
 
+std::string hand_run_command(const nlohmann::ordered_json& entry) {
+  if (!entry.contains("by_hand") || !entry.contains("args") || !entry["args"].is_array()) return {};
+  std::string cmd = "fvv";
+  for (const auto& w : entry["args"]) cmd += " " + (w.is_string() ? w.get<std::string>() : w.dump());
+  return cmd;
+}
+
+nlohmann::ordered_json processing_status(const fs::path& session) {
+  const nlohmann::ordered_json state = read_process_state(session / "process.json", "fvv inspect");
+  nlohmann::ordered_json out = nlohmann::ordered_json::array();
+  for (const char* stage : {"calibrate", "silhouettes", "track", "texture"}) {
+    nlohmann::ordered_json s = {{"stage", stage}, {"state", "not run"}};
+    if (state.contains("stages") && state["stages"].contains(stage)) {
+      const auto& entry = state["stages"][stage];
+      s["state"] = entry["state"];
+      for (const char* key : {"by_hand", "args"}) {
+        if (entry.contains(key)) s[key] = entry[key];
+      }
+      if (entry["state"] == "done") {
+        const std::string changed = changed_stage_inputs(entry, stage_fingerprint(session, stage));
+        if (!changed.empty()) s["changed"] = changed;
+      }
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
 ProcessLock::ProcessLock(const fs::path& session, bool create) {
   fd_ = ::open((session / kProcessLockName).c_str(), O_RDWR | O_CLOEXEC | (create ? O_CREAT : 0), 0644);
   if (fd_ >= 0 && ::flock(fd_, LOCK_EX | LOCK_NB) != 0) {

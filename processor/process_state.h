@@ -34,6 +34,16 @@ std::string changed_stage_inputs(const nlohmann::ordered_json& entry, const nloh
 // stages run again; nothing of it is an error.
 nlohmann::ordered_json read_process_state(const std::filesystem::path& path, const char* who);
 
+// "fvv track S --passes 1" for an entry (or a processing_status item) a person's run of the
+// stage recorded; "" for one `fvv process` recorded.
+std::string hand_run_command(const nlohmann::ordered_json& entry);
+
+// What process.json says of each offline stage, judged against the session as it is now (`fvv
+// inspect`): per stage in order {"stage", "state" ("not run", "running", "done", "failed",
+// "unavailable"), "by_hand" and "args" when a person ran it, "changed" (the inputs that changed
+// since it ran, when done: `fvv process` runs it again)}.
+nlohmann::ordered_json processing_status(const std::filesystem::path& session);
+
 // Set in the environment of the stages `fvv process` runs: they do not record themselves.
 inline constexpr const char* kProcessStageEnv = "FVV_PROCESS_STAGE";
 // SESSION/.process.lock: held by `fvv process` for its whole run (a second one on the same

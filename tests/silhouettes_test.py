@@ -224,6 +224,18 @@ def test_process_hand_runs(fvv, session, tmp):
     r = run(fvv, "process", s, "--stages", "silhouettes")
     check(r.returncode == 0 and "cam0.frames changed since" in said(r, "silhouettes"),
           f"a take whose logs changed is processed again: {r.stderr[-400:]}")
+    # Catches: `fvv inspect` silent on what the offline stages did and what is stale (texture
+    # read the take before it changed and the masks before they were redone).
+    r = run(fvv, "inspect", s, "--json", "--quick")
+    doc = json.loads(r.stdout) if r.stdout.strip().startswith("{") else {}
+    by_stage = {p["stage"]: p for p in doc.get("processing", [])}
+    check(by_stage.get("silhouettes", {}).get("state") == "done" and "changed" not in by_stage.get("silhouettes", {}) and
+          "cam0.frames" in by_stage.get("texture", {}).get("changed", "") and
+          by_stage.get("track", {}).get("state") == "not run",
+          f"fvv inspect says which by_stage are done and which are stale: {by_stage}")
+    r = run(fvv, "inspect", s, "--quick")
+    check("processing (process.json" in r.stderr and "it runs again" in r.stderr,
+          f"and its table says it: {r.stderr[-400:]}")
     with open(os.path.join(s, "calibration", "cam0.frames"), "ab") as f:
         f.write(b"\0")
     r = run(fvv, "process", s, *stages)
