@@ -341,6 +341,29 @@ def bad_input(fvv, tmp):
     expect_error(fvv, ["calibrate", "rig", tmp], "session.json", "rig on a folder that is no session")
 
 
+# Catches: a false board accepted (at the grazing view of a portrait rig's cam2 the sector
+# detector returned a lattice along the floor board's diagonals, every other point a square's
+# middle: four of cam2's views and most of its corners were then rejected, 20 corners left), and
+# a check picture that cannot hold portrait tiles (calibrate rig failed after writing
+# calibration.json).
+def portrait_rig(fvv, tmp):
+    s = sim_session(fvv, tmp, "portrait", "--cameras", "7", "--size", "240x320", "--close-views", "0")
+    if not s:
+        return
+    p = run(fvv, ["calibrate", "rig", s, "--json"])
+    if not check(p.returncode == 0, f"calibrate rig of a portrait rig: {p.stderr[-400:]}"):
+        return
+    r = json.loads(p.stdout)
+    check(os.path.exists(r.get("picture", "")), "its check picture")
+    truth = {c["id"]: c for c in json.load(open(os.path.join(s, "truth", "calibration.json")))["cameras"]}
+    est = {c["id"]: c for c in json.load(open(os.path.join(s, "calibration.json")))["cameras"]}
+    for c in r["cameras"]:
+        dc = 1000 * math.dist(center(est[c["id"]]), center(truth[c["id"]]))
+        check(c["views_used"] == c["views_found"] and c["corners"] >= 150 and dc < SIM_MAX_CENTER_MM,
+              f"portrait {c['id']}: {c['views_used']} of {c['views_found']} views, {c['corners']} corners used, "
+              f"centre {dc:.1f} mm from the truth")
+
+
 def main():
     ap = arg_parser(data_required=True)
     a = ap.parse_args()
@@ -358,6 +381,7 @@ def main():
             shutil.copytree(s, cut)
             simulated_rig(a.fvv, tmp, s)
             cut_camera_gains(a.fvv, tmp, cut)
+        portrait_rig(a.fvv, tmp)
         disconnected_rig(a.fvv, tmp)
     rc = finish("calibrate")
     if rc == 0 and not have_data:

@@ -55,6 +55,60 @@ bool parse_spec_mm(std::string_view s, double* mm) {
   return !str.empty() && *end == '\0' && *mm > 0 && *mm <= 1e4;
 }
 
+namespace {
+
+double sample(const cv::Mat& grey, double x, double y) {
+  const int x0 = std::clamp(static_cast<int>(std::floor(x)), 0, grey.cols - 2);
+  const int y0 = std::clamp(static_cast<int>(std::floor(y)), 0, grey.rows - 2);
+  const double fx = std::clamp(x - x0, 0.0, 1.0), fy = std::clamp(y - y0, 0.0, 1.0);
+  auto at = [&](int xx, int yy) { return static_cast<double>(grey.at<std::uint8_t>(yy, xx)); };
+  return (1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x0 + 1, y0)) + fy * ((1 - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1));
+}
+
+}  // namespace
+
+bool corners_are_saddles(const cv::Mat& grey, const ChessboardPattern& pattern,
+                         const std::vector<cv::Point2f>& corners) {
+  const int cols = pattern.cols, rows = pattern.rows;
+  std::vector<double> strength(corners.size()), ranges(corners.size());
+  double lo = 255, hi = 0;
+  for (int j = 0; j < rows; ++j) {
+    for (int i = 0; i < cols; ++i) {
+      auto at = [&](int ii, int jj) { return corners[static_cast<std::size_t>(jj * cols + ii)]; };
+      const cv::Point2f c = at(i, j);
+      // One step along the row and the column, from the neighbours on both sides where there are
+      // (so that a point off the grid does not carry its own error into its steps).
+      const cv::Point2f u = i == 0 ? at(1, j) - c : i + 1 == cols ? c - at(i - 1, j) : (at(i + 1, j) - at(i - 1, j)) * 0.5f;
+      const cv::Point2f v = j == 0 ? at(i, 1) - c : j + 1 == rows ? c - at(i, j - 1) : (at(i, j + 1) - at(i, j - 1)) * 0.5f;
+      // The middles of the four squares that meet at the corner: the opposite ones alike, the
+      // neighbouring ones not.
+      double q[4];
+      const cv::Point2f d[4] = {(u + v) * 0.5f, (u - v) * 0.5f, -(u + v) * 0.5f, -(u - v) * 0.5f};
+      for (int k = 0; k < 4; ++k) {
+        q[k] = sample(grey, c.x + d[k].x, c.y + d[k].y);
+        lo = std::min(lo, q[k]);
+        hi = std::max(hi, q[k]);
+      }
+      const double range = std::max({q[0], q[1], q[2], q[3]}) - std::min({q[0], q[1], q[2], q[3]});
+      const double saddle = std::abs((q[0] + q[2]) - (q[1] + q[3])) / 2;
+      strength[static_cast<std::size_t>(j * cols + i)] = saddle;
+      ranges[static_cast<std::size_t>(j * cols + i)] = range;
+    }
+  }
+  const double contrast = hi - lo;
+  if (contrast < 10) return false;
+  // Each corner: its squares differ (a range of at least a quarter of the board's contrast: not
+  // four samples of one square, or of the lines between squares), as a saddle does (a quarter of
+  // that range at least between the two opposite pairs; real lenses and perspective put an edge
+  // corner's samples off their squares' middles, to about half). Local, so that light falling
+  // off across the board is no matter.
+  int bad = 0;
+  for (std::size_t k = 0; k < strength.size(); ++k) {
+    if (ranges[k] < 0.25 * contrast || strength[k] < 0.25 * ranges[k]) ++bad;
+  }
+  return bad == 0;
+}
+
 std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
                                                             const ChessboardPattern& pattern,
                                                             const DetectOptions& o) {
@@ -86,17 +140,26 @@ std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
                      cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::MAX_ITER, 30, 0.001));
   };
   const int classic_flags = cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE;
+  // A grid of the right size is not yet the board: at a grazing view the sector detector has
+  // returned one along the squares' diagonals, every other point a square's middle (the rig
+  // calibration's check picture showed it; the bundle adjustment then dropped most of that
+  // camera's corners, and its centre was 11 mm off). Checked on the detector's own corners: what
+  // the refinement does with them is judged by the calibration's RMS (--subpix-window).
+  auto board = [&](bool ok) {
+    return ok && corners.size() == static_cast<size_t>(pattern.cols * pattern.rows) &&
+           corners_are_saddles(grey, pattern, corners);
+  };
   try {
     if (o.sector_first) {
-      found = cv::findChessboardCornersSB(grey, size, corners, 0);
-      if (!found) found = cv::findChessboardCorners(grey, size, corners, classic_flags | cv::CALIB_CB_FAST_CHECK);
+      found = board(cv::findChessboardCornersSB(grey, size, corners, 0));
+      if (!found) found = board(cv::findChessboardCorners(grey, size, corners, classic_flags | cv::CALIB_CB_FAST_CHECK));
       if (found) refine();
     } else {
-      found = cv::findChessboardCorners(grey, size, corners, classic_flags);
+      found = board(cv::findChessboardCorners(grey, size, corners, classic_flags));
       if (found) {
         refine();
       } else if (o.sector_fallback) {
-        found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_ACCURACY);
+        found = board(cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_ACCURACY));
       }
     }
   } catch (const cv::Exception&) {

@@ -44,6 +44,13 @@ struct DetectOptions {
   bool sector_first = false;
 };
 
+// Whether every one of a detected grid's points is a corner where four squares meet: the middles
+// of the four squares around it (a step along the row and the column away) differ by at least a
+// quarter of the board's contrast, and as a saddle's do (the opposite two alike). A grid with a
+// point in a square's middle, or along the lines between squares, is not the board.
+bool corners_are_saddles(const cv::Mat& grey, const ChessboardPattern& pattern,
+                         const std::vector<cv::Point2f>& corners);
+
 // The inner corners of the board in an 8-bit grey image, in pixels ((0, 0) the centre of the
 // top-left pixel, as OpenCV's), in OpenCV's order; nullopt when the board is not found.
 std::optional<std::vector<Eigen::Vector2d>> find_chessboard(const cv::Mat& grey,
