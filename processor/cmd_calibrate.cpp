@@ -247,9 +247,13 @@ int run_rig(const RigArgs& a) {
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv calibrate rig"));
   const fs::path out = a.out.empty() ? session->calibration_json_path() : fs::path(a.out);
+  // The same file however it is named (also before it exists).
   std::error_code same_ec;
+  const bool own = a.out.empty() || fs::weakly_canonical(fs::absolute(out), same_ec) ==
+                                        fs::weakly_canonical(fs::absolute(session->calibration_json_path()), same_ec);
   const HandRunRecord record(session->folder(), "calibrate", "fvv calibrate rig",
-                             a.out.empty() || fs::equivalent(out, session->calibration_json_path(), same_ec));
+                             own ? HandRun::kRecord : HandRun::kElsewhere);
+  if (record.busy()) return report_error(record.busy_error());
   const bool tty = isatty(STDERR_FILENO);
   auto r = calib::calibrate_rig(*session, o, [&](int done, int total) {
     if (tty) std::fprintf(stderr, "\r  detecting the board %d/%d frames", done, total);

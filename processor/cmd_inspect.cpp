@@ -207,7 +207,9 @@ int run_inspect(const InspectArgs& args) {
     for (const auto& s : processing) {
       std::string line = s["state"].get<std::string>();
       if (const std::string cmd = hand_run_command(s); !cmd.empty()) line += ", by hand: " + cmd;
-      if (s.contains("changed")) line += "; but " + s["changed"].get<std::string>() + " changed since: it runs again";
+      if (s.contains("changed")) {
+        line += "; but " + join_inputs(s["changed"].get<std::vector<std::string>>()) + " changed since: it runs again";
+      }
       std::fprintf(stderr, "  %-12s %s\n", s["stage"].get<std::string>().c_str(), line.c_str());
     }
   }

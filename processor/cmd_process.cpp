@@ -120,8 +120,9 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
   // could start two): both would rewrite process.json and the stages' outputs under each other.
   const ProcessLock lock(session->folder());
   if (lock.busy()) {
-    return report_error(make_error(ErrorCode::kBusy, "another `fvv process` is running on {}: wait for it "
-                                   "to end (its process.json says which stage it is at)", a.session));
+    return report_error(make_error(ErrorCode::kBusy, "another `fvv process`, or a stage run by hand, is running "
+                                   "on {}: wait for it to end (`fvv inspect {}` shows the stages)",
+                                   a.session, a.session));
   }
   // The stages it starts do not record themselves in process.json: it does.
   ::setenv(kProcessStageEnv, "1", 1);
@@ -145,7 +146,7 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     const bool track = std::string(s->name) == "track";
     const nlohmann::ordered_json inputs = stage_fingerprint(session->folder(), s->name);
     const bool done = entry.is_object() && entry.value("state", "") == "done";
-    const std::string stale = done ? changed_stage_inputs(entry, inputs) : "";
+    const std::string stale = done ? join_inputs(changed_stage_inputs(entry, inputs)) : "";
     if (!stale.empty() && !a.force) {
       std::fprintf(stderr, "  %-12s done before, but %s changed since: it runs again\n", s->name, stale.c_str());
     }

@@ -39,6 +39,7 @@ int run_silhouettes(SilhouetteArgs a) {
   auto session = Session::open(a.session);
   if (!session.ok()) return report_error(session.error().with_context("fvv silhouettes"));
   const HandRunRecord record(session->folder(), "silhouettes", "fvv silhouettes");
+  if (record.busy()) return report_error(record.busy_error());
   silhouettes::SessionOptions so;
   so.options = a.options;
   so.options.shadows = !a.no_shadows;

@@ -29,10 +29,13 @@ int run_texture(TextureArgs a) {
   a.options.poses = a.poses;
   a.options.shape = a.shape;
   a.options.out = a.out;
-  // What `fvv process` would have run: the session's own poses, shape, masks and package.
+  // What `fvv process` would have run: the session's own poses, shape, masks and package; or
+  // another package in the session's place (the stage then is not done).
+  const bool as_process = a.poses.empty() && a.shape.empty() && a.options.masks == "silhouettes" &&
+                          a.options.leave_out.empty();
   const HandRunRecord record(session->folder(), "texture", "fvv texture",
-                             a.poses.empty() && a.shape.empty() && a.out.empty() &&
-                                 a.options.masks == "silhouettes" && a.options.leave_out.empty());
+                             !a.out.empty() ? HandRun::kElsewhere : as_process ? HandRun::kRecord : HandRun::kInvalidate);
+  if (record.busy()) return report_error(record.busy_error());
   ProgressBar bar("texture", "frames");
   a.options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
   std::fprintf(stderr, "fvv texture: %s (%s weighting%s)\n", a.session.c_str(), a.weighting.c_str(),

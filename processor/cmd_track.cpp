@@ -60,11 +60,11 @@ int run_track(const TrackArgs& a) {
     std::fflush(stderr);
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
-  // What `fvv process` would have run: the silhouette stage's masks, every frame.
-  std::error_code ec;
-  const bool own_masks = a.masks == "silhouettes" ||
-                         (a.masks == "auto" && std::filesystem::is_directory(std::filesystem::path(a.session) / "silhouettes", ec));
-  const HandRunRecord record(a.session, "track", "fvv track", own_masks && a.max_frames == 0);
+  // It always writes SESSION/poses.jsonl: recorded done when it was what `fvv process` runs (the
+  // silhouette stage's masks, every frame; which masks `auto` took is known at the end).
+  const HandRunRecord record(a.session, "track", "fvv track",
+                             a.masks != "truth" && a.max_frames == 0 ? HandRun::kRecord : HandRun::kInvalidate);
+  if (record.busy()) return report_error(record.busy_error());
   auto s = track::track_session(a.session, o, progress);
   if (!s.ok()) return report_error(s.error());
   if (a.json) {
@@ -101,7 +101,7 @@ int run_track(const TrackArgs& a) {
                s->mean_energy, s->poses.c_str(), s->bvh.c_str());
   nlohmann::ordered_json extra = nlohmann::ordered_json::object();
   if (!a.shape.empty()) extra["shape"] = std::filesystem::weakly_canonical(std::filesystem::absolute(a.shape)).string();
-  record.done(extra);
+  if (s->masks == "silhouettes") record.done(extra);  // else left `running`: process tracks again
   return 0;
 }
 

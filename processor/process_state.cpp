@@ -89,7 +89,7 @@ nlohmann::ordered_json stage_fingerprint(const fs::path& session, const std::str
   return out;
 }
 
-std::string changed_stage_inputs(const nlohmann::ordered_json& entry, const nlohmann::ordered_json& now) {
+std::vector<std::string> changed_stage_inputs(const nlohmann::ordered_json& entry, const nlohmann::ordered_json& now) {
   if (!entry.contains("inputs") || !entry["inputs"].is_object()) return {};
   // An entry of fvv before 2026-12-25 (no "inputs_version") recorded fewer inputs (none for
   // calibrate, not the take for silhouettes and texture): only those it recorded are compared,
@@ -114,17 +114,32 @@ std::string changed_stage_inputs(const nlohmann::ordered_json& entry, const nloh
   for (const auto& [name, is] : now.items()) {
     if (!old && !entry["inputs"].contains(name)) note(name);
   }
-  // "silhouettes/ (8 files)" rather than every camera's log by name.
-  std::string out;
+  // "silhouettes/ (8 files)" rather than every camera's log by name; the take's own logs too.
+  auto group = [](const std::string& name) {
+    const size_t slash = name.find('/');
+    if (slash != std::string::npos) return name.substr(0, slash + 1);
+    return name.ends_with(".frames") ? std::string("the take's logs") : std::string();
+  };
+  std::vector<std::string> out;
   for (size_t i = 0; i < changed.size(); ++i) {
-    const size_t slash = changed[i].find('/');
-    const std::string folder = slash == std::string::npos ? "" : changed[i].substr(0, slash + 1);
+    const std::string g = group(changed[i]);
     size_t n = 1;
-    while (!folder.empty() && i + n < changed.size() && changed[i + n].starts_with(folder)) ++n;
-    out += (out.empty() ? "" : ", ") + (n > 2 ? fmt::format("{} ({} files)", folder, n) : changed[i]);
-    if (n > 2) i += n - 1;
+    while (!g.empty() && i + n < changed.size() && group(changed[i + n]) == g) ++n;
+    out.push_back(n > 2 ? fmt::format("{} ({} files)", g, n) : changed[i]);
+    if (n > 2) {
+      i += n - 1;
+    } else {
+      for (size_t k = 1; k < n; ++k) out.push_back(changed[i + k]);
+      i += n - 1;
+    }
   }
   return out;
+}
+
+std::string join_inputs(const std::vector<std::string>& changed) {
+  std::string s;
+  for (const auto& c : changed) s += (s.empty() ? "" : ", ") + c;
+  return s;
 }
 
 nlohmann::ordered_json read_process_state(const fs::path& path, const char* who) {
@@ -173,7 +188,7 @@ nlohmann::ordered_json processing_status(const fs::path& session) {
         if (entry.contains(key)) s[key] = entry[key];
       }
       if (entry["state"] == "done") {
-        const std::string changed = changed_stage_inputs(entry, stage_fingerprint(session, stage));
+        const auto changed = changed_stage_inputs(entry, stage_fingerprint(session, stage));
         if (!changed.empty()) s["changed"] = changed;
       }
     }
@@ -182,8 +197,8 @@ nlohmann::ordered_json processing_status(const fs::path& session) {
   return out;
 }
 
-ProcessLock::ProcessLock(const fs::path& session, bool create) {
-  fd_ = ::open((session / kProcessLockName).c_str(), O_RDWR | O_CLOEXEC | (create ? O_CREAT : 0), 0644);
+ProcessLock::ProcessLock(const fs::path& session) : path_(session / kProcessLockName) {
+  fd_ = ::open(path_.c_str(), O_RDWR | O_CLOEXEC | O_CREAT, 0644);
   if (fd_ >= 0 && ::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     ::close(fd_);
     fd_ = -1;
@@ -192,7 +207,12 @@ ProcessLock::ProcessLock(const fs::path& session, bool create) {
 }
 
 ProcessLock::~ProcessLock() {
-  if (fd_ >= 0) ::close(fd_);  // releases the lock
+  if (fd_ < 0) return;
+  // Removed while still held: no one waits for it (every holder takes it without waiting), and
+  // a session is left as it was.
+  std::error_code ec;
+  fs::remove(path_, ec);
+  ::close(fd_);
 }
 
 namespace {
@@ -208,22 +228,31 @@ std::vector<std::string> own_arguments() {
 
 }  // namespace
 
-HandRunRecord::HandRunRecord(fs::path session, std::string stage, std::string who, bool applies)
-    : session_(std::move(session)), stage_(std::move(stage)), who_(std::move(who)) {
+HandRunRecord::HandRunRecord(fs::path session, std::string stage, std::string who, HandRun how)
+    : session_(std::move(session)), stage_(std::move(stage)), who_(std::move(who)), how_(how) {
   // A stage that `fvv process` runs: process records it (and holds the lock).
-  if (!applies || std::getenv(kProcessStageEnv) != nullptr) return;
+  if (how_ == HandRun::kElsewhere || std::getenv(kProcessStageEnv) != nullptr) return;
+  lock_ = std::make_unique<ProcessLock>(session_);
+  if (lock_->busy()) return;
   inputs_ = stage_fingerprint(session_, stage_);
   started_realtime_ns_ = realtime_ns();
   t0_ = std::chrono::steady_clock::now();
   args_ = own_arguments();
   active_ = true;
   // Until it is done the stage is not: a run that dies half way (Ctrl-C, a camera that fails)
-  // leaves outputs half rewritten, and the next `fvv process` must run the stage again.
+  // leaves outputs half rewritten, and the next `fvv process` must run the stage again; so must
+  // it after a run that is not process's (kInvalidate) wrote the outputs.
   write({{"state", "running"}, {"started_realtime_ns", started_realtime_ns_}, {"by_hand", who_}, {"args", args_}});
 }
 
+Error HandRunRecord::busy_error() const {
+  return make_error(ErrorCode::kBusy, "{}: `fvv process` or another stage run by hand is running on {}: wait for it to end "
+                    "(`fvv inspect {}` shows the stages), or write elsewhere with --out",
+                    who_, session_.string(), session_.string());
+}
+
 void HandRunRecord::done(const nlohmann::ordered_json& extra) const {
-  if (!active_) return;
+  if (!active_ || how_ != HandRun::kRecord) return;
   nlohmann::ordered_json entry = {
       {"state", "done"},
       {"started_realtime_ns", started_realtime_ns_},
@@ -238,12 +267,6 @@ void HandRunRecord::done(const nlohmann::ordered_json& extra) const {
 }
 
 void HandRunRecord::write(const nlohmann::ordered_json& entry) const {
-  const ProcessLock lock(session_, /*create=*/false);
-  if (lock.busy()) {
-    std::fprintf(stderr, "%s: warning: `fvv process` is running on %s: this run is not recorded in its "
-                 "process.json\n", who_.c_str(), session_.c_str());
-    return;
-  }
   const fs::path path = session_ / "process.json";
   nlohmann::ordered_json state = read_process_state(path, who_.c_str());
   state["stages"][stage_] = entry;

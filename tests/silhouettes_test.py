@@ -206,18 +206,27 @@ def test_process_hand_runs(fvv, session, tmp):
     r = run(fvv, "process", s, "--stages", "silhouettes")
     check(r.returncode == 0 and "silhouettes  done in" in r.stderr,
           f"after a failed hand run the stage runs again: {r.stderr[-400:]}")
-    # Catches: two `fvv process` on one session at once; a hand run recorded under a running one.
+    # Catches: two `fvv process` on one session at once, or a hand run of a stage beside one (both
+    # rewrote silhouettes/, and process recorded "done").
     import fcntl
     with open(os.path.join(s, ".process.lock"), "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         r = run(fvv, "process", s, *stages)
-        check(r.returncode == 1 and "another `fvv process` is running" in r.stderr,
+        check(r.returncode == 1 and "another `fvv process`, or a stage run by hand, is running" in r.stderr,
               f"a second fvv process is refused: {r.stderr[-300:]}")
         before = json.load(open(os.path.join(s, "process.json")))
         r = run(fvv, "silhouettes", s, "--no-contact-sheet")
-        check(r.returncode == 0 and "not recorded" in r.stderr and
+        check(r.returncode == 1 and "is running on" in r.stderr and
               json.load(open(os.path.join(s, "process.json"))) == before,
-              f"a hand run while fvv process runs is not recorded: {r.stderr[-300:]}")
+              f"a hand run while another runs is refused: {r.stderr[-300:]}")
+    # Catches: a hand run into the session's own package but not as process would (the true
+    # masks) leaving the stage "done": process then shipped that package.
+    r = run(fvv, "texture", s, "--masks", "truth")
+    check(r.returncode == 0, f"texture by hand with the true masks: {r.stderr[-200:]}")
+    r = run(fvv, "process", s, "--stages", "texture")
+    check(r.returncode == 0 and "texture      done in" in r.stderr,
+          f"after it process textures again: {r.stderr[-300:]}")
+    check(".process.lock" not in os.listdir(s), "the lock file goes with the run that held it")
     # Catches: a take recovered (its logs rewritten) after it was processed, taken as done.
     with open(os.path.join(s, "cam0.frames"), "ab") as f:
         f.write(b"\0")

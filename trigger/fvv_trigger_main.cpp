@@ -19,7 +19,12 @@ int main(int argc, char** argv) {
   sigemptyset(&sa.sa_mask);
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
-  sigaction(SIGHUP, &sa, nullptr);  // the ssh session dropped: end cleanly, the line left low
+  // The ssh session dropped: end cleanly, the line left low (unless started under nohup, which
+  // ignores it: then it runs on).
+  struct sigaction old {};
+  sigaction(SIGHUP, nullptr, &old);
+  if (old.sa_handler != SIG_IGN) sigaction(SIGHUP, &sa, nullptr);
+  signal(SIGPIPE, SIG_IGN);  // a closed pipe on stdout/stderr: the writes fail, the line is stopped
   std::vector<std::string> args(argv, argv + argc);
   return fvv::trigger::run_trigger_tool(args, g_stop, stdout, stderr);
 }

@@ -52,11 +52,14 @@ Result<std::pair<std::string, TriggerOptions>> line_of(const ToolArgs& a, Trigge
                         a.config);
     }
     backend = std::string(to_string(c->trigger.backend));
-    line_given = true;
     o.rate_hz = c->trigger.rate_hz;
-    o.chip = c->trigger.chip;
-    o.line = c->trigger.line;
-    o.device = c->trigger.device;
+    // Another backend than the config's: its chip, line and device are not of that one.
+    if (a.backend.empty() || a.backend == backend) {
+      o.chip = c->trigger.chip;
+      o.line = c->trigger.line;
+      o.device = c->trigger.device;
+      line_given = true;
+    }
   }
   if (!a.backend.empty()) backend = a.backend;
   if (!a.chip.empty()) o.chip = a.chip;
@@ -142,10 +145,11 @@ int run(const ToolArgs& a, TriggerRole role, const std::atomic<bool>& stop, std:
                                        (static_cast<double>(last_ns - first_ns) / 1e9)
                                  : 0.0;
   std::fprintf(err, "fvv-trigger: %s: %llu pulses in %.1f s (%.3f Hz between the first and the last; %g asked), "
-               "%zu missing%s%s, jitter mean %.0f us, max %.0f us%s\n", mode,
+               "%zu missing%s%s, jitter mean %.0f us, max %.0f us%s%s\n", mode,
                static_cast<unsigned long long>(n), seconds, measured, options.rate_hz, s.missing.size(),
                s.missing.empty() ? "" : ": ", first_indices(s.missing).c_str(), s.jitter_mean_us,
-               s.jitter_max_us, s.disconnects ? fmt::format(", {} reconnections", s.disconnects).c_str() : "");
+               s.jitter_max_us, s.disconnects ? fmt::format(", {} reconnections", s.disconnects).c_str() : "",
+               watch ? fmt::format(", {} glitches", s.glitches).c_str() : "");
   if (!watch && !s.realtime && backend != "sim") {
     std::fprintf(err, "fvv-trigger: warning: %s\n",
                  s.warning.empty() ? "the pulse thread ran without real-time priority" : s.warning.c_str());
@@ -188,7 +192,10 @@ int run(const ToolArgs& a, TriggerRole role, const std::atomic<bool>& stop, std:
                  static_cast<unsigned long long>(s.glitches), device.c_str(), options.rate_hz);
     code = 1;
   }
-  if (watch && n >= 10 && std::abs(measured - options.rate_hz) > 0.01 * options.rate_hz) {
+  // Over a second of pulses at least: the first and the last edge's times then set the rate to
+  // well within the 1 %.
+  if (watch && n >= 2 && last_ns - first_ns >= 1'000'000'000 &&
+      std::abs(measured - options.rate_hz) > 0.01 * options.rate_hz) {
     std::fprintf(err, "fvv-trigger: error: the line pulses at %.3f Hz, not the %g Hz expected (the generator's "
                  "rate_hz and this host's differ)\n", measured, options.rate_hz);
     code = 1;

@@ -317,10 +317,11 @@ TEST_F(GpiodTrigger, ToolWatchNamesTheMissingPulses) {
 }
 
 // Catches: a watch that passes a line pulsing at another rate than the rig's (95 Hz watched as
-// 100 Hz: every interval rounds to one period, nothing is missing) with exit 0.
+// 100 Hz: every interval rounds to one period, nothing is missing) with exit 0. (Judged over a
+// second of pulses at least: 120 at 95 Hz.)
 TEST_F(GpiodTrigger, ToolWatchOfALineAtAnotherRateFails) {
   const testing::ToolRun r = watch_line(chip_, "1.0", [&](std::uint32_t flags) {
-    write_edges(chip_, flags, 60, 1'000'000'000 / 95, {}, -1);
+    write_edges(chip_, flags, 120, 1'000'000'000 / 95, {}, -1);
   });
   EXPECT_EQ(r.code, 1) << r.err;
   const auto j = nlohmann::json::parse(r.out, nullptr, false);

@@ -70,6 +70,10 @@ double sample(const cv::Mat& grey, double x, double y) {
 bool corners_are_saddles(const cv::Mat& grey, const ChessboardPattern& pattern,
                          const std::vector<cv::Point2f>& corners) {
   const int cols = pattern.cols, rows = pattern.rows;
+  if (cols < 2 || rows < 2 || corners.size() != static_cast<std::size_t>(cols * rows) || grey.type() != CV_8UC1 ||
+      grey.cols < 2 || grey.rows < 2) {
+    return false;
+  }
   std::vector<double> strength(corners.size()), ranges(corners.size());
   double lo = 255, hi = 0;
   for (int j = 0; j < rows; ++j) {
