@@ -95,29 +95,27 @@ TEST(TriggerTool, TheConfigsRoleDecidesWhatMayBeDone) {
 // or a watch of a line that cannot be watched that starts anyway (or crashes) instead of
 // saying what to give; bad arguments with exit 2 like every fvv command.
 TEST(TriggerTool, MissingOrWrongLinesAreClearErrors) {
-  ToolRun r = run_tool({"drive", "--rate", "15"});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--backend"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("--config"), std::string::npos) << r.err;
-  r = run_tool({"watch", "--backend", "gpiod", "--rate", "15"});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--chip"), std::string::npos) << r.err;
-  // Not line 0 by default (on a Raspberry Pi GPIO0 is the HAT EEPROM's bus).
-  r = run_tool({"drive", "--backend", "gpiod", "--chip", "gpiochip0", "--rate", "15"});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--line"), std::string::npos) << r.err;
-  r = run_tool({"drive", "--backend", "usb", "--rate", "15"});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--device"), std::string::npos) << r.err;
-  r = run_tool({"drive", "--backend", "sim"});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--rate"), std::string::npos) << r.err;
-  r = run_tool({"watch", "--backend", "sim", "--rate", "15", "--seconds", "0.1"});
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("generator"), std::string::npos) << r.err;
-  r = run_tool({"drive", "--backend", "gpio", "--rate", "15"});
-  EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.err.find("gpiod"), std::string::npos) << r.err;
+  struct Case {
+    std::vector<std::string> args;
+    int code;
+    std::vector<std::string> says;  // in stderr
+  };
+  const Case cases[] = {
+      {{"drive", "--rate", "15"}, 1, {"--backend", "--config"}},
+      {{"watch", "--backend", "gpiod", "--rate", "15"}, 1, {"--chip"}},
+      // Not line 0 by default (on a Raspberry Pi GPIO0 is the HAT EEPROM's bus).
+      {{"drive", "--backend", "gpiod", "--chip", "gpiochip0", "--rate", "15"}, 1, {"--line"}},
+      {{"drive", "--backend", "usb", "--rate", "15"}, 1, {"--device"}},
+      {{"drive", "--backend", "sim"}, 1, {"--rate"}},
+      {{"watch", "--backend", "sim", "--rate", "15", "--seconds", "0.1"}, 1, {"generator"}},
+      {{"drive", "--backend", "gpio", "--rate", "15"}, 2, {"gpiod"}},
+  };
+  ToolRun r;
+  for (const Case& c : cases) {
+    r = run_tool(c.args);
+    EXPECT_EQ(r.code, c.code) << c.args[0] << " " << c.args[1] << ": " << r.err;
+    for (const std::string& word : c.says) EXPECT_NE(r.err.find(word), std::string::npos) << r.err;
+  }
   r = run_tool({"blink"});
   EXPECT_EQ(r.code, 2);
   r = run_tool({"drive", "--config", "/nonexistent/captured.toml"});
