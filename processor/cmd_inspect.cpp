@@ -206,6 +206,10 @@ int run_inspect(const InspectArgs& args) {
     std::fprintf(stderr, "\nprocessing (process.json; `fvv process %s` runs what is not done):\n", args.session.c_str());
     for (const auto& s : processing) {
       std::string line = s["state"].get<std::string>();
+      if (s.contains("live")) {
+        line = s["live"].get<bool>() ? fmt::format("running now (pid {})", s["pid"].get<long>())
+                                     : "stopped before its end (killed or failed): it runs again";
+      }
       if (const std::string cmd = hand_run_command(s); !cmd.empty()) line += ", by hand: " + cmd;
       if (s.contains("changed")) {
         line += "; but " + join_inputs(s["changed"].get<std::vector<std::string>>()) + " changed since: it runs again";

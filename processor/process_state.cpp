@@ -2,11 +2,15 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cstdlib>
+#include <cctype>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <optional>
 #include <utility>
@@ -169,11 +173,45 @@ nlohmann::ordered_json read_process_state(const fs::path& path, const char* who)
   return j;
 }
 
+std::string shell_quote(const std::string& word) {
+  const bool plain = !word.empty() && std::all_of(word.begin(), word.end(), [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || std::strchr("_@%+=:,./-", c) != nullptr;
+  });
+  if (plain) return word;
+  std::string out = "'";
+  for (char c : word) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
 std::string hand_run_command(const nlohmann::ordered_json& entry) {
   if (!entry.contains("by_hand") || !entry.contains("args") || !entry["args"].is_array()) return {};
   std::string cmd = "fvv";
-  for (const auto& w : entry["args"]) cmd += " " + (w.is_string() ? w.get<std::string>() : w.dump());
+  for (const auto& w : entry["args"]) cmd += " " + shell_quote(w.is_string() ? w.get<std::string>() : w.dump());
   return cmd;
+}
+
+std::optional<long> session_lock_holder(const fs::path& session) {
+  struct stat st {};
+  if (::stat((session / kProcessLockName).c_str(), &st) != 0) return std::nullopt;
+  // /proc/locks: "1: FLOCK  ADVISORY  WRITE 4242 08:01:1234567 0 EOF" (the device's major and
+  // minor in hex). Read, never taken: a probe that took the lock for a moment could make a
+  // `fvv process` starting just then refuse the session as busy.
+  std::ifstream in("/proc/locks");
+  for (std::string line; std::getline(in, line);) {
+    char type[16] = {}, kind[16] = {}, mode[16] = {};
+    long pid = 0;
+    unsigned major = 0, minor = 0;
+    unsigned long long inode = 0;
+    if (std::sscanf(line.c_str(), "%*d: %15s %15s %15s %ld %x:%x:%llu", type, kind, mode, &pid, &major, &minor,
+                    &inode) != 7) {
+      continue;
+    }
+    if (std::strcmp(type, "FLOCK") == 0 && inode == st.st_ino && major == ::major(st.st_dev) &&
+        minor == ::minor(st.st_dev)) {
+      return pid;
+    }
+  }
+  return std::nullopt;
 }
 
 nlohmann::ordered_json processing_status(const fs::path& session) {
@@ -187,6 +225,13 @@ nlohmann::ordered_json processing_status(const fs::path& session) {
       for (const char* key : {"by_hand", "args"}) {
         if (entry.contains(key)) s[key] = entry[key];
       }
+      // A run that was killed or failed half way stays `running` in process.json; the session's
+      // lock (held by every run for its whole length) tells it from one running now.
+      if (entry["state"] == "running") {
+        const auto holder = session_lock_holder(session);
+        s["live"] = holder.has_value();
+        if (holder) s["pid"] = *holder;
+      }
       if (entry["state"] == "done") {
         const auto changed = changed_stage_inputs(entry, stage_fingerprint(session, stage));
         if (!changed.empty()) s["changed"] = changed;
@@ -198,12 +243,27 @@ nlohmann::ordered_json processing_status(const fs::path& session) {
 }
 
 ProcessLock::ProcessLock(const fs::path& session) : path_(session / kProcessLockName) {
-  fd_ = ::open(path_.c_str(), O_RDWR | O_CLOEXEC | O_CREAT, 0644);
-  if (fd_ >= 0 && ::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+  // The holder removes the file at its end: a run that opened it just before and locks it after
+  // would hold a removed file while the next one makes and locks a new one. So the lock counts
+  // only when the file locked is still the one at the path; else it is tried again.
+  for (int attempt = 0; attempt < 8; ++attempt) {
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CLOEXEC | O_CREAT, 0644);
+    if (fd_ < 0) return;  // a session it cannot write (read-only): not busy
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      ::close(fd_);
+      fd_ = -1;
+      busy_ = true;
+      return;
+    }
+    struct stat held {}, named {};
+    if (::fstat(fd_, &held) == 0 && ::stat(path_.c_str(), &named) == 0 && held.st_ino == named.st_ino &&
+        held.st_dev == named.st_dev) {
+      return;
+    }
     ::close(fd_);
     fd_ = -1;
-    busy_ = true;
   }
+  busy_ = true;  // removed under it every time: other runs are starting and ending on it
 }
 
 ProcessLock::~ProcessLock() {

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,13 +41,21 @@ std::string join_inputs(const std::vector<std::string>& changed);
 nlohmann::ordered_json read_process_state(const std::filesystem::path& path, const char* who);
 
 // "fvv track S --passes 1" for an entry (or a processing_status item) a person's run of the
-// stage recorded; "" for one `fvv process` recorded.
+// stage recorded, each word quoted for a POSIX shell where it needs it ('my take'); "" for one
+// `fvv process` recorded.
 std::string hand_run_command(const nlohmann::ordered_json& entry);
+std::string shell_quote(const std::string& word);
+
+// The process holding SESSION/.process.lock now (`fvv process`, or a stage run by hand), from
+// /proc/locks without taking the lock; none when no one holds it.
+std::optional<long> session_lock_holder(const std::filesystem::path& session);
 
 // What process.json says of each offline stage, judged against the session as it is now (`fvv
 // inspect`): per stage in order {"stage", "state" ("not run", "running", "done", "failed",
 // "unavailable"), "by_hand" and "args" when a person ran it, "changed" (the inputs that changed
-// since it ran, when done: `fvv process` runs it again)}.
+// since it ran, when done: `fvv process` runs it again), and when running "live" (whether a
+// process holds the session's lock now: false for a run killed or failed half way) and that
+// process's "pid"}.
 nlohmann::ordered_json processing_status(const std::filesystem::path& session);
 
 // Set in the environment of the stages `fvv process` runs: they do not record themselves.

@@ -219,6 +219,28 @@ def test_process_hand_runs(fvv, session, tmp):
         check(r.returncode == 1 and "is running on" in r.stderr and
               json.load(open(os.path.join(s, "process.json"))) == before,
               f"a hand run while another runs is refused: {r.stderr[-300:]}")
+        # Catches: inspect unable to tell a stage running now from one whose run was killed
+        # (both `running` in process.json), and a hand run's command not quoted for the shell.
+        edited = json.loads(json.dumps(before))
+        edited["stages"]["track"] = {"state": "running", "by_hand": "fvv track",
+                                     "args": ["track", "my take", "--passes", "1"]}
+        with open(os.path.join(s, "process.json"), "w") as f:
+            json.dump(edited, f)
+        r = run(fvv, "inspect", s, "--json", "--quick")
+        track = {p["stage"]: p for p in json.loads(r.stdout).get("processing", [])}.get("track", {})
+        check(track.get("live") is True and track.get("pid") == os.getpid(),
+              f"inspect: the stage runs now, in this process ({os.getpid()}): {track}")
+        r = run(fvv, "inspect", s, "--quick")
+        check(f"running now (pid {os.getpid()}), by hand: fvv track 'my take' --passes 1" in r.stderr,
+              f"and its table says so, the command quoted: {r.stderr[-400:]}")
+    r = run(fvv, "inspect", s, "--json", "--quick")
+    track = {p["stage"]: p for p in json.loads(r.stdout).get("processing", [])}.get("track", {})
+    check(track.get("state") == "running" and track.get("live") is False and "pid" not in track,
+          f"inspect: with the lock gone the running stage was stopped before its end: {track}")
+    r = run(fvv, "inspect", s, "--quick")
+    check("stopped before its end" in r.stderr, f"and its table says so: {r.stderr[-400:]}")
+    with open(os.path.join(s, "process.json"), "w") as f:
+        json.dump(before, f)
     # Catches: a hand run into the session's own package but not as process would (the true
     # masks) leaving the stage "done": process then shipped that package.
     r = run(fvv, "texture", s, "--masks", "truth")
