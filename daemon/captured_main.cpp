@@ -93,7 +93,7 @@ int record(CaptureHost& host, double seconds, std::string session_id, bool json,
   }
   if (auto st = host.start_take(session_id); !st.ok()) return fail(st.error());
   const auto& config = host.config();
-  std::fprintf(stderr, "fvv-captured: recording %s for %.0f s: %zu cameras, %s trigger at %.1f Hz\n",
+  std::fprintf(stderr, "fvv-captured: recording %s for %g s: %zu cameras, %s trigger at %.1f Hz\n",
                (config.recording_root / session_id).c_str(), seconds, config.cameras.size(),
                std::string(to_string(config.trigger.backend)).c_str(), config.trigger.rate_hz);
   const bool tty = isatty(STDERR_FILENO);

@@ -34,7 +34,8 @@ namespace fs = std::filesystem;
 using nlohmann::ordered_json;
 
 struct CalibArgs {
-  std::string images, pattern, points, image_size, method = "zhang", out, id = "cam0";
+  std::vector<std::string> images;  // files or glob patterns (the shell's expansion, or fvv's)
+  std::string pattern, points, image_size, method = "zhang", out, id = "cam0";
   double reject_factor = 3.0;
   double max_rms = 5.0;
   int subpix = 11;
@@ -121,17 +122,19 @@ int run_intrinsics(const CalibArgs& a) {
   if (!pattern.ok()) return report_error(pattern.error().with_context("--pattern"));
   auto method = calib::parse_method(a.method);
   if (!method.ok()) return report_error(method.error().with_context("--method"));
-  glob_t g{};
-  const int rc = ::glob(a.images.c_str(), 0, nullptr, &g);
   std::vector<std::string> files;
-  for (size_t i = 0; rc == 0 && i < g.gl_pathc; ++i) files.emplace_back(g.gl_pathv[i]);
-  globfree(&g);
-  std::sort(files.begin(), files.end());
-  if (files.empty()) {
-    return report_error(make_error(ErrorCode::kNotFound,
-                                   "--images '{}': no file matches (quote the pattern so that the "
-                                   "shell does not expand it)", a.images));
+  for (const std::string& pattern_or_file : a.images) {
+    glob_t g{};
+    const int rc = ::glob(pattern_or_file.c_str(), 0, nullptr, &g);
+    std::size_t matched = 0;
+    for (size_t i = 0; rc == 0 && i < g.gl_pathc; ++i, ++matched) files.emplace_back(g.gl_pathv[i]);
+    globfree(&g);
+    if (matched == 0) {
+      return report_error(make_error(ErrorCode::kNotFound, "--images '{}': no file matches", pattern_or_file));
+    }
   }
+  std::sort(files.begin(), files.end());
+  files.erase(std::unique(files.begin(), files.end()), files.end());
   calib::DetectOptions detect;
   detect.subpix_half_window = a.subpix;
   calib::CalibrateOptions o;
@@ -377,7 +380,7 @@ void add_calibrate_command(CLI::App& app, int* exit_code) {
   auto* cal = app.add_subcommand("calibrate", "Camera calibration (Tsai or OpenCV/Zhang), one world frame");
   cal->require_subcommand(1);
   auto* intr = cal->add_subcommand("intrinsics", "One camera from chessboard or ChArUco images");
-  intr->add_option("--images", a->images, "Image files, a glob pattern (quote it)")->required();
+  intr->add_option("--images", a->images, "Image files or glob patterns ('imgs/*.png', quoted or not)")->required();
   intr->add_option("--pattern", a->pattern,
                    "chessboard:COLSxROWS:SQUARE_MM (inner corners) or "
                    "charuco:SQUARESxSQUARES:SQUARE_MM:MARKER_MM[:DICT] (squares; DICT an OpenCV "

@@ -317,7 +317,8 @@ void add_render_command(CLI::App& app, int* exit_code) {
   cmd->add_flag("--no-floor", a->no_floor, "The actor alone on the background");
   cmd->add_flag("--skeleton", a->skeleton, "Draw the tracked joints over the actor");
   cmd->add_option("--add", a->add, "Another session's actor in the same scene: SESSION@X,Y[,HEADING_DEG] "
-                                   "(repeatable; composite scenes)");
+                                   "(repeatable; composite scenes)")
+      ->allow_extra_args(false);  // one value per --add: a SESSION after it stays the session
   cmd->add_option("--scene", a->scene, "A virtual environment from a Wavefront OBJ (with its MTL colours)");
   cmd->add_flag("--scene-z-up", a->scene_z_up, "The OBJ is +Z up already (default: +Y up, as most tools write)");
   cmd->add_option("--scene-scale", a->scene_scale, "Metres per OBJ unit")->check(CLI::PositiveNumber)

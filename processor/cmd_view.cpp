@@ -56,7 +56,8 @@ void add_view_command(CLI::App& app, int* exit_code) {
   cmd->add_option("--speed", a->speed, "Playback speed against the capture rate")
       ->check(CLI::Range(0.0625, 16.0))->capture_default_str();
   cmd->add_option("--script", a->script, "Drive the viewer from a script (docs/rendering.md)");
-  cmd->add_option("--add", a->add, "Another session's actor in the same scene: SESSION@X,Y[,HEADING_DEG]");
+  cmd->add_option("--add", a->add, "Another session's actor in the same scene: SESSION@X,Y[,HEADING_DEG]")
+      ->allow_extra_args(false);  // one value per --add: a SESSION after it stays the session
   cmd->add_option("--scene", a->scene, "A virtual environment from a Wavefront OBJ");
   cmd->add_flag("--scene-z-up", a->scene_z_up, "The OBJ is +Z up already (default: +Y up)");
   cmd->add_option("--scene-scale", a->scene_scale, "Metres per OBJ unit")->check(CLI::PositiveNumber);

@@ -109,8 +109,10 @@ class ExposeAndWrite {
 
 }  // namespace
 
-Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& out,
+Result<SessionWriteSummary> write_session(const TakePlan& plan, const fs::path& out_arg,
                                           const SessionWriteOptions& o) {
+  // "DIR/" (as tab completion writes it) names DIR.
+  const fs::path out = out_arg.has_filename() ? out_arg : out_arg.parent_path();
   const auto start = std::chrono::steady_clock::now();
   const TakeOptions& to = plan.options;
   const std::string id = out.filename().string();

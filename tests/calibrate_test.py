@@ -25,6 +25,7 @@ Cases (each check names the fault it catches):
 Usage: calibrate_test.py --fvv BIN --data DATADIR   (exit 77 = the real-data cases were skipped
 because DATADIR/calib is absent; the simulated and bad-input cases still ran and passed).
 """
+import glob
 import json
 import math
 import os
@@ -88,7 +89,9 @@ def opencv_left(fvv, data, tmp):
     print(f"  opencv-left zhang: fx {zp['fx']:.3f} fy {zp['fy']:.3f} cx {zp['cx']:.3f} cy {zp['cy']:.3f} "
           f"RMS {z['rms_px']:.4f}", file=sys.stderr)
 
-    p = run(fvv, ["calibrate", "intrinsics", "--images", imgs, "--pattern", "chessboard:9x6:1",
+    # The files as the shell expands an unquoted glob (zhang above: the pattern itself). Catches:
+    # the expanded list refused as "arguments not expected".
+    p = run(fvv, ["calibrate", "intrinsics", "--images", *sorted(glob.glob(imgs)), "--pattern", "chessboard:9x6:1",
                   "--method", "tsai", "--reject-factor", "0", "--out", os.path.join(tmp, "tsai.json"), "--json"])
     if check(p.returncode == 0, "opencv-left tsai: exit 0"):
         t = json.loads(p.stdout)

@@ -155,6 +155,9 @@ def test_composite(fvv, session, tmp):
         check(reds > 800, f"the box is drawn in its material's red: {reds} red pixels")
     r = run(fvv, "render", session, "--out", os.path.join(tmp, "x"), "--add", f"{session}@one,two")
     check(r.returncode == 2 and "SESSION@X,Y" in r.stderr, f"a malformed placement: {r.stderr.strip()}")
+    # Catches: --add taking the SESSION after it too ("SESSION is required").
+    r = run(fvv, "render", "--add", f"{session}@one,two", session, "--out", os.path.join(tmp, "x"))
+    check(r.returncode == 2 and "SESSION@X,Y" in r.stderr, f"--add before SESSION takes one value: {r.stderr.strip()}")
     # Catches: a placement with trailing text read as its leading numbers ("1,2x" as 1,2).
     r = run(fvv, "render", session, "--out", os.path.join(tmp, "x"), "--add", f"{session}@1,2x")
     check(r.returncode == 2 and "SESSION@X,Y" in r.stderr, f"a placement with trailing text: {r.stderr.strip()}")

@@ -22,6 +22,24 @@
 namespace fvv::rig {
 namespace {
 
+// What a technician checks for a request that got no HTTP answer (httplib's names, "Connection",
+// say nothing of where to look).
+std::string transport_error(httplib::Error e) {
+  switch (e) {
+    case httplib::Error::Connection:
+      return "cannot connect: is fvv-captured running there (systemctl status fvv-captured), on the "
+             "address and port the rig file names ([api] bind and port in its config)?";
+    case httplib::Error::ConnectionTimeout:
+      return "no connection within the timeout: the host is down or unreachable (cable, address, a firewall)";
+    case httplib::Error::Read:
+      return "no answer (the connection broke or the read timed out: the host busy or gone)";
+    case httplib::Error::Write:
+      return "the request could not be sent (the connection broke)";
+    default:
+      return httplib::to_string(e);
+  }
+}
+
 namespace fs = std::filesystem;
 using json = nlohmann::ordered_json;
 
@@ -142,7 +160,7 @@ class HostClient {
       auto res = std::string(method) == "GET" ? c->Get(path.c_str())
                                               : c->Post(path.c_str(), body, "application/json");
       if (!res) {
-        last = httplib::to_string(res.error());
+        last = transport_error(res.error());
         continue;
       }
       nlohmann::json doc;
@@ -332,7 +350,7 @@ json record(const RigConfig& rig, const std::string& session, double seconds, co
         say("host " + name + " FAILED mid-take: " + lost[name]);
       }
     }
-    say(fmt::format("recording {:.0f}/{:.0f} s, {} of {} hosts fine",
+    say(fmt::format("recording {:.0f}/{:g} s, {} of {} hosts fine",
                     std::max(0.0, (realtime_ns() - start) / 1e9), seconds, rig.hosts.size() - lost.size(),
                     rig.hosts.size()));
   }
