@@ -512,8 +512,17 @@ Result<std::unique_ptr<FrameLogReader>> Session::open_log(
   FVV_ASSIGN_OR_RETURN(const std::filesystem::path path, log_path(camera_id, kind));
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
-    return make_error(ErrorCode::kNotFound, "{}: camera '{}' has no {} frame log (no {})",
-                      folder_.string(), camera_id, to_string(kind), path.string());
+    // A rig records the empty studio and the calibration targets as sessions of their own.
+    const std::string hint =
+        kind == LogKind::kBackground
+            ? fmt::format(": record the empty studio as a session of its own and `fvv attach {} --background BG`",
+                          folder_.string())
+        : kind == LogKind::kCalibration
+            ? fmt::format(": record the calibration targets as a session of their own and `fvv attach {} "
+                          "--calibration CAL`", folder_.string())
+            : std::string();
+    return make_error(ErrorCode::kNotFound, "{}: camera '{}' has no {} frame log (no {}){}",
+                      folder_.string(), camera_id, to_string(kind), path.string(), hint);
   }
   FVV_ASSIGN_OR_RETURN(auto reader, FrameLogReader::open(path, options));
   const FrameLogHeader& h = reader->header();

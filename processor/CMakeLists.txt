@@ -10,6 +10,6 @@ foreach(stage calib silhouettes track texture)
 endforeach()
 
 file(GLOB FVV_CMD_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
-add_executable(fvv fvv_main.cpp cli_util.cpp process_state.cpp subprocess.cpp ${FVV_CMD_SOURCES})
+add_executable(fvv fvv_main.cpp attach.cpp cli_util.cpp process_state.cpp subprocess.cpp ${FVV_CMD_SOURCES})
 target_link_libraries(fvv PRIVATE ${FVV_STAGE_LIBRARIES} fvv_viewer fvv_sim fvv_rig fvv_core fvv_warnings
                       CLI11::CLI11 opencv_imgcodecs)

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <tuple>
 
 #include "core/session.h"
 #include "core/session_inspect.h"
@@ -185,6 +186,20 @@ void print_table(const SessionInspection& s) {
   }
   for (const auto& p : s.unlisted_logs) {
     fmt::print(err, "\nnote: {} belongs to no camera of session.json\n", p.string());
+  }
+  // A rig records the studio's recordings as sessions of their own (docs/rig.md): a take
+  // collected without them cannot be processed.
+  for (const auto& [kind, stage, what, option] :
+       {std::tuple{LogKind::kBackground, "fvv silhouettes", "the empty studio", "--background"},
+        std::tuple{LogKind::kCalibration, "fvv calibrate rig", "the calibration targets", "--calibration"}}) {
+    bool any = false;
+    for (const LogGroupInspection& g : s.groups) {
+      for (const LogInspection& l : g.logs) any = any || (g.kind == kind && l.present);
+    }
+    if (!any) {
+      fmt::print(err, "\nnote: no {}/ logs, which {} needs: record {} as a session of its own and "
+                 "`fvv attach {} {} SESSION` (docs/rig.md)\n", to_string(kind), stage, what, s.folder.string(), option);
+    }
   }
 }
 

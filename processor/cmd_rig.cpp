@@ -7,10 +7,12 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "core/rig_config.h"
 #include "core/identifier.h"
+#include "processor/attach.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 #include "processor/subprocess.h"
@@ -26,6 +28,9 @@ struct RigArgs {
   double seconds = 0;
   bool json = false;
   std::string process;  // collect: none | exec | systemd ("" = the rig file's `process`)
+  std::string background;  // collect: sessions collected into --out before, attached to the take
+  std::string calibration;
+  int init_frame = -1;
 };
 
 // Hands a collected, complete session to the processor (rig.toml `process`, docs/rig.md).
@@ -113,7 +118,7 @@ int run_status(const RigConfig& rig, const RigArgs& a) {
 int run_record(const RigConfig& rig, RigArgs a) {
   if (a.session.empty()) a.session = default_take_id();
   std::fprintf(stderr, "rig %s: take %s on %zu hosts%s\n", rig.name.c_str(), a.session.c_str(),
-               rig.hosts.size(), a.seconds > 0 ? fmt::format(" for {:.0f} s", a.seconds).c_str() : "");
+               rig.hosts.size(), a.seconds > 0 ? fmt::format(" for {:g} s", a.seconds).c_str() : "");
   const auto r = rig::record(rig, a.session, a.seconds, {}, say);
   if (!r["ok"].get<bool>()) {
     std::fprintf(stderr, "fvv rig record: %s\n",
@@ -164,6 +169,36 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
   // Only a complete take goes on to processing: an aborted one (a host failed) waits for a person.
   nlohmann::ordered_json doc = r;
   if (r["ok"].get<bool>() && r["state"] == "complete") {
+    // The studio's recordings of the day (collected into --out before) and the initialization
+    // frame: without them process stops at calibrate, silhouettes or track.
+    if (!a.background.empty() || !a.calibration.empty() || a.init_frame >= 0) {
+      const std::filesystem::path out(a.out);
+      AttachOptions o;
+      o.force = true;  // collecting the take again attaches again
+      for (auto [id, path, option] : {std::tuple{&a.background, &o.background, "--background"},
+                                      std::tuple{&a.calibration, &o.calibration, "--calibration"}}) {
+        if (id->empty()) continue;
+        *path = out / *id;
+        if (!std::filesystem::is_directory(*path)) {
+          return report_error(make_error(ErrorCode::kNotFound,
+                                         "fvv rig collect: {} {}: no session {} in {}: collect it first (fvv rig "
+                                         "collect --session {} --out {}); the take is collected, in {}",
+                                         option, *id, *id, out.string(), *id, out.string(),
+                                         r["folder"].get<std::string>()));
+        }
+      }
+      if (a.init_frame >= 0) o.init_frame = a.init_frame;
+      auto attached = attach_recordings(r["folder"].get<std::string>(), o);
+      if (!attached.ok()) {
+        return report_error(attached.error().with_context(fmt::format(
+            "fvv rig collect: the take is collected, in {}, but not processed: mend it and run fvv attach, then "
+            "fvv process", r["folder"].get<std::string>())));
+      }
+      doc["attached"] = *attached;
+      std::fprintf(stderr, "  attached:%s%s%s\n", o.background.empty() ? "" : " the background",
+                   o.calibration.empty() ? "" : " the calibration take",
+                   o.init_frame ? fmt::format(" init frame {}", *o.init_frame).c_str() : "");
+    }
     doc["process"] = hand_off(a.process.empty() ? rig.process : a.process,
                               r["folder"].get<std::string>());
   }
@@ -203,6 +238,15 @@ void add_rig_command(CLI::App& app, int* exit_code) {
                   "Then: none (print the command), exec (fvv process in the background), systemd "
                   "(fvv-process@SESSION.service); default: the rig file's process")
       ->check(CLI::IsMember({"none", "exec", "systemd"}));
+  col->add_option("--background", a->background,
+                  "A session of the empty studio, collected into --out before: attached to the take as its "
+                  "background/ (fvv attach)");
+  col->add_option("--calibration", a->calibration,
+                  "A session of the calibration targets, collected into --out before: attached as the "
+                  "take's calibration/");
+  col->add_option("--init-frame", a->init_frame,
+                  "The take frame where the actor holds the initialization pose (SESSION/init.json)")
+      ->check(CLI::NonNegativeNumber);
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/fv_package.h"
+#include "core/session.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 #include "processor/process_state.h"
@@ -60,6 +61,8 @@ int run_track(const TrackArgs& a) {
     std::fflush(stderr);
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
+  // A folder that is no session is said as such, and gets no process.json.
+  if (auto session = Session::open(a.session); !session.ok()) return report_error(session.error());
   // It always writes SESSION/poses.jsonl: recorded done when it was what `fvv process` runs (the
   // silhouette stage's masks, every frame; which masks `auto` took is known at the end).
   const HandRunRecord record(a.session, "track", "fvv track",
@@ -114,7 +117,8 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "auto (silhouettes/ if present, else truth/masks), silhouettes or truth")
       ->check(CLI::IsMember({"auto", "silhouettes", "truth"}));
   cmd->add_option("--init-frame", a->init_frame,
-                  "Frame with the initialization pose (default: truth/actor.json)")
+                  "Take frame with the initialization pose (default: SESSION/init.json, written by "
+                  "fvv attach --init-frame; else a simulated session's truth/actor.json)")
       ->check(kNonNegative);
   cmd->add_option("--frames", a->max_frames,
                   "Track at most this many frames after the initialization frame (0: all); the "

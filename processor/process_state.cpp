@@ -30,7 +30,7 @@ std::vector<std::string> stage_inputs(const std::string& stage) {
   // processed while still marked recording, then recovered, kept the results of its cut logs.
   if (stage == "calibrate") return {"calibration/"};
   if (stage == "silhouettes") return {"calibration.json", "background/", "*.frames"};
-  if (stage == "track") return {"calibration.json", "silhouettes/"};
+  if (stage == "track") return {"calibration.json", "silhouettes/", "init.json"};
   if (stage == "texture") return {"calibration.json", "silhouettes/", "poses.jsonl", "shape.json", "*.frames"};
   return {};
 }

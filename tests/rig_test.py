@@ -157,7 +157,31 @@ def test_full_take(rig, fvv, tmp, seconds):
     r = subprocess.run([fvv, "inspect", os.path.join(out, "full"), "--json"], capture_output=True, text=True)
     check(r.returncode == 0 and all(l["bad_record_count"] == 0 for l in json.loads(r.stdout)["logs"]["take"]["cameras"]),
           "a corrupted copy is fetched again (no bad records)")
+    test_attach_on_collect(rig, fvv, out)
     test_hand_off(rig, fvv, tmp, out)
+
+
+# Catches: a take collected without the studio's recordings of the day (the empty studio and the
+# calibration targets, recorded as sessions of their own), so that the hand-off's `fvv process`
+# stops at calibrate; a studio session not collected yet taken silently.
+def test_attach_on_collect(rig, fvv, out):
+    rc, rep, err = rig.fvv(fvv, "record", "--session", "studio", "--seconds", "1", timeout=120)
+    if not check(rc == 0 and rep and rep["ok"], f"a 1 s studio recording: {err[-800:]}"):
+        return
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--background", "studio",
+                           "--process", "none")
+    check(rc != 0 and "collect it first" in err, f"a studio session not collected yet is named: {err[-500:]}")
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "studio", "--out", out, "--process", "none")
+    check(rc == 0, f"collect the studio session: {err[-500:]}")
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--background", "studio",
+                           "--calibration", "studio", "--init-frame", "3", "--process", "none")
+    ok = rc == 0 and col and col.get("attached", {}).get("init_frame") == 3 and "process" in col
+    check(ok, f"collect attaches the studio session and the init frame, then hands off: {err[-800:]}")
+    for kind in ("background", "calibration"):
+        for c in range(8):
+            p = os.path.join(out, "full", kind, f"cam{c}.frames")
+            check(os.path.exists(p) and os.path.samefile(p, os.path.join(out, "studio", f"cam{c}.frames")),
+                  f"full/{kind}/cam{c}.frames is the studio session's log")
 
 
 # Catches: a complete take that is not handed to the processor, a systemd hand-off that starts
@@ -233,6 +257,10 @@ def test_cut_link(rig, fvv, tmp):
     rc, st, err = rig.fvv(fvv, "status")
     check(rc == 1 and st and not st["hosts"]["host2"]["reachable"] and st["hosts"]["host0"]["reachable"],
           "status names the unreachable host")
+    # Catches: httplib's bare "Connection" as the reason, which tells a technician nothing.
+    why = st["hosts"]["host2"].get("error", "") if st else ""
+    check("fvv-captured running" in why or "down or unreachable" in why or "no answer" in why,
+          f"and says what to check: {why}")
     out = os.path.join(tmp, "collected")
     rc, col, err = rig.fvv(fvv, "collect", "--session", "cut", "--out", out)
     check(rc == 1 and col and col["failed_hosts"] == ["host2"] and col["state"] == "aborted",

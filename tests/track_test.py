@@ -93,8 +93,14 @@ def main():
         check(r.returncode != 0 and "fvv track" in r.stderr and r.stderr.count("\n") == 1,
               "eval track before track must fail saying to run fvv track: " + r.stderr)
         r = run([a.fvv, "track", os.path.join(tmp, "nope")])
-        check(r.returncode != 0 and "fvv: error:" in r.stderr,
-              "track on a missing session must fail with fvv: error: " + r.stderr)
+        check(r.returncode != 0 and "fvv: error:" in r.stderr and "warning" not in r.stderr,
+              "track on a missing session must fail with fvv: error: (and no warning first) " + r.stderr)
+        # Catches: a folder that is no session given a process.json before it was found out.
+        empty = os.path.join(tmp, "empty")
+        os.makedirs(empty)
+        r = run([a.fvv, "track", empty])
+        check(r.returncode != 0 and "session.json" in r.stderr and os.listdir(empty) == [],
+              "track on a folder that is no session says so and leaves it empty: %s %s" % (os.listdir(empty), r.stderr))
         # Catches: an elbow limit too small to let any arm hang (every pose invalid) accepted.
         r = run([a.fvv, "track", session, "--elbow-twist-limit", "10"])
         check(r.returncode != 0 and "30..180" in r.stderr,

@@ -386,8 +386,8 @@ Result<std::vector<cv::Mat>> read_session_background(const Session& session,
   auto bg_log = session.open_log(camera_id, LogKind::kBackground);
   if (!bg_log.ok()) {
     return bg_log.error().with_context(fmt::format(
-        "camera '{}': no background frames (the background model needs SESSION/background/{}"
-        ".frames: record the empty studio before the take)", camera_id, camera_id));
+        "camera '{}': no background frames (the background model needs SESSION/background/{}.frames)",
+        camera_id, camera_id));
   }
   std::vector<cv::Mat> bg;
   for (std::size_t i = 0; i < (*bg_log)->frame_count(); ++i) {

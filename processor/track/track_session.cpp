@@ -128,21 +128,32 @@ std::optional<std::size_t> SilhouetteSource::frame_of_trigger(std::uint64_t trig
 
 namespace {
 
+// --init-frame, else SESSION/init.json (`fvv attach --init-frame`: a recorded take), else the
+// simulator's truth/actor.json.
 Result<int> init_frame_of(const fs::path& session, int requested) {
   if (requested >= 0) return requested;
-  const fs::path actor = session / "truth" / "actor.json";
-  if (!fs::exists(actor)) {
+  fs::path file = session / "init.json";
+  if (!fs::exists(file)) file = session / "truth" / "actor.json";
+  if (!fs::exists(file)) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "{}: no initialization frame known (no truth/actor.json): pass --init-frame "
-                      "N, a frame where the actor holds the initialization pose",
-                      session.string());
+                      "{}: no initialization frame known (no init.json, no truth/actor.json): pass "
+                      "--init-frame N, or record it in the session with `fvv attach {} --init-frame "
+                      "N` (for fvv process): a take frame where the actor holds the initialization "
+                      "pose",
+                      session.string(), session.string());
   }
-  FVV_ASSIGN_OR_RETURN(std::string text, read_file(actor));
+  FVV_ASSIGN_OR_RETURN(std::string text, read_file(file));
+  std::string problem;
   try {
-    return nlohmann::json::parse(text).at("init_frame").get<int>();
+    const int frame = nlohmann::json::parse(text).at("init_frame").get<int>();
+    if (frame >= 0) return frame;
+    problem = fmt::format("{} is negative", frame);
   } catch (const nlohmann::json::exception& e) {
-    return make_error(ErrorCode::kParse, "{}: key 'init_frame': {}", actor.string(), e.what());
+    problem = e.what();
   }
+  return make_error(ErrorCode::kParse, "{}: key 'init_frame' (a take frame number, >= 0): {}; write it again "
+                    "with `fvv attach {} --init-frame N --force`",
+                    file.string(), problem, session.string());
 }
 
 }  // namespace
