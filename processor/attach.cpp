@@ -81,8 +81,11 @@ Result<std::vector<Planned>> plan(const Session& take, const fs::path& source, L
 // `from` at `to`: a hard link, else (another file system) a copy; under a temporary name first,
 // so that `to` is either the old log or the new one, never a part.
 Result<bool> place(const fs::path& from, const fs::path& to) {
-  const fs::path tmp = to.parent_path() / ("." + to.filename().string() + ".attach");
   std::error_code ec;
+  // Attached before from the same log (a second collect): nothing to do. rename() of one hard
+  // link onto another of the same file does nothing, which would leave the temporary behind.
+  if (fs::exists(to, ec) && fs::equivalent(from, to, ec)) return true;
+  const fs::path tmp = to.parent_path() / ("." + to.filename().string() + ".attach");
   fs::remove(tmp, ec);
   bool linked = true;
   fs::create_hard_link(from, tmp, ec);

@@ -354,7 +354,7 @@ int run_rig(const RigArgs& a) {
 void add_calibrate_rig_command(CLI::App* cal, int* exit_code) {
   auto a = std::make_shared<RigArgs>();
   auto* rig = cal->add_subcommand("rig", "Every camera of a session in one world frame -> calibration.json");
-  rig->add_option("session", a->session, "Session folder")->required();
+  rig->add_option("SESSION", a->session, "Session folder")->required();
   rig->add_option("--out", a->out, "File to write (default SESSION/calibration.json)");
   rig->add_option("--board", a->board, "The held board, chessboard:COLSxROWS:SQUARE_MM (inner corners)")
       ->capture_default_str();

@@ -55,7 +55,7 @@ void add_eval_command(CLI::App& app, int* exit_code) {
   auto t = std::make_shared<EvalTrackArgs>();
   auto* track = eval->add_subcommand(
       "track", "Joint position error of poses.jsonl against truth/poses.jsonl (mm), with a plot");
-  track->add_option("session", t->session, "Session folder")->required();
+  track->add_option("SESSION", t->session, "Session folder")->required();
   track->add_option("--plot", t->plot, "PNG of the error over time (default SESSION/track_error.png)");
   track->add_flag("--json", t->json, "One JSON document on stdout");
   track->callback([t, exit_code] { *exit_code = run_eval_track(*t); });

@@ -228,8 +228,8 @@ int run_export(const ExportArgs& args) {
     if (auto st = write_mkv(args.out, stem, r, selected, cam->fps, ::isatty(STDERR_FILENO) == 1); !st.ok()) {
       return report_error(st.error());
     }
-    fmt::print(stderr, "wrote {} frames of camera {} ({} log) to {}/{}.mkv (FFV1, lossless) and {}.csv\n",
-               selected.size(), args.camera, args.log, args.out, stem, stem);
+    fmt::print(stderr, "wrote {} frame{} of camera {} ({} log) to {}/{}.mkv (FFV1, lossless) and {}.csv\n",
+               selected.size(), selected.size() == 1 ? "" : "s", args.camera, args.log, args.out, stem, stem);
     return 0;
   }
   if (auto st = check_picture_folder(args.out, args.overwrite); !st.ok()) return report_error(st.error());
@@ -257,8 +257,8 @@ int run_export(const ExportArgs& args) {
     }
   }
   if (progress) std::fputc('\n', stderr);
-  fmt::print(stderr, "wrote {} frames of camera {} ({} log) to {}: {:06d}{} .. {:06d}{}\n",
-             selected.size(), args.camera, args.log, args.out,
+  fmt::print(stderr, "wrote {} frame{} of camera {} ({} log) to {}: {:06d}{} .. {:06d}{}\n",
+             selected.size(), selected.size() == 1 ? "" : "s", args.camera, args.log, args.out,
              r.info(selected.front()).frame_number, extension, r.info(selected.back()).frame_number,
              extension);
   return 0;
@@ -273,7 +273,7 @@ void add_export_command(CLI::App& app, int* exit_code) {
       "nothing converted (rgb8 as .ppm, mono8 and raw Bayer mosaics as .pgm). mkv: one lossless "
       "FFV1 video of the stored samples through ffmpeg, with a .csv of each frame's trigger "
       "index and timestamps");
-  exp->add_option("session", args->session, "The session folder")->required();
+  exp->add_option("SESSION", args->session, "The session folder")->required();
   exp->add_option("--camera", args->camera, "Camera id (as in session.json)")->required();
   exp->add_option("--format", args->format, "png, ppm or mkv")
       ->required()

@@ -140,8 +140,9 @@ void print_table(const SessionInspection& s) {
       err, "session {}: id {}, rig {}, state {}{}\n", s.folder.string(), info.id, info.rig,
       to_string(info.state),
       info.state == SessionState::kRecording ? " (still recording, or its recorder died)" : "");
-  fmt::print(err, "  {} cameras on {} hosts; trigger {} {} at {} fps, {} pulses\n",
-             info.cameras.size(), info.hosts.size(), info.trigger.backend,
+  fmt::print(err, "  {} camera{} on {} host{}; trigger {} {} at {} fps, {} pulses\n",
+             info.cameras.size(), info.cameras.size() == 1 ? "" : "s", info.hosts.size(),
+             info.hosts.size() == 1 ? "" : "s", info.trigger.backend,
              info.trigger.device.empty() ? "-" : info.trigger.device, info.trigger.fps,
              info.counts.triggers);
   for (const LogGroupInspection& g : s.groups) {
@@ -253,7 +254,7 @@ void add_inspect_command(CLI::App& app, int* exit_code) {
       "(process.json) and which are stale. A table on stderr, or one "
       "JSON document on stdout with --json. Exits 1 when a camera's take log is missing or "
       "unreadable");
-  inspect->add_option("session", args->session, "The session folder")->required();
+  inspect->add_option("SESSION", args->session, "The session folder")->required();
   inspect->add_flag("--json", args->json, "One JSON document on stdout");
   inspect->add_flag("--quick", args->quick,
                     "Do not read every frame to check its CRC (index and record headers only)");

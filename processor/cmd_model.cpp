@@ -187,7 +187,7 @@ void add_model_command(CLI::App& app, int* exit_code) {
   auto* info = model->add_subcommand("info", "Print segments, joints, degrees of freedom, triangles");
   info->add_flag("--json", opts->json, "One JSON document on stdout");
   info->add_option("--resolution", opts->resolution, "Mesh resolution factor (1 = ~20k triangles)")
-      ->check(CLI::Range(0.1, 4.0));
+      ->check(CLI::Range(0.1, 4.0))->capture_default_str();
   info->callback([opts, exit_code] { *exit_code = run_info(*opts); });
 
   auto* exp = model->add_subcommand("export", "Write the posed generic model as OBJ, glTF or a picture");
@@ -195,9 +195,9 @@ void add_model_command(CLI::App& app, int* exit_code) {
   exp->add_option("--gltf", opts->gltf, "glTF 2.0 output (.glb binary or .gltf)");
   exp->add_option("--preview", opts->preview, "PNG picture of front and side views");
   exp->add_option("--pose", opts->pose, "rest, default or init (section 5.2 initialization pose)")
-      ->check(CLI::IsMember({"rest", "default", "init"}));
+      ->check(CLI::IsMember({"rest", "default", "init"}))->capture_default_str();
   exp->add_option("--resolution", opts->resolution, "Mesh resolution factor (1 = ~20k triangles)")
-      ->check(CLI::Range(0.1, 4.0));
+      ->check(CLI::Range(0.1, 4.0))->capture_default_str();
   exp->add_option("--animate", opts->animate,
                   "An animated glTF: 'builtin' (the built-in walk) or a poses.jsonl (fvv track's)");
   exp->add_option("--shape", opts->shape, "The model's shape from a shape.json (fvv track's)");

@@ -21,6 +21,7 @@
 #include "core/clock.h"
 #include "core/fv_package.h"
 #include "core/session.h"
+#include "processor/attach.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 #include "processor/process_state.h"
@@ -51,6 +52,7 @@ struct ProcessArgs {
   bool force = false;
   bool json = false;
   std::string shape;  // for the track stage: an actor's shape fitted before
+  int init_frame = -1;  // written to SESSION/init.json first (fvv attach --init-frame --force)
 };
 
 // The subcommand exists in this build (CLI11 throws for an unknown name).
@@ -123,6 +125,14 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     return report_error(make_error(ErrorCode::kBusy, "another `fvv process`, or a stage run by hand, is running "
                                    "on {}: wait for it to end (`fvv inspect {}` shows the stages)",
                                    a.session, a.session));
+  }
+  // The initialization frame, kept in the session (so that a resumed or later run tracks from
+  // it too; a changed one makes the track stage run again: init.json is one of its inputs).
+  if (a.init_frame >= 0) {
+    AttachOptions o;
+    o.init_frame = a.init_frame;
+    o.force = true;
+    if (auto r = attach_recordings(session->folder(), o); !r.ok()) return report_error(r.error());
   }
   // The stages it starts do not record themselves in process.json: it does.
   ::setenv(kProcessStageEnv, "1", 1);
@@ -228,6 +238,10 @@ void add_process_command(CLI::App& app, int* exit_code) {
                   "The actor's shape fitted before (an earlier take's shape.json), for the track "
                   "stage (fvv track --shape)")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--init-frame", a->init_frame,
+                  "The take frame where the actor holds the initialization pose, kept in "
+                  "SESSION/init.json (as fvv attach --init-frame) for the track stage")
+      ->check(CLI::NonNegativeNumber);
   CLI::App* root = &app;
   cmd->callback([a, exit_code, root] { *exit_code = run_process(root, *a); });
 }

@@ -141,7 +141,7 @@ void add_silhouettes_command(CLI::App& app, int* exit_code) {
   cmd->add_flag("--mog2", a->mog2, "Also run OpenCV's MOG2 as a baseline (compared with truth/)");
   cmd->add_flag("--no-contact-sheet", a->no_contact_sheet, "Do not write contact_sheet.png");
   cmd->add_option("--threads", a->threads, "Cameras in parallel (0: one per CPU core)")
-      ->check(CLI::Range(0, 256));
+      ->check(CLI::Range(0, 256))->capture_default_str();
   cmd->callback([a, exit_code] { *exit_code = run_silhouettes(*a); });
 }
 

@@ -142,7 +142,7 @@ void add_sim_command(CLI::App& app, int* exit_code) {
   render->add_option("--fps", a->fps, "Capture rate")->check(CLI::Range(1.0, 240.0))->capture_default_str();
   render->add_option("--frames", a->frames,
                      "Frames after the initialization pose (0: the whole motion)")
-      ->check(kNonNegative);
+      ->check(kNonNegative)->capture_default_str();
   render->add_option("--board-views", a->board_views,
                      "Calibration board poses in the middle of the volume (shared by cameras)")
       ->check(CLI::Range(0, 1000))->capture_default_str();

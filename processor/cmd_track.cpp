@@ -112,10 +112,10 @@ void add_track_command(CLI::App& app, int* exit_code) {
   auto a = std::make_shared<TrackArgs>();
   auto* cmd = app.add_subcommand(
       "track", "Fit the 35-DOF body model to every frame's silhouettes -> poses.jsonl, motion.bvh");
-  cmd->add_option("session", a->session, "Session folder")->required();
+  cmd->add_option("SESSION", a->session, "Session folder")->required();
   cmd->add_option("--silhouettes", a->masks,
                   "auto (silhouettes/ if present, else truth/masks), silhouettes or truth")
-      ->check(CLI::IsMember({"auto", "silhouettes", "truth"}));
+      ->check(CLI::IsMember({"auto", "silhouettes", "truth"}))->capture_default_str();
   cmd->add_option("--init-frame", a->init_frame,
                   "Take frame with the initialization pose (default: SESSION/init.json, written by "
                   "fvv attach --init-frame; else a simulated session's truth/actor.json)")
@@ -135,9 +135,9 @@ void add_track_command(CLI::App& app, int* exit_code) {
                   "docs/tracking.md)")
       ->capture_default_str()
       ->check(CLI::Range(0, track::kMaxBridge));
-  cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2));
+  cmd->add_option("--threads", a->threads, "Evaluation threads (1 or 2)")->check(CLI::Range(1, 2))->capture_default_str();
   cmd->add_option("--lod", a->lod, "Tracking mesh resolution (0.35: ~2,300 triangles)")
-      ->check(CLI::Range(0.1, 1.0));
+      ->check(CLI::Range(0.1, 1.0))->capture_default_str();
   auto* no_shape = cmd->add_flag("--no-shape", a->no_shape, "Keep the generic shape (no shape fitting)");
   auto* no_width = cmd->add_flag(
       "--no-pelvis-width", a->no_pelvis_width,

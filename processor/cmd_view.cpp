@@ -60,7 +60,7 @@ void add_view_command(CLI::App& app, int* exit_code) {
       ->allow_extra_args(false);  // one value per --add: a SESSION after it stays the session
   cmd->add_option("--scene", a->scene, "A virtual environment from a Wavefront OBJ");
   cmd->add_flag("--scene-z-up", a->scene_z_up, "The OBJ is +Z up already (default: +Y up)");
-  cmd->add_option("--scene-scale", a->scene_scale, "Metres per OBJ unit")->check(CLI::PositiveNumber);
+  cmd->add_option("--scene-scale", a->scene_scale, "Metres per OBJ unit")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->callback([a, exit_code] { *exit_code = run_view(*a); });
 }
 

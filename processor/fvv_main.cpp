@@ -49,7 +49,15 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     // A subcommand's --help throws CallForHelp from inside; CLI11 reports it via exit code 0.
     if (e.get_exit_code() == 0) return app.exit(e);
-    std::fprintf(stderr, "fvv: error: %s (see 'fvv --help')\n", e.what());
+    // The help of the (sub)command being parsed, where its options are: 'fvv sim render --help'.
+    std::string command = "fvv";
+    for (const CLI::App* cur = &app;;) {
+      const std::vector<CLI::App*> parsed = cur->get_subcommands();
+      if (parsed.empty()) break;
+      cur = parsed.front();
+      command += " " + cur->get_name();
+    }
+    std::fprintf(stderr, "fvv: error: %s (see '%s --help')\n", e.what(), command.c_str());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fvv: error: %s\n", e.what());

@@ -12,7 +12,7 @@ and checks:
   - bad input refused before anything is written: the take as its own background, a background
     session lacking a camera, an init frame past the take, nothing to attach;
   - attached: every camera's log hard-linked (the same file, no copy), the init frame in
-    init.json; attaching again needs --force;
+    init.json (or by `fvv process --init-frame`); attaching again needs --force;
   - after: `fvv calibrate rig` and `fvv silhouettes` run on the attached logs (every camera
     centre within 20 mm of the truth: no close views), and `fvv track` without --init-frame
     starts at init.json's frame (the one the simulator's truth names) — catches attach writing
@@ -103,6 +103,10 @@ def main():
               f"an init frame past the take: {r.stderr[-300:]}")
         r = run(fvv, "attach", take)
         check(r.returncode != 0 and "nothing to attach" in r.stderr, f"nothing to attach: {r.stderr[-300:]}")
+        # Catches: a parse error pointing at `fvv --help`, where the subcommand's options are not.
+        r = run(fvv, "attach", "--init-frame", "3")
+        check(r.returncode == 2 and "SESSION is required" in r.stderr and "(see 'fvv attach --help')" in r.stderr,
+              f"a missing SESSION points at the subcommand's help: {r.stderr[-300:]}")
 
         r = run(fvv, "attach", take, "--background", bg, "--calibration", cal, "--json")
         doc = json.loads(r.stdout) if r.returncode == 0 else {}
@@ -132,8 +136,10 @@ def main():
         r = run(fvv, "track", take, *track)
         check(r.returncode != 0 and f"fvv attach {take} --init-frame" in r.stderr,
               f"track without an init frame names fvv attach: {r.stderr[-300:]}")
-        r = run(fvv, "attach", take, "--init-frame", str(init))
-        check(r.returncode == 0 and "init.json" in r.stderr, f"attach --init-frame: {r.stderr[-300:]}")
+        # `fvv process --init-frame` keeps it in init.json as attach does (calibrate: done by hand).
+        r = run(fvv, "process", take, "--stages", "calibrate", "--init-frame", str(init))
+        got = json.load(open(os.path.join(take, "init.json"))) if os.path.exists(os.path.join(take, "init.json")) else {}
+        check(r.returncode == 0 and got == {"init_frame": init}, f"process --init-frame: {got} {r.stderr[-300:]}")
         r = run(fvv, "track", take, *track, "--json")
         doc = json.loads(r.stdout) if r.returncode == 0 else {}
         check(doc.get("init_frame") == init and f"initialization at frame {init}" in r.stderr,

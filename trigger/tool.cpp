@@ -229,7 +229,7 @@ int run_trigger_tool(const std::vector<std::string>& args, const std::atomic<boo
   auto* drive = app.add_subcommand("drive", "Generate the pulse train on a line (as the trigger host's daemon would)");
   add_line_options(drive, &a);
   drive->callback([&] { code = run(a, TriggerRole::kGenerator, stop, out, err); });
-  auto* watch = app.add_subcommand("watch", "Count a line's rising edges against the expected rate (gpiod)");
+  auto* watch = app.add_subcommand("watch", "Count a line's rising edges against the expected rate (a gpiod listener's line)");
   add_line_options(watch, &a);
   watch->callback([&] { code = run(a, TriggerRole::kListener, stop, out, err); });
   app.add_subcommand("list", "The trigger backends in this build")->callback([&] {
