@@ -3,7 +3,7 @@
 // (`fvv rig record --session studio-bg --seconds 2`), once for a day's takes. attach_recordings
 // makes them the take's: every camera's take log of the background session becomes
 // SESSION/background/<camera>.frames, the calibration session's SESSION/calibration/, hard-linked
-// (no copy; a frame log is never rewritten in place) or copied across file systems. And it
+// (no copy: only whole logs are taken, which nothing rewrites) or copied across file systems. And it
 // records the frame where the actor holds the initialization pose (SESSION/init.json), which
 // `fvv track` and so `fvv process` take when no --init-frame is given.
 #pragma once
@@ -26,6 +26,7 @@ struct AttachOptions {
   std::filesystem::path calibration;  // a session whose take logs are the calibration targets
   std::optional<int> init_frame;      // the initialization pose's take frame
   bool force = false;                 // replace logs (or an init.json) the session already has
+  bool lock = true;                   // hold SESSION's process lock (not when the caller does)
 };
 
 // Checks everything before it writes anything: each source session has a take log of every one

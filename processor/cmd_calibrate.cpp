@@ -124,6 +124,11 @@ int run_intrinsics(const CalibArgs& a) {
   if (!method.ok()) return report_error(method.error().with_context("--method"));
   std::vector<std::string> files;
   for (const std::string& pattern_or_file : a.images) {
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(pattern_or_file, ec)) {  // as named ("img[1].png" too)
+      files.push_back(pattern_or_file);
+      continue;
+    }
     glob_t g{};
     const int rc = ::glob(pattern_or_file.c_str(), 0, nullptr, &g);
     std::size_t matched = 0;

@@ -5,6 +5,8 @@
 // stage that finished. What ran, when and how it ended is kept in SESSION/process.json
 // (rewritten atomically after every stage); the systemd unit systemd/fvv-process@.service and
 // `fvv rig collect` (rig.toml `process`) start this command.
+#include <unistd.h>
+
 #include <algorithm>
 #include <cerrno>
 #include <cstdlib>
@@ -132,6 +134,7 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
     AttachOptions o;
     o.init_frame = a.init_frame;
     o.force = true;
+    o.lock = false;  // this run holds it
     if (auto r = attach_recordings(session->folder(), o); !r.ok()) return report_error(r.error());
   }
   // The stages it starts do not record themselves in process.json: it does.
@@ -182,8 +185,8 @@ int run_process(CLI::App* root, const ProcessArgs& a) {
       continue;
     }
     std::fprintf(stderr, "  %-12s %s\n", s->name, s->what);
-    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}, {"inputs", inputs},
-             {"inputs_version", kInputsVersion}};
+    entry = {{"state", "running"}, {"started_realtime_ns", realtime_ns()}, {"pid", static_cast<long>(::getpid())},
+             {"inputs", inputs}, {"inputs_version", kInputsVersion}};
     if (track && !track_extra.empty()) entry["shape"] = track_extra[1];
     save();
     const auto t0 = std::chrono::steady_clock::now();

@@ -190,9 +190,12 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
       if (a.init_frame >= 0) o.init_frame = a.init_frame;
       auto attached = attach_recordings(r["folder"].get<std::string>(), o);
       if (!attached.ok()) {
-        return report_error(attached.error().with_context(fmt::format(
-            "fvv rig collect: the take is collected, in {}, but not processed: mend it and run fvv attach, then "
-            "fvv process", r["folder"].get<std::string>())));
+        const Error e = attached.error().with_context(fmt::format(
+            "fvv rig collect: the take is collected, in {}, but not handed on: mend it and run fvv attach, then "
+            "fvv process", r["folder"].get<std::string>()));
+        report_error(e);
+        doc["attached"] = {{"error", e.message}};
+        return finish(doc, a.json, false);
       }
       doc["attached"] = *attached;
       std::fprintf(stderr, "  attached:%s%s%s\n", o.background.empty() ? "" : " the background",
@@ -201,6 +204,9 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
     }
     doc["process"] = hand_off(a.process.empty() ? rig.process : a.process,
                               r["folder"].get<std::string>());
+  } else if (!a.background.empty() || !a.calibration.empty() || a.init_frame >= 0) {
+    std::fprintf(stderr, "  nothing attached: the take is not complete (a person decides: fvv attach, then fvv "
+                 "process, once it is looked at)\n");
   }
   return finish(doc, a.json, r["ok"].get<bool>());
 }

@@ -206,10 +206,19 @@ std::optional<long> session_lock_holder(const fs::path& session) {
                     &inode) != 7) {
       continue;
     }
-    if (std::strcmp(type, "FLOCK") == 0 && inode == st.st_ino && major == ::major(st.st_dev) &&
-        minor == ::minor(st.st_dev)) {
-      return pid;
+    // The inode alone: some file systems (btrfs) report another device there than stat() does.
+    // Then the holder is asked whether it has the file open, where its fds can be read.
+    if (std::strcmp(type, "FLOCK") != 0 || inode != st.st_ino) continue;
+    if (major == ::major(st.st_dev) && minor == ::minor(st.st_dev)) return pid;
+    std::error_code ec;
+    const fs::path fds = fs::path("/proc") / std::to_string(pid) / "fd";
+    bool readable = false;
+    for (const auto& fd : fs::directory_iterator(fds, ec)) {
+      readable = true;
+      std::error_code lec;
+      if (fs::equivalent(fs::read_symlink(fd.path(), lec), session / kProcessLockName, lec)) return pid;
     }
+    if (!readable) return pid;  // cannot tell: the inode matched
   }
   return std::nullopt;
 }
@@ -228,9 +237,12 @@ nlohmann::ordered_json processing_status(const fs::path& session) {
       // A run that was killed or failed half way stays `running` in process.json; the session's
       // lock (held by every run for its whole length) tells it from one running now.
       if (entry["state"] == "running") {
+        // The run that wrote the entry (its pid, where recorded), not another one holding the lock now.
         const auto holder = session_lock_holder(session);
-        s["live"] = holder.has_value();
-        if (holder) s["pid"] = *holder;
+        const bool same = holder && (!entry.contains("pid") || !entry["pid"].is_number_integer() ||
+                                     entry["pid"].get<long>() == *holder);
+        s["live"] = same;
+        if (same) s["pid"] = *holder;
       }
       if (entry["state"] == "done") {
         const auto changed = changed_stage_inputs(entry, stage_fingerprint(session, stage));
@@ -302,7 +314,8 @@ HandRunRecord::HandRunRecord(fs::path session, std::string stage, std::string wh
   // Until it is done the stage is not: a run that dies half way (Ctrl-C, a camera that fails)
   // leaves outputs half rewritten, and the next `fvv process` must run the stage again; so must
   // it after a run that is not process's (kInvalidate) wrote the outputs.
-  write({{"state", "running"}, {"started_realtime_ns", started_realtime_ns_}, {"by_hand", who_}, {"args", args_}});
+  write({{"state", "running"}, {"started_realtime_ns", started_realtime_ns_}, {"pid", static_cast<long>(::getpid())},
+         {"by_hand", who_}, {"args", args_}});
 }
 
 Error HandRunRecord::busy_error() const {

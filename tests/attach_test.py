@@ -49,6 +49,27 @@ def as_session(src_session, logs_folder, dst, new_id):
     os.rmdir(logs_folder)
 
 
+def variant(src, dst, edit=None, symlinks=False, copies=False):
+    """A session `dst` with `src`'s logs (hard links, relative symbolic links or copies) and
+    its session.json passed through `edit`."""
+    os.makedirs(dst)
+    with open(os.path.join(src, "session.json")) as f:
+        info = json.load(f)
+    info["id"] = os.path.basename(dst)
+    if edit:
+        edit(info)
+    with open(os.path.join(dst, "session.json"), "w") as f:
+        json.dump(info, f)
+    for name in os.listdir(src):
+        if name.endswith(".frames"):
+            if symlinks:
+                os.symlink(os.path.relpath(os.path.join(src, name), dst), os.path.join(dst, name))
+            elif copies:
+                shutil.copy(os.path.join(src, name), os.path.join(dst, name))
+            else:
+                os.link(os.path.join(src, name), os.path.join(dst, name))
+
+
 def center(cam):
     R, t = cam["R"], cam["t"]
     return [-sum(R[r][c] * t[r] for r in range(3)) for c in range(3)]
@@ -92,12 +113,38 @@ def main():
         # Bad input, refused before anything is written.
         r = run(fvv, "attach", take, "--background", take)
         check(r.returncode != 0 and "that is the take itself" in r.stderr, f"the take as its background: {r.stderr[-300:]}")
+        # Catches: logs written as they are checked (the background placed, the calibration then
+        # refused): the calibration source lacks cam5, and the background must not be there.
         lacking = os.path.join(tmp, "lacking")
-        shutil.copytree(bg, lacking)
+        variant(cal, lacking)
         os.remove(os.path.join(lacking, "cam5.frames"))
-        r = run(fvv, "attach", take, "--background", lacking, "--calibration", cal)
-        check(r.returncode != 0 and "cam5" in r.stderr and not os.path.exists(os.path.join(take, "calibration")),
-              f"a background lacking cam5 is refused, and nothing attached: {r.stderr[-300:]}")
+        r = run(fvv, "attach", take, "--background", bg, "--calibration", lacking)
+        check(r.returncode != 0 and "cam5" in r.stderr and not os.path.exists(os.path.join(take, "background")),
+              f"a calibration lacking cam5 is refused, and nothing attached: {r.stderr[-300:]}")
+        aborted = os.path.join(tmp, "aborted")
+        variant(bg, aborted, lambda i: i.update(state="aborted"))
+        r = run(fvv, "attach", take, "--background", aborted)
+        check(r.returncode != 0 and "aborted" in r.stderr, f"an aborted recording is refused: {r.stderr[-300:]}")
+        other = os.path.join(tmp, "other-camera")
+        variant(bg, other, lambda i: i["cameras"][2].update(serial="SWAPPED-2"))
+        r = run(fvv, "attach", take, "--background", other)
+        check(r.returncode != 0 and "cam2" in r.stderr and "SWAPPED-2" in r.stderr,
+              f"a background of another camera (serial) is refused: {r.stderr[-300:]}")
+        r = run(fvv, "attach", take, "--background", bg, "--calibration", bg)
+        check(r.returncode != 0 and "same session" in r.stderr, f"one session for both: {r.stderr[-300:]}")
+        # Catches: an init frame checked in the first camera's log alone (the tracker needs it in
+        # every camera's): cam7's log cut before the take's last frame.
+        r = run(fvv, "inspect", take, "--json", "--quick")
+        last = json.loads(r.stdout)["logs"]["take"]["cameras"][0]["frames"] - 1
+        cam7 = os.path.join(take, "cam7.frames")
+        whole = open(cam7, "rb").read()
+        with open(cam7, "r+b") as f:
+            f.truncate(len(whole) * 3 // 4)
+        r = run(fvv, "attach", take, "--init-frame", str(last))
+        check(r.returncode != 0 and "cam7" in r.stderr and "did not record that pulse" in r.stderr,
+              f"an init frame one camera lacks is refused, naming it: {r.stderr[-300:]}")
+        with open(cam7, "wb") as f:
+            f.write(whole)
         r = run(fvv, "attach", take, "--init-frame", "99999")
         check(r.returncode != 0 and "--init-frame 99999" in r.stderr and "take frames 0.." in r.stderr,
               f"an init frame past the take: {r.stderr[-300:]}")
@@ -108,18 +155,37 @@ def main():
         check(r.returncode == 2 and "SESSION is required" in r.stderr and "(see 'fvv attach --help')" in r.stderr,
               f"a missing SESSION points at the subcommand's help: {r.stderr[-300:]}")
 
-        r = run(fvv, "attach", take, "--background", bg, "--calibration", cal, "--json")
+        # The background through relative symbolic links (as a person may gather the day's logs):
+        # the take gets the files, not links that resolve only from there.
+        linked_bg = os.path.join(tmp, "linked-bg")
+        variant(bg, linked_bg, symlinks=True)
+        r = run(fvv, "attach", take, "--background", linked_bg, "--calibration", cal, "--json")
         doc = json.loads(r.stdout) if r.returncode == 0 else {}
         check(r.returncode == 0 and "init_frame" not in doc and doc["background"]["cameras"] == 8 and
               doc["calibration"]["linked"] is True, f"attach: {r.stderr[-400:]}")
         for kind, src in (("background", bg), ("calibration", cal)):
             for c in range(8):
                 a_, b_ = os.path.join(take, kind, f"cam{c}.frames"), os.path.join(src, f"cam{c}.frames")
-                check(os.path.exists(a_) and os.path.samefile(a_, b_), f"{kind}/cam{c}.frames is {src}'s log, linked")
-        r = run(fvv, "attach", take, "--background", bg)
+                check(os.path.exists(a_) and not os.path.islink(a_) and os.path.samefile(a_, b_),
+                      f"{kind}/cam{c}.frames is {src}'s log, hard-linked")
+        r = run(fvv, "attach", take, "--background", bg, "--calibration", other_cal := cal + "-2")
+        check(r.returncode != 0, f"a calibration session that does not exist: {r.stderr[-300:]}")
+        variant(cal, other_cal, copies=True)  # other files: a second calibration take
+        r = run(fvv, "attach", take, "--calibration", other_cal)
         check(r.returncode != 0 and "--force" in r.stderr, f"attaching again needs --force: {r.stderr[-300:]}")
+        r = run(fvv, "attach", take, "--background", bg, "--calibration", other_cal, "--force")
+        check(r.returncode == 0 and sorted(os.listdir(os.path.join(take, "calibration"))) == [f"cam{c}.frames" for c in range(8)],
+              f"--force attaches again, leaving nothing else in the folder: {os.listdir(os.path.join(take, 'calibration'))} {r.stderr[-300:]}")
+        # Catches: --force deleting a recording whose only copy is in the take.
+        only = os.path.join(take, "background", "cam0.frames")
+        os.remove(only)
+        shutil.copy(os.path.join(bg, "cam0.frames"), only)
         r = run(fvv, "attach", take, "--background", bg, "--force")
-        check(r.returncode == 0, f"--force attaches again: {r.stderr[-300:]}")
+        check(r.returncode != 0 and "only copy" in r.stderr and os.path.getsize(only) > 0,
+              f"--force refuses to replace the only copy of a recording: {r.stderr[-300:]}")
+        os.remove(only)
+        r = run(fvv, "attach", take, "--background", bg, "--force")
+        check(r.returncode == 0, f"and attaches once it is moved away: {r.stderr[-300:]}")
 
         # After: the stages run on the attached logs.
         r = run(fvv, "calibrate", "rig", take, "--json")

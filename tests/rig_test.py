@@ -165,23 +165,29 @@ def test_full_take(rig, fvv, tmp, seconds):
 # calibration targets, recorded as sessions of their own), so that the hand-off's `fvv process`
 # stops at calibrate; a studio session not collected yet taken silently.
 def test_attach_on_collect(rig, fvv, out):
-    rc, rep, err = rig.fvv(fvv, "record", "--session", "studio", "--seconds", "1", timeout=120)
-    if not check(rc == 0 and rep and rep["ok"], f"a 1 s studio recording: {err[-800:]}"):
-        return
-    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--background", "studio",
+    for studio in ("studio-bg", "studio-cal"):
+        rc, rep, err = rig.fvv(fvv, "record", "--session", studio, "--seconds", "1", timeout=120)
+        if not check(rc == 0 and rep and rep["ok"], f"a 1 s studio recording: {err[-800:]}"):
+            return
+    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--background", "studio-bg",
                            "--process", "none")
     check(rc != 0 and "collect it first" in err, f"a studio session not collected yet is named: {err[-500:]}")
-    rc, col, err = rig.fvv(fvv, "collect", "--session", "studio", "--out", out, "--process", "none")
-    check(rc == 0, f"collect the studio session: {err[-500:]}")
-    rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--background", "studio",
-                           "--calibration", "studio", "--init-frame", "3", "--process", "none")
-    ok = rc == 0 and col and col.get("attached", {}).get("init_frame") == 3 and "process" in col
-    check(ok, f"collect attaches the studio session and the init frame, then hands off: {err[-800:]}")
-    for kind in ("background", "calibration"):
+    for studio in ("studio-bg", "studio-cal"):
+        rc, col, err = rig.fvv(fvv, "collect", "--session", studio, "--out", out, "--process", "none")
+        check(rc == 0, f"collect the studio session {studio}: {err[-500:]}")
+    # Twice: collecting the take again attaches again (the same logs: nothing changes, no leftovers).
+    for attempt in range(2):
+        rc, col, err = rig.fvv(fvv, "collect", "--session", "full", "--out", out, "--background", "studio-bg",
+                               "--calibration", "studio-cal", "--init-frame", "3", "--process", "none")
+        ok = rc == 0 and col and col.get("attached", {}).get("init_frame") == 3 and "process" in col
+        check(ok, f"collect {attempt + 1} attaches the studio sessions and the init frame, then hands off: {err[-800:]}")
+    for kind, studio in (("background", "studio-bg"), ("calibration", "studio-cal")):
+        folder = os.path.join(out, "full", kind)
+        check(sorted(os.listdir(folder)) == [f"cam{c}.frames" for c in range(8)], f"{kind}/: the 8 logs alone: {os.listdir(folder)}")
         for c in range(8):
-            p = os.path.join(out, "full", kind, f"cam{c}.frames")
-            check(os.path.exists(p) and os.path.samefile(p, os.path.join(out, "studio", f"cam{c}.frames")),
-                  f"full/{kind}/cam{c}.frames is the studio session's log")
+            p = os.path.join(folder, f"cam{c}.frames")
+            check(os.path.samefile(p, os.path.join(out, studio, f"cam{c}.frames")),
+                  f"full/{kind}/cam{c}.frames is {studio}'s log")
 
 
 # Catches: a complete take that is not handed to the processor, a systemd hand-off that starts

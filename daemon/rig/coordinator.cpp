@@ -113,7 +113,7 @@ class HostClient {
         out.close();
         if (!res) {
           return make_error(ErrorCode::kTimeout, "host '{}': {}: {} (run collect again to resume)",
-                            host_.name, remote, httplib::to_string(res.error()));
+                            host_.name, remote, transport_error(res.error()));
         }
         if (res->status != 200 && res->status != 206) {
           const auto doc = nlohmann::json::parse(refusal, nullptr, false);

@@ -205,6 +205,13 @@ Result<SessionTrackSummary> track_session(const fs::path& session,
     const auto init_row = take.ok() && take_init >= 0
                               ? (*take)->find_by_frame_number(static_cast<std::uint64_t>(take_init))
                               : std::nullopt;
+    if (take.ok() && !init_row) {  // not a row number either: the take is numbered by this log
+      return make_error(ErrorCode::kInvalidArgument,
+                        "initialization frame {} is not in camera '{}''s take log (its frames 0..{}): pass "
+                        "--init-frame with a frame of the take",
+                        take_init, rig.cameras.front().id(),
+                        (*take)->frame_count() == 0 ? 0 : (*take)->frame_count() - 1);
+    }
     if (init_row) {
       const std::uint64_t trigger = (*take)->meta(*init_row).trigger_index;
       const auto f = source.frame_of_trigger(trigger);
