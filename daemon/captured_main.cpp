@@ -86,6 +86,11 @@ bool print_preflight(const Status& st, const nlohmann::ordered_json& report) {
 
 int record(CaptureHost& host, double seconds, std::string session_id, bool json, bool preflight) {
   if (session_id.empty()) session_id = default_take_id();
+  // A bad argument, said before the cameras and the disk are checked (exit 2, as for any).
+  if (auto st = check_identifier("--session", session_id); !st.ok()) {
+    std::fprintf(stderr, "fvv-captured: error: %s\n", st.error().message.c_str());
+    return 2;
+  }
   if (preflight) {
     nlohmann::ordered_json report;
     const Status st = host.preflight(seconds, &report);

@@ -156,7 +156,8 @@ void add_sim_command(CLI::App& app, int* exit_code) {
       ->check(CLI::IsMember({"model", "makehuman"}))->capture_default_str();
   render->add_option("--makehuman-dir", a->makehuman_dir,
                      "Folder with base.obj, default.mhskel, default_weights.mhw "
-                     "(default ../shared/data/mesh/makehuman)");
+                     "(default ../shared/data/mesh/makehuman, from the working directory: the "
+                     "repository's root)");
   render->add_flag("--bayer", a->bayer, "Write Bayer RGGB frames instead of RGB");
   render->add_option("--msaa", a->msaa,
                      "Multisample anti-aliasing, samples per pixel (1 = off; slow on llvmpipe)")

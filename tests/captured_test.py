@@ -51,6 +51,11 @@ def test_preflight_refuses(captured, tmp):
         check(r.returncode == 1 and "refusing to record" in r.stderr and "disk_space" in r.stderr
               and "FAIL" in r.stderr, f"a take that cannot fit is refused before it starts: {r.stderr[-800:]}")
         check(not os.path.exists(os.path.join(mnt, "nofit")), "no session is created for a refused take")
+        # Catches: a bad session id found only after the preflight (a second of cameras and disk),
+        # and as a runtime error (exit 1) where the docs say 2 for bad arguments.
+        r = run([captured, "--config", cfg, "--record", "1", "--session", "a b"], timeout=60)
+        check(r.returncode == 2 and "--session" in r.stderr and "preflight" not in r.stderr,
+              f"a bad --session is refused before the preflight, exit 2: {r.returncode} {r.stderr[-400:]}")
         r = run([captured, "--config", cfg, "--record", "1", "--session", "fits"], timeout=60)
         check(r.returncode == 0 and "preflight cameras" in r.stderr and "ok" in r.stderr,
               f"a take that fits passes every check: {r.stderr[-800:]}")
