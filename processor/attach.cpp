@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <fstream>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -28,11 +29,12 @@ struct Planned {
   fs::path from;
   fs::path to;
   std::size_t frames = 0;
+  std::uintmax_t bytes = 0;
 };
 
 // The take logs of `source` that become `take`'s logs of `kind`, checked (nothing written).
 Result<std::vector<Planned>> plan(const Session& take, const fs::path& source, LogKind kind, const char* option,
-                                  bool force) {
+                                  bool force, const nlohmann::ordered_json& attached) {
   std::error_code ec;
   if (fs::exists(source, ec) && fs::equivalent(source, take.folder(), ec)) {
     return make_error(ErrorCode::kInvalidArgument,
@@ -99,15 +101,21 @@ Result<std::vector<Planned>> plan(const Session& take, const fs::path& source, L
         return make_error(ErrorCode::kInvalidArgument, "{}: exists (recorded or attached before); --force replaces it",
                           to.string());
       }
-      // Never the only copy of a recording: a log recorded into the take itself, not attached.
-      if (fs::is_symlink(to, ec) || fs::hard_link_count(to, ec) < 2) {
+      // Never the only copy of a recording: one recorded into the take itself. A log is
+      // replaceable when another name still holds it (a hard link), or when attach put it there
+      // (SESSION/attached.json lists it, at its size: a copy from another file system).
+      const bool shared = !fs::is_symlink(to, ec) && fs::hard_link_count(to, ec) >= 2;
+      const std::string rel = fmt::format("{}/{}", to_string(kind), to.filename().string());
+      const bool ours = attached.contains("files") && attached["files"].contains(rel) &&
+                        attached["files"][rel].value("bytes", std::uint64_t{0}) == fs::file_size(to, ec);
+      if (!shared && !ours) {
         return make_error(ErrorCode::kInvalidArgument,
                           "{}: the only copy of a recording (not attached from another session): --force does not "
                           "delete recordings; move it away first if it is to go",
                           to.string());
       }
     }
-    out.push_back({cam.id, from, std::move(to), (*log)->frame_count()});
+    out.push_back({cam.id, from, std::move(to), (*log)->frame_count(), fs::file_size(from, ec)});
   }
   return out;
 }
@@ -125,7 +133,8 @@ Result<bool> place(const fs::path& from, const fs::path& to) {
   fs::create_hard_link(from, tmp, ec);
   if (ec == std::errc::cross_device_link || ec == std::errc::operation_not_permitted ||
       ec == std::errc::operation_not_supported) {
-    // Another file system (or one without hard links): a copy, on the disk before it is named.
+    // Another file system, one without hard links, or a link the kernel does not allow (another
+    // user's file under fs.protected_hardlinks): a copy, on the disk before it is named.
     linked = false;
     ec.clear();
     fs::copy_file(from, tmp, fs::copy_options::overwrite_existing, ec);
@@ -175,13 +184,24 @@ Result<nlohmann::ordered_json> attach_recordings(const fs::path& session, const 
                         "(`fvv inspect {}` shows the stages)", session.string(), session.string());
     }
   }
+  // What attach put in the session before (SESSION/attached.json): those logs may be replaced.
+  const fs::path manifest_path = take.folder() / kAttachedJsonName;
+  nlohmann::ordered_json attached = nlohmann::ordered_json::object();
+  {
+    std::error_code ec;
+    if (fs::exists(manifest_path, ec)) {
+      std::ifstream in(manifest_path);
+      attached = nlohmann::ordered_json::parse(in, nullptr, false);
+      if (attached.is_discarded() || !attached.is_object()) attached = nlohmann::ordered_json::object();
+    }
+  }
   std::vector<std::pair<LogKind, std::vector<Planned>>> plans;
   if (!o.background.empty()) {
-    FVV_ASSIGN_OR_RETURN(auto p, plan(take, o.background, LogKind::kBackground, "--background", o.force));
+    FVV_ASSIGN_OR_RETURN(auto p, plan(take, o.background, LogKind::kBackground, "--background", o.force, attached));
     plans.emplace_back(LogKind::kBackground, std::move(p));
   }
   if (!o.calibration.empty()) {
-    FVV_ASSIGN_OR_RETURN(auto p, plan(take, o.calibration, LogKind::kCalibration, "--calibration", o.force));
+    FVV_ASSIGN_OR_RETURN(auto p, plan(take, o.calibration, LogKind::kCalibration, "--calibration", o.force, attached));
     plans.emplace_back(LogKind::kCalibration, std::move(p));
   }
   const fs::path init_json = take.folder() / kInitJsonName;
@@ -216,6 +236,16 @@ Result<nlohmann::ordered_json> attach_recordings(const fs::path& session, const 
                           *o.init_frame, trigger, cam.id, session.string());
       }
     }
+  }
+  // Listed before they are placed, so that a run that fails part way can be run again.
+  if (!plans.empty()) {
+    for (const auto& [kind, planned] : plans) {
+      for (const Planned& p : planned) {
+        attached["files"][fmt::format("{}/{}", to_string(kind), p.to.filename().string())] = {
+            {"from", p.from.string()}, {"bytes", p.bytes}};
+      }
+    }
+    FVV_TRY(write_file_atomically(manifest_path, attached.dump(2) + "\n"));
   }
   nlohmann::ordered_json report = nlohmann::ordered_json::object();
   std::string placed;  // what is in place so far, for an error part way
@@ -255,7 +285,7 @@ Result<nlohmann::ordered_json> attach_recordings(const fs::path& session, const 
   }
   if (o.init_frame) {
     const nlohmann::ordered_json doc = {{"init_frame", *o.init_frame}};
-    FVV_TRY(write_file_atomically(init_json, doc.dump(2) + "\n"));
+    if (auto st = write_file_atomically(init_json, doc.dump(2) + "\n"); !st.ok()) return part_way(st.error());
     report["init_frame"] = *o.init_frame;
   }
   return report;

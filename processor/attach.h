@@ -20,6 +20,10 @@ namespace fvv::cli {
 
 // SESSION/init.json: {"init_frame": N}, a take frame number (as `fvv export` numbers the take).
 inline constexpr const char* kInitJsonName = "init.json";
+// SESSION/attached.json: {"files": {"background/cam0.frames": {"from": PATH, "bytes": N}, ...}},
+// the logs attach put there (a copy among them may be replaced by a later attach; a log not
+// listed, with no other name, is a recording of the take's own and never is).
+inline constexpr const char* kAttachedJsonName = "attached.json";
 
 struct AttachOptions {
   std::filesystem::path background;   // a session whose take logs are the empty studio ("": none)

@@ -39,7 +39,7 @@ int run_attach(const AttachArgs& a) {
     for (const auto& [cam, n] : k["frames"].items()) frames = std::max<std::size_t>(frames, n.get<std::size_t>());
     std::fprintf(stderr, "  %-12s %zu cameras' take logs of %s (up to %zu frames each), %s\n", kind,
                  k["cameras"].get<std::size_t>(), k["from"].get<std::string>().c_str(), frames,
-                 k["linked"].get<bool>() ? "hard-linked" : "copied (another file system)");
+                 k["linked"].get<bool>() ? "hard-linked" : "copied (no hard link: another file system, or not permitted)");
   }
   if (r->contains("init_frame")) {
     std::fprintf(stderr, "  %-12s take frame %d (%s/%s)\n", "init frame", (*r)["init_frame"].get<int>(),

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <tuple>
@@ -201,6 +202,12 @@ void print_table(const SessionInspection& s) {
       fmt::print(err, "\nnote: no {}/ logs, which {} needs: record {} as a session of its own and "
                  "`fvv attach {} {} SESSION` (docs/rig.md)\n", to_string(kind), stage, what, s.folder.string(), option);
     }
+  }
+  std::error_code ec;
+  if (!std::filesystem::exists(s.folder / "init.json", ec) &&
+      !std::filesystem::exists(s.folder / "truth" / "actor.json", ec)) {
+    fmt::print(err, "\nnote: no init.json: fvv track (and so fvv process) needs the frame where the actor holds the "
+               "initialization pose: `fvv attach {} --init-frame N`\n", s.folder.string());
   }
 }
 

@@ -180,11 +180,13 @@ int run_collect(const RigConfig& rig, const RigArgs& a) {
         if (id->empty()) continue;
         *path = out / *id;
         if (!std::filesystem::is_directory(*path)) {
-          return report_error(make_error(ErrorCode::kNotFound,
-                                         "fvv rig collect: {} {}: no session {} in {}: collect it first (fvv rig "
-                                         "collect --session {} --out {}); the take is collected, in {}",
-                                         option, *id, *id, out.string(), *id, out.string(),
-                                         r["folder"].get<std::string>()));
+          const Error e = make_error(ErrorCode::kNotFound,
+                                     "fvv rig collect: {} {}: no session {} in {}: collect it first (fvv rig collect "
+                                     "--session {} --out {}); the take is collected, in {}",
+                                     option, *id, *id, out.string(), *id, out.string(), r["folder"].get<std::string>());
+          report_error(e);
+          doc["attached"] = {{"error", e.message}};
+          return finish(doc, a.json, false);
         }
       }
       if (a.init_frame >= 0) o.init_frame = a.init_frame;

@@ -82,7 +82,9 @@ nlohmann::ordered_json stage_fingerprint(const fs::path& session, const std::str
       std::vector<std::string> names;
       std::error_code ec;
       for (const auto& e : fs::directory_iterator(session / input, ec)) {
-        if (e.is_regular_file(ec)) names.push_back(e.path().filename().string());
+        // Not a temporary (".cam0.frames.attach" of an interrupted attach): no stage reads those.
+        const std::string n = e.path().filename().string();
+        if (e.is_regular_file(ec) && !n.starts_with(".")) names.push_back(n);
       }
       std::sort(names.begin(), names.end());
       for (const auto& n : names) add(session / input / n, input + n);

@@ -176,12 +176,20 @@ def main():
         r = run(fvv, "attach", take, "--background", bg, "--calibration", other_cal, "--force")
         check(r.returncode == 0 and sorted(os.listdir(os.path.join(take, "calibration"))) == [f"cam{c}.frames" for c in range(8)],
               f"--force attaches again, leaving nothing else in the folder: {os.listdir(os.path.join(take, 'calibration'))} {r.stderr[-300:]}")
-        # Catches: --force deleting a recording whose only copy is in the take.
+        # A copy attach made (as across file systems: one name only) is replaced by --force;
+        # catches: every later attach refused once a copy was made.
         only = os.path.join(take, "background", "cam0.frames")
         os.remove(only)
         shutil.copy(os.path.join(bg, "cam0.frames"), only)
         r = run(fvv, "attach", take, "--background", bg, "--force")
-        check(r.returncode != 0 and "only copy" in r.stderr and os.path.getsize(only) > 0,
+        check(r.returncode == 0 and os.path.samefile(only, os.path.join(bg, "cam0.frames")),
+              f"--force replaces a copy attach made (attached.json lists it): {r.stderr[-300:]}")
+        # Catches: --force deleting a recording whose only copy is in the take (one attach did not
+        # put there: another size than attached.json says).
+        os.remove(only)
+        shutil.copy(os.path.join(cal, "cam0.frames"), only)
+        r = run(fvv, "attach", take, "--background", bg, "--force")
+        check(r.returncode != 0 and "only copy" in r.stderr and os.path.getsize(only) == os.path.getsize(os.path.join(cal, "cam0.frames")),
               f"--force refuses to replace the only copy of a recording: {r.stderr[-300:]}")
         os.remove(only)
         r = run(fvv, "attach", take, "--background", bg, "--force")
