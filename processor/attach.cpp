@@ -5,7 +5,6 @@
 
 #include <cerrno>
 #include <cstring>
-#include <fstream>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -31,6 +30,11 @@ struct Planned {
   std::size_t frames = 0;
   std::uintmax_t bytes = 0;
 };
+
+// A log's name in SESSION/attached.json: "background/cam0.frames".
+std::string manifest_key(LogKind kind, const fs::path& to) {
+  return fmt::format("{}/{}", to_string(kind), to.filename().string());
+}
 
 // The take logs of `source` that become `take`'s logs of `kind`, checked (nothing written).
 Result<std::vector<Planned>> plan(const Session& take, const fs::path& source, LogKind kind, const char* option,
@@ -105,7 +109,7 @@ Result<std::vector<Planned>> plan(const Session& take, const fs::path& source, L
       // replaceable when another name still holds it (a hard link), or when attach put it there
       // (SESSION/attached.json lists it, at its size: a copy from another file system).
       const bool shared = !fs::is_symlink(to, ec) && fs::hard_link_count(to, ec) >= 2;
-      const std::string rel = fmt::format("{}/{}", to_string(kind), to.filename().string());
+      const std::string rel = manifest_key(kind, to);
       const bool ours = attached.contains("files") && attached["files"].contains(rel) &&
                         attached["files"][rel].value("bytes", std::uint64_t{0}) == fs::file_size(to, ec);
       if (!shared && !ours) {
@@ -187,13 +191,9 @@ Result<nlohmann::ordered_json> attach_recordings(const fs::path& session, const 
   // What attach put in the session before (SESSION/attached.json): those logs may be replaced.
   const fs::path manifest_path = take.folder() / kAttachedJsonName;
   nlohmann::ordered_json attached = nlohmann::ordered_json::object();
-  {
-    std::error_code ec;
-    if (fs::exists(manifest_path, ec)) {
-      std::ifstream in(manifest_path);
-      attached = nlohmann::ordered_json::parse(in, nullptr, false);
-      if (attached.is_discarded() || !attached.is_object()) attached = nlohmann::ordered_json::object();
-    }
+  if (auto text = read_file(manifest_path); text.ok()) {  // none yet, or unreadable: nothing attached before
+    attached = nlohmann::ordered_json::parse(*text, nullptr, false);
+    if (attached.is_discarded() || !attached.is_object()) attached = nlohmann::ordered_json::object();
   }
   std::vector<std::pair<LogKind, std::vector<Planned>>> plans;
   if (!o.background.empty()) {
@@ -227,9 +227,7 @@ Result<nlohmann::ordered_json> attach_recordings(const fs::path& session, const 
     const std::uint64_t trigger = log->meta(*row).trigger_index;
     for (const SessionCamera& cam : take.info().cameras) {
       FVV_ASSIGN_OR_RETURN(auto other, take.open_log(cam.id, LogKind::kTake, {.verify_payloads = false}));
-      bool has = false;
-      for (std::size_t f = 0; f < other->frame_count() && !has; ++f) has = other->meta(f).trigger_index == trigger;
-      if (!has) {
+      if (!other->find_by_trigger(trigger)) {
         return make_error(ErrorCode::kInvalidArgument,
                           "--init-frame {} (trigger {}): camera '{}' did not record that pulse (`fvv inspect {}` "
                           "shows its gaps): give a frame every camera recorded",
@@ -241,7 +239,7 @@ Result<nlohmann::ordered_json> attach_recordings(const fs::path& session, const 
   if (!plans.empty()) {
     for (const auto& [kind, planned] : plans) {
       for (const Planned& p : planned) {
-        attached["files"][fmt::format("{}/{}", to_string(kind), p.to.filename().string())] = {
+        attached["files"][manifest_key(kind, p.to)] = {
             {"from", p.from.string()}, {"bytes", p.bytes}};
       }
     }
