@@ -29,6 +29,7 @@ struct TrackArgs {
   bool no_pelvis_width = false;
   double elbow_twist_limit_deg = 100;
   bool no_arm_search = false;
+  bool torso_box = false;
   bool json = false;
 };
 
@@ -47,6 +48,7 @@ int run_track(const TrackArgs& a) {
   o.track.fit_pelvis_width = !a.no_pelvis_width;
   o.track.elbow_twist_limit_deg = a.elbow_twist_limit_deg;
   o.track.arm_search = !a.no_arm_search;
+  o.track.torso_box = a.torso_box;
   if (!a.shape.empty()) {
     auto shape = read_shape_json(a.shape);
     if (!shape.ok()) return report_error(shape.error().with_context("--shape"));
@@ -79,6 +81,7 @@ int run_track(const TrackArgs& a) {
                 {"seconds_per_frame", s->seconds_per_frame},
                 {"passes", s->passes},
                 {"arm_search", o.track.arm_search},
+                {"torso_box", o.track.torso_box},
                 {"shape", a.shape.empty() ? (a.no_shape ? "generic" : "fitted") : "given"},
                 {"improved_per_pass", s->improved_per_pass},
                 {"bridge", o.bridge},
@@ -156,6 +159,10 @@ void add_track_command(CLI::App& app, int* exit_code) {
   cmd->add_flag("--no-arm-search", a->no_arm_search,
                 "Skip the search of each arm's whole reach in every frame (1.5x faster, more "
                 "wrists lost; with --passes 1 --bridge 0 the real-time mode; docs/tracking.md)");
+  cmd->add_flag("--torso-box", a->torso_box,
+                "Also refuse limb poses with the elbow, wrist, knee or ankle inside the trunk's core "
+                "(the paper's torso box; off by default: more frames lost on the mocap clips, "
+                "docs/tracking.md)");
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
 }

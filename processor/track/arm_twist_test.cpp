@@ -1,5 +1,6 @@
-// The tracker's anatomical elbow limit (arm_twist_valid) against poses that real arms take: the
-// built-in walk's ground-truth motion and the model's own rest and initialization poses.
+// The tracker's anatomical elbow limit (arm_twist_valid) and torso box (inside_torso) against
+// poses that real limbs take: the built-in walk's ground-truth motion and the model's own rest,
+// default and initialization poses.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -57,6 +58,76 @@ TEST(ArmTwistTest, TrueArmsPassAndBackwardElbowsFail) {
   }
   // The walk's arms hang: most flipped arms are within 45 degrees of hanging down and tested.
   EXPECT_GT(flipped_tested, static_cast<int>(walk.size()));
+}
+
+// Catches: a torso box that refuses limbs where real ones go (the full bounding box of the trunk
+// takes arms folded against the chest and hands on the hips: the mocap clips' true wrists lie up
+// to 60 mm inside it), one that does not see a wrist put through the chest, and a box left in
+// the segment's rest place instead of following the trunk's pose.
+TEST(TorsoBoxTest, TrueLimbsOutsideAndAWristThroughTheChestInside) {
+  const BodyModel model = BodyModel::generic({0.35});
+  body::BuiltinMotionOptions o;
+  o.fps = 15;
+  o.seconds = 4;
+  std::vector<Pose> poses = body::builtin_walk(model, o);
+  poses.push_back(model.rest_pose());
+  poses.push_back(model.default_pose());
+  poses.push_back(model.initialization_pose());
+  const int limb_joints[] = {body::joint::kLElbow, body::joint::kLWrist, body::joint::kRElbow,
+                             body::joint::kRWrist, body::joint::kLKnee,  body::joint::kLAnkle,
+                             body::joint::kRKnee,  body::joint::kRAnkle};
+  for (std::size_t k = 0; k < poses.size(); ++k) {
+    body::SegmentTransforms t;
+    model.segment_transforms(poses[k], &t);
+    body::JointPositions j;
+    model.joint_positions(t, &j);
+    for (int joint : limb_joints) {
+      EXPECT_FALSE(inside_torso(model, t, j[joint])) << "pose " << k << " joint " << joint;
+    }
+  }
+  // A walk pose turned and moved: the chest's centre is inside; points beside the chest's
+  // elliptical cross-section but inside its bounding box (a hand against the side of the chest,
+  // a forearm folded across it) and 6 cm in front of or behind it are not.
+  Pose pose = poses[10];
+  pose[body::param::kRootTx] += 0.7;
+  pose[body::param::kRootRz] += 1.2;
+  pose[body::param::kUpperTrunk] += 0.3;
+  body::SegmentTransforms t;
+  model.segment_transforms(pose, &t);
+  const body::RigidTransform& chest = t[body::seg::kUpperTrunk];
+  Eigen::Vector3f lo = model.segment_mesh(body::seg::kUpperTrunk).vertices.front(), hi = lo;
+  for (const Eigen::Vector3f& v : model.segment_mesh(body::seg::kUpperTrunk).vertices) {
+    lo = lo.cwiseMin(v);
+    hi = hi.cwiseMax(v);
+  }
+  const Eigen::Vector3d centre = (0.5f * (lo + hi)).cast<double>();
+  EXPECT_TRUE(inside_torso(model, t, chest * centre));
+  const Eigen::Vector3d front(centre.x(), hi.y() + 0.06, centre.z());
+  const Eigen::Vector3d back(centre.x(), lo.y() - 0.06, centre.z());
+  EXPECT_FALSE(inside_torso(model, t, chest * front));
+  EXPECT_FALSE(inside_torso(model, t, chest * back));
+  const Eigen::Vector3d half = (0.5f * (hi - lo)).cast<double>();
+  for (double sx : {-0.8, 0.8}) {
+    for (double sy : {-0.8, 0.8}) {
+      const Eigen::Vector3d corner = centre + Eigen::Vector3d(sx * half.x(), sy * half.y(), 0);
+      EXPECT_FALSE(inside_torso(model, t, chest * corner)) << sx << " " << sy;
+    }
+  }
+  // In the rest place of the chest (the pose ignored) the centre would be 0.7 m away.
+  body::SegmentTransforms rest;
+  model.segment_transforms(model.rest_pose(), &rest);
+  EXPECT_FALSE(inside_torso(model, rest, chest * centre));
+  // A wrist put through the chest by the limb parameters.
+  const auto p = model.limb_params_from_world(body::limb::kLArm, chest, chest * centre,
+                                              chest * front);
+  const int p0 = BodyModel::limb_param_offset(body::limb::kLArm);
+  for (int c = 0; c < 3; ++c) pose[p0 + c] = p.tip[c];
+  pose[p0 + 3] = p.swivel;
+  model.segment_transforms(pose, &t);
+  body::JointPositions j;
+  model.joint_positions(t, &j);
+  EXPECT_LT((j[body::joint::kLWrist] - chest * centre).norm(), 0.01);
+  EXPECT_TRUE(inside_torso(model, t, j[body::joint::kLWrist]));
 }
 
 }  // namespace

@@ -184,6 +184,27 @@ bool arm_twist_valid(const BodyModel& model, const Pose& pose, int limb, double 
   return twist <= limit;
 }
 
+bool inside_torso(const BodyModel& model, const body::SegmentTransforms& transforms,
+                  const Eigen::Vector3d& point) {
+  for (int segment : {body::seg::kPelvis, body::seg::kLowerTrunk, body::seg::kUpperTrunk}) {
+    const auto& vertices = model.segment_mesh(segment).vertices;
+    if (vertices.empty()) continue;
+    Eigen::Vector3f lo = vertices.front(), hi = vertices.front();
+    for (const Eigen::Vector3f& v : vertices) {
+      lo = lo.cwiseMin(v);
+      hi = hi.cwiseMax(v);
+    }
+    const body::RigidTransform& t = transforms[static_cast<std::size_t>(segment)];
+    const Eigen::Vector3f q = (t.R.transpose() * (point - t.t)).cast<float>();
+    const Eigen::Vector3f centre = 0.5f * (lo + hi), half = 0.5f * (hi - lo);
+    if (std::abs(q.x() - centre.x()) < 0.5f * half.x() &&
+        std::abs(q.y() - centre.y()) < 0.5f * half.y() && q.z() > lo.z() && q.z() < hi.z()) {
+      return true;
+    }
+  }
+  return false;
+}
+
 Status TrackOptions::check() const {
   if (!(lod >= 0.1 && lod <= 1.0)) {
     return make_error(ErrorCode::kInvalidArgument, "track: lod {} outside [0.1, 1]", lod);
@@ -367,16 +388,22 @@ struct Tracker::Impl {
   }
 
   // Section 5.3's validity: the limb's middle joint and tip project inside (2 px of) every
-  // silhouette that sees them.
+  // silhouette that sees them (with TrackOptions::torso_box, and lie outside the torso box).
   bool valid_limb(const Pose& pose, int limb) const {
     const bool arm = limb == body::limb::kLArm || limb == body::limb::kRArm;
     if (arm && options.elbow_twist_limit_deg > 0 &&
         !arm_twist_valid(*workers[0].model, pose, limb, options.elbow_twist_limit_deg)) {
       return false;
     }
+    body::SegmentTransforms t;
+    workers[0].model->segment_transforms(pose, &t);
     body::JointPositions j;
-    workers[0].model->joint_positions(pose, &j);
+    workers[0].model->joint_positions(t, &j);
     const int root = BodyModel::limb_root_joint(limb);
+    if (options.torso_box && (inside_torso(*workers[0].model, t, j[root + 1]) ||
+                              inside_torso(*workers[0].model, t, j[root + 2]))) {
+      return false;
+    }
     for (int joint : {root + 1, root + 2}) {
       for (std::size_t v = 0; v < cameras.size(); ++v) {
         const auto px = cameras[v].project(j[joint]);

@@ -58,6 +58,11 @@ struct TrackOptions {
   // time (false: the faster search, with `passes` 1 and no bridge the real-time mode;
   // docs/tracking.md).
   bool arm_search = true;
+  // Section 5.3's torso box in the validity test as well (inside_torso): a limb whose middle
+  // joint or tip lies inside the trunk's core is invalid. Off by default: on the four mocap clips
+  // it took the frames with a joint over 100 mm from 2 to 11 (the tracked joints never lie
+  // there; it only changes which candidates the searches pass through; docs/tracking.md).
+  bool torso_box = false;
   Status check() const;
 };
 
@@ -83,6 +88,18 @@ double arm_twist_deg(const body::BodyModel& model, const body::Pose& pose, int l
 // decomposition cannot tell a valid twist there).
 bool arm_twist_valid(const body::BodyModel& model, const body::Pose& pose, int limb,
                      double limit_deg = 100);
+
+// Section 5.3's torso box: whether `point` (world) lies inside the core of the trunk of `model`
+// posed at `transforms` -- for each of the pelvis, lower trunk and upper trunk, the bounding box
+// of its mesh in its own frame with its width and depth halved about their centres (its length
+// kept). The tracker's validity test refuses a limb whose middle joint or tip lies there: a
+// forearm or shank inside the trunk is hidden in every silhouette, so the XOR energy cannot see
+// it. Halved because the simulator's retargeted mocap clips put true elbows and wrists up to 60
+// mm into the trunk's bounding boxes and up to 27 mm into the boxes inscribed in their
+// elliptical cross-sections (a retargeted arm passes through the chest); none into the halved
+// ones (docs/tracking.md).
+bool inside_torso(const body::BodyModel& model, const body::SegmentTransforms& transforms,
+                  const Eigen::Vector3d& point);
 
 class Tracker {
  public:
