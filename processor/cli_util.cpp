@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <iostream>
 
+#include <fmt/format.h>
+
 namespace fvv::cli {
 
 int report_error(const Error& error) {
@@ -65,7 +67,9 @@ void ProgressBar::update(std::size_t done, std::size_t total) {
   bar.resize(width, ' ');
   std::string eta;
   if (!last && rate > 0) {
-    eta = ", " + std::to_string(static_cast<long long>((total - done) / rate + 0.5)) + " s left";
+    const auto left = static_cast<long long>(static_cast<double>(total - done) / rate + 0.5);
+    eta = left < 90 ? fmt::format(", {} s left", left)
+                    : fmt::format(", {} min {:02} s left", left / 60, left % 60);
   }
   std::fprintf(stderr, "%s  %s %zu/%zu [%s] %.1f %s/s%s%s", tty_ ? "\r" : "", label_.c_str(), done,
                total, bar.c_str(), rate, unit_.c_str(), eta.c_str(), last ? "\n" : "\033[K");

@@ -13,8 +13,6 @@
 #include <string>
 #include <vector>
 
-#include <unistd.h>
-
 #include "core/calibration_io.h"
 #include "core/image.h"
 #include "core/session.h"
@@ -262,11 +260,10 @@ int run_rig(const RigArgs& a) {
   const HandRunRecord record(session->folder(), "calibrate", "fvv calibrate rig",
                              own ? HandRun::kRecord : HandRun::kElsewhere);
   if (record.busy()) return report_error(record.busy_error());
-  const bool tty = isatty(STDERR_FILENO);
+  ProgressBar bar("detecting the board:", "frames");
   auto r = calib::calibrate_rig(*session, o, [&](int done, int total) {
-    if (tty) std::fprintf(stderr, "\r  detecting the board %d/%d frames", done, total);
+    bar.update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   });
-  if (tty) std::fprintf(stderr, "\n");
   if (!r.ok()) return report_error(r.error().with_context("fvv calibrate rig"));
   // A simulated session's calibration.json is the ground truth: keep a copy in truth/ before
   // it is replaced (the simulator writes truth/calibration.json itself since this command exists).

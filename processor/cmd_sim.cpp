@@ -1,5 +1,4 @@
 // fvv sim render: a complete simulated session (the simulated studio, sim/).
-#include <unistd.h>
 
 #include <cstdio>
 
@@ -84,12 +83,9 @@ int run_sim_render(const SimArgs& a) {
   wo.msaa = a.msaa;
   wo.supersample = a.supersample;
   wo.makehuman = mh ? &*mh : nullptr;
-  const bool tty = isatty(STDERR_FILENO);
-  wo.progress = [tty](int done, int total) {
-    if (!tty && done != total) return;
-    std::fprintf(stderr, "\r  rendering %d/%d instants [%-30s]%s", done, total,
-                 std::string(30 * done / std::max(total, 1), '#').c_str(), done == total ? "\n" : "");
-    std::fflush(stderr);
+  auto bar = std::make_shared<ProgressBar>("rendering", "instants");
+  wo.progress = [bar](int done, int total) {
+    bar->update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   };
   std::fprintf(stderr, "fvv sim render: %s, %d cameras %dx%d at %.0f fps, %zu take frames "
                "(initialization pose at frame %d, motion from frame %d), actor %s\n",

@@ -1,8 +1,8 @@
 // fvv track SESSION: the body model fitted to every frame's silhouettes (processor/track).
-#include <unistd.h>
 
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "core/fv_package.h"
@@ -54,13 +54,12 @@ int run_track(const TrackArgs& a) {
     if (!shape.ok()) return report_error(shape.error().with_context("--shape"));
     o.track.shape = *shape;
   }
-  const bool tty = isatty(STDERR_FILENO);
-  auto progress = [tty](int done, int total, double fps) {
-    if (!tty && done != total) return;
-    std::fprintf(stderr, "\r  tracking %d/%d frames, all passes [%-30s] %.2f frames/s%s", done,
-                 total, std::string(30 * done / std::max(total, 1), '#').c_str(), fps,
-                 done == total ? "\n" : "");
-    std::fflush(stderr);
+  // Every pass's frames and the bridge's: the bar starts after the initialization (its first
+  // call), so that its rate and time left are the tracking's.
+  auto bar = std::make_shared<std::optional<ProgressBar>>();
+  auto progress = [bar](int done, int total, double) {
+    if (!*bar) bar->emplace("tracking, all passes:", "frames");
+    (*bar)->update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
   // A folder that is no session is said as such, and gets no process.json.
