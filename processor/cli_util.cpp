@@ -49,9 +49,14 @@ Result<std::pair<int, int>> parse_render_size(const std::string& s) {
   return size;
 }
 
-ProgressBar::ProgressBar(std::string label, std::string unit)
-    : label_(std::move(label)), unit_(std::move(unit)), tty_(::isatty(STDERR_FILENO) == 1),
-      start_(std::chrono::steady_clock::now()) {}
+ProgressBar::ProgressBar(std::string label, std::string unit, std::size_t base)
+    : label_(std::move(label)), unit_(std::move(unit)), base_(base),
+      tty_(::isatty(STDERR_FILENO) == 1), start_(std::chrono::steady_clock::now()) {}
+
+void ProgressBar::finish() {
+  if (open_) std::fputs("\n", stderr);
+  open_ = false;
+}
 
 void ProgressBar::update(std::size_t done, std::size_t total) {
   const bool last = done >= total;
@@ -60,7 +65,8 @@ void ProgressBar::update(std::size_t done, std::size_t total) {
   if (!last && now - last_draw_ < std::chrono::milliseconds(100)) return;
   last_draw_ = now;
   const double elapsed = std::chrono::duration<double>(now - start_).count();
-  const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0.0;
+  const std::size_t counted = done > base_ ? done - base_ : 0;
+  const double rate = elapsed > 0 && counted > 0 ? static_cast<double>(counted) / elapsed : 0.0;
   const int width = 30;
   const int filled = total ? static_cast<int>(width * std::min(done, total) / total) : width;
   std::string bar(static_cast<std::size_t>(filled), '#');
@@ -71,8 +77,11 @@ void ProgressBar::update(std::size_t done, std::size_t total) {
     eta = left < 90 ? fmt::format(", {} s left", left)
                     : fmt::format(", {} min {:02} s left", left / 60, left % 60);
   }
-  std::fprintf(stderr, "%s  %s %zu/%zu [%s] %.1f %s/s%s%s", tty_ ? "\r" : "", label_.c_str(), done,
-               total, bar.c_str(), rate, unit_.c_str(), eta.c_str(), last ? "\n" : "\033[K");
+  // On a terminal the rest of the line is cleared (a shorter line leaves no tail of the last).
+  std::fprintf(stderr, "%s  %s %zu/%zu [%s] %.1f %s/s%s%s%s", tty_ ? "\r" : "", label_.c_str(), done,
+               total, bar.c_str(), rate, unit_.c_str(), eta.c_str(), tty_ ? "\033[K" : "",
+               last ? "\n" : "");
+  open_ = tty_ && !last;
   std::fflush(stderr);
 }
 

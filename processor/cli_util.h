@@ -32,18 +32,28 @@ Result<std::pair<int, int>> parse_render_size(const std::string& s);
 // ("000042.png"): what fvv render and fvv export write.
 bool is_numbered_picture(std::string_view name, std::initializer_list<std::string_view> extensions);
 
-// A progress bar on stderr for long work: "  LABEL 12/80 [#####     ] 34.1 UNIT/s, 2 s left".
-// On a terminal it redraws one line; elsewhere (a log, a pipe) it prints only the final line.
+// A progress bar on stderr for long work: "  LABEL 12/80 [#####     ] 34.1 UNIT/s, 2 s left"
+// ("1 min 35 s left" past 90 s). On a terminal it redraws one line; elsewhere (a log, a pipe)
+// it prints only the final line. `base`: items already done when it starts (the rate and the
+// time left count only those after them).
 class ProgressBar {
  public:
-  ProgressBar(std::string label, std::string unit);
+  ProgressBar(std::string label, std::string unit, std::size_t base = 0);
+  ProgressBar(const ProgressBar&) = delete;
+  ProgressBar& operator=(const ProgressBar&) = delete;
+  // finish(): ends a terminal line left open by a run stopped part way, so that an error
+  // printed next starts on a line of its own (the destructor does it too).
+  ~ProgressBar() { finish(); }
+  void finish();
   // Redraws (at most every 100 ms, and always for the last item).
   void update(std::size_t done, std::size_t total);
 
  private:
   std::string label_;
   std::string unit_;
+  std::size_t base_;
   bool tty_;
+  bool open_ = false;  // a terminal line drawn and not yet ended
   std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point last_draw_{};
 };

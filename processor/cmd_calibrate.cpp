@@ -260,10 +260,11 @@ int run_rig(const RigArgs& a) {
   const HandRunRecord record(session->folder(), "calibrate", "fvv calibrate rig",
                              own ? HandRun::kRecord : HandRun::kElsewhere);
   if (record.busy()) return report_error(record.busy_error());
-  ProgressBar bar("detecting the board:", "frames");
+  ProgressBar bar("detecting the board", "frames");
   auto r = calib::calibrate_rig(*session, o, [&](int done, int total) {
     bar.update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   });
+  bar.finish();
   if (!r.ok()) return report_error(r.error().with_context("fvv calibrate rig"));
   // A simulated session's calibration.json is the ground truth: keep a copy in truth/ before
   // it is replaced (the simulator writes truth/calibration.json itself since this command exists).

@@ -92,6 +92,7 @@ int run_sim_render(const SimArgs& a) {
                plan->motion_name.c_str(), a.cameras, size->first, size->second, a.fps,
                plan->poses.size(), plan->init_frame, plan->motion_first_frame, a.actor.c_str());
   auto summary = sim::write_session(*plan, a.out, wo);
+  bar->finish();
   if (!summary.ok()) return report_error(summary.error());
   if (!a.contact_sheet.empty()) {
     auto session = Session::open(a.out);

@@ -58,7 +58,7 @@ int run_track(const TrackArgs& a) {
   // call), so that its rate and time left are the tracking's.
   auto bar = std::make_shared<std::optional<ProgressBar>>();
   auto progress = [bar](int done, int total, double) {
-    if (!*bar) bar->emplace("tracking, all passes:", "frames");
+    if (!*bar) bar->emplace("tracking (all passes)", "frames", static_cast<std::size_t>(done));
     (*bar)->update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
@@ -70,6 +70,7 @@ int run_track(const TrackArgs& a) {
                              a.masks != "truth" && a.max_frames == 0 ? HandRun::kRecord : HandRun::kInvalidate);
   if (record.busy()) return report_error(record.busy_error());
   auto s = track::track_session(a.session, o, progress);
+  if (*bar) (*bar)->finish();
   if (!s.ok()) return report_error(s.error());
   if (a.json) {
     print_json({{"frames", s->frames},
@@ -160,8 +161,8 @@ void add_track_command(CLI::App& app, int* exit_code) {
                 "wrists lost; with --passes 1 --bridge 0 the real-time mode; docs/tracking.md)");
   cmd->add_flag("--torso-box", a->torso_box,
                 "Also refuse limb poses with the elbow, wrist, knee or ankle inside the trunk's core "
-                "(the paper's torso box; off by default: more frames lost on the mocap clips, "
-                "docs/tracking.md)");
+                "(the paper's torso box; off by default: more frames over 100 mm off on the mocap "
+                "clips, 2 -> 11, docs/tracking.md)");
   cmd->add_flag("--json", a->json, "One JSON summary on stdout");
   cmd->callback([a, exit_code] { *exit_code = run_track(*a); });
 }

@@ -210,6 +210,8 @@ def main():
             check(one.get("arm_search") is True and plain.get("arm_search") is False,
                   "arm_search reported %s by default, %s with --no-arm-search"
                   % (one.get("arm_search"), plain.get("arm_search")))
+            # Catches: the torso box (--torso-box, measured worse on the mocap clips) on by default.
+            check(one.get("torso_box") is False, "torso_box reported %s by default" % one.get("torso_box"))
             extra = (one["evaluations"] - plain["evaluations"]) / max(1, one["frames"] - 1)
             check(extra > 1000, "the arm search added %.0f evaluations a frame" % extra)
 

@@ -85,35 +85,56 @@ TEST(TorsoBoxTest, TrueLimbsOutsideAndAWristThroughTheChestInside) {
       EXPECT_FALSE(inside_torso(model, t, j[joint])) << "pose " << k << " joint " << joint;
     }
   }
-  // A walk pose turned and moved: the chest's centre is inside; points beside the chest's
-  // elliptical cross-section but inside its bounding box (a hand against the side of the chest,
-  // a forearm folded across it) and 6 cm in front of or behind it are not.
+  // A walk pose turned and moved, the chest turned on the hips. Each trunk segment's box centre
+  // is inside (a box left out of the three is missed), and so are points 0.4 of its half width
+  // to either side and 0.9 of the chest's half length up (a length halved too); 0.6 of the half
+  // width is not
+  // (the width halved), nor points beside the chest's elliptical cross-section but inside its
+  // bounding box (a hand against the side of the chest, a forearm across it: the full bounding
+  // box takes them), nor 6 cm in front of or behind the chest.
+  ASSERT_GT(poses.size(), 13u);
   Pose pose = poses[10];
   pose[body::param::kRootTx] += 0.7;
   pose[body::param::kRootRz] += 1.2;
   pose[body::param::kUpperTrunk] += 0.3;
   body::SegmentTransforms t;
   model.segment_transforms(pose, &t);
-  const body::RigidTransform& chest = t[body::seg::kUpperTrunk];
-  Eigen::Vector3f lo = model.segment_mesh(body::seg::kUpperTrunk).vertices.front(), hi = lo;
-  for (const Eigen::Vector3f& v : model.segment_mesh(body::seg::kUpperTrunk).vertices) {
-    lo = lo.cwiseMin(v);
-    hi = hi.cwiseMax(v);
+  auto mesh_box = [&](int segment) {
+    Eigen::Vector3f lo = model.segment_mesh(segment).vertices.front(), hi = lo;
+    for (const Eigen::Vector3f& v : model.segment_mesh(segment).vertices) {
+      lo = lo.cwiseMin(v);
+      hi = hi.cwiseMax(v);
+    }
+    return std::pair<Eigen::Vector3d, Eigen::Vector3d>{(0.5f * (lo + hi)).cast<double>(),
+                                                      (0.5f * (hi - lo)).cast<double>()};
+  };
+  for (int segment : {body::seg::kPelvis, body::seg::kLowerTrunk, body::seg::kUpperTrunk}) {
+    const auto [c, h] = mesh_box(segment);
+    const body::RigidTransform& T = t[static_cast<std::size_t>(segment)];
+    EXPECT_TRUE(inside_torso(model, t, T * c)) << "segment " << segment;
+    for (double sx : {-0.4, 0.4}) {
+      EXPECT_TRUE(inside_torso(model, t, T * (c + Eigen::Vector3d(sx * h.x(), 0, 0))))
+          << "segment " << segment << " at " << sx << " of the half width";
+    }
   }
-  const Eigen::Vector3d centre = (0.5f * (lo + hi)).cast<double>();
-  EXPECT_TRUE(inside_torso(model, t, chest * centre));
-  const Eigen::Vector3d front(centre.x(), hi.y() + 0.06, centre.z());
-  const Eigen::Vector3d back(centre.x(), lo.y() - 0.06, centre.z());
+  const body::RigidTransform& chest = t[body::seg::kUpperTrunk];
+  const auto [centre, half] = mesh_box(body::seg::kUpperTrunk);
+  EXPECT_TRUE(inside_torso(model, t, chest * (centre + Eigen::Vector3d(0, 0, 0.9 * half.z()))));
+  for (double sx : {-0.6, 0.6}) {
+    EXPECT_FALSE(inside_torso(model, t, chest * (centre + Eigen::Vector3d(sx * half.x(), 0, 0))))
+        << sx << " of the half width";
+  }
+  const Eigen::Vector3d front = centre + Eigen::Vector3d(0, half.y() + 0.06, 0);
+  const Eigen::Vector3d back = centre - Eigen::Vector3d(0, half.y() + 0.06, 0);
   EXPECT_FALSE(inside_torso(model, t, chest * front));
   EXPECT_FALSE(inside_torso(model, t, chest * back));
-  const Eigen::Vector3d half = (0.5f * (hi - lo)).cast<double>();
   for (double sx : {-0.8, 0.8}) {
     for (double sy : {-0.8, 0.8}) {
       const Eigen::Vector3d corner = centre + Eigen::Vector3d(sx * half.x(), sy * half.y(), 0);
       EXPECT_FALSE(inside_torso(model, t, chest * corner)) << sx << " " << sy;
     }
   }
-  // In the rest place of the chest (the pose ignored) the centre would be 0.7 m away.
+  // The boxes are the pose's: the posed chest's centre is 0.7 m from the rest pose's boxes.
   body::SegmentTransforms rest;
   model.segment_transforms(model.rest_pose(), &rest);
   EXPECT_FALSE(inside_torso(model, rest, chest * centre));
