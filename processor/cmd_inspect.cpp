@@ -10,6 +10,7 @@
 
 #include "core/session.h"
 #include "core/session_inspect.h"
+#include "processor/attach.h"
 #include "processor/cli_util.h"
 #include "processor/commands.h"
 #include "processor/process_state.h"
@@ -204,7 +205,7 @@ void print_table(const SessionInspection& s) {
     }
   }
   std::error_code ec;
-  if (!std::filesystem::exists(s.folder / "init.json", ec) &&
+  if (!std::filesystem::exists(s.folder / kInitJsonName, ec) &&
       !std::filesystem::exists(s.folder / "truth" / "actor.json", ec)) {
     fmt::print(err, "\nnote: no init.json: fvv track (and so fvv process) needs the frame where the actor holds the "
                "initialization pose: `fvv attach {} --init-frame N`\n", s.folder.string());

@@ -83,16 +83,16 @@ int run_sim_render(const SimArgs& a) {
   wo.msaa = a.msaa;
   wo.supersample = a.supersample;
   wo.makehuman = mh ? &*mh : nullptr;
-  auto bar = std::make_shared<ProgressBar>("rendering", "instants");
-  wo.progress = [bar](int done, int total) {
-    bar->update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
+  ProgressBar bar("rendering", "instants");
+  wo.progress = [&bar](int done, int total) {
+    bar.update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   };
   std::fprintf(stderr, "fvv sim render: %s, %d cameras %dx%d at %.0f fps, %zu take frames "
                "(initialization pose at frame %d, motion from frame %d), actor %s\n",
                plan->motion_name.c_str(), a.cameras, size->first, size->second, a.fps,
                plan->poses.size(), plan->init_frame, plan->motion_first_frame, a.actor.c_str());
   auto summary = sim::write_session(*plan, a.out, wo);
-  bar->finish();
+  bar.finish();
   if (!summary.ok()) return report_error(summary.error());
   if (!a.contact_sheet.empty()) {
     auto session = Session::open(a.out);

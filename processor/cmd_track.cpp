@@ -56,10 +56,10 @@ int run_track(const TrackArgs& a) {
   }
   // Every pass's frames and the bridge's: the bar starts after the initialization (its first
   // call), so that its rate and time left are the tracking's.
-  auto bar = std::make_shared<std::optional<ProgressBar>>();
-  auto progress = [bar](int done, int total, double) {
-    if (!*bar) bar->emplace("tracking (all passes)", "frames", static_cast<std::size_t>(done));
-    (*bar)->update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
+  std::optional<ProgressBar> bar;
+  auto progress = [&bar](int done, int total, double) {
+    if (!bar) bar.emplace("tracking (all passes)", "frames", static_cast<std::size_t>(done));
+    bar->update(static_cast<std::size_t>(done), static_cast<std::size_t>(total));
   };
   std::fprintf(stderr, "fvv track: %s\n", a.session.c_str());
   // A folder that is no session is said as such, and gets no process.json.
@@ -70,7 +70,7 @@ int run_track(const TrackArgs& a) {
                              a.masks != "truth" && a.max_frames == 0 ? HandRun::kRecord : HandRun::kInvalidate);
   if (record.busy()) return report_error(record.busy_error());
   auto s = track::track_session(a.session, o, progress);
-  if (*bar) (*bar)->finish();
+  if (bar) bar->finish();
   if (!s.ok()) return report_error(s.error());
   if (a.json) {
     print_json({{"frames", s->frames},
